@@ -1,0 +1,126 @@
+"""Signal conditioning between a transducer and the controller, applied sample by sample.
+
+Order: gain -> first-order high-pass -> first-order low-pass -> offset -> Gaussian noise ->
+saturation -> ADC quantisation. The high-pass models e.g. the PVDF film with a voltage
+follower, corner 1/(2 pi R C) (seed 002, "Modal Sensor Output Gains"); the gain models e.g. the
+x30 amplifier of seed 000 section 6 or the constants K_s, K_a of seed 004 eqs. 1-2.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+Positive = Annotated[float, Field(gt=0)]
+
+
+def _ordered(pair: tuple[float, float] | None, name: str) -> None:
+    if pair is not None and not pair[0] < pair[1]:
+        raise ValueError(f"{name} must be (min, max) with min < max, got {pair}")
+
+
+class ElectricalChain(BaseModel):
+    """Configuration of one sensor's conditioning chain; every stage defaults to neutral.
+
+    ``noise_std`` is in output units; ``adc_range`` (min, max) and ``adc_bits`` go together.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    gain: float = 1.0
+    offset: float = 0.0
+    noise_std: Annotated[float, Field(ge=0)] = 0.0
+    highpass_hz: Positive | None = None
+    lowpass_hz: Positive | None = None
+    adc_range: tuple[float, float] | None = None
+    adc_bits: Annotated[int, Field(ge=1, le=32)] | None = None
+    saturation: tuple[float, float] | None = None
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        _ordered(self.adc_range, "adc_range")
+        _ordered(self.saturation, "saturation")
+        if (self.adc_range is None) != (self.adc_bits is None):
+            raise ValueError("adc_range and adc_bits must be given together")
+        return self
+
+    def realise(self, fs: float, rng: np.random.Generator) -> RealisedChain:
+        """Runtime chain sampled at ``fs`` [Hz], drawing its noise from ``rng``."""
+        return RealisedChain(self, fs, rng)
+
+
+class _FirstOrder:
+    """First-order section y[n] = b0 x[n] + b1 x[n-1] - a1 y[n-1], state kept between calls.
+
+    Bilinear transform prewarped at the corner: with a = tan(pi fc / fs),
+    low-pass wc/(s + wc) -> b0 = b1 = a/(1+a); high-pass s/(s + wc) -> b0 = -b1 = 1/(1+a);
+    both a1 = (a - 1)/(1 + a). The digital response equals the analogue one at DC, at the corner
+    (|H| = 1/sqrt 2) and at Nyquist (the analogue value at infinity).
+    """
+
+    def __init__(self, fc: float, fs: float, highpass: bool):
+        if not fc < fs / 2.0:
+            raise ValueError(f"filter corner {fc} Hz must be below the Nyquist frequency {fs / 2} Hz")
+        a = math.tan(math.pi * fc / fs)
+        self.b0, self.b1 = (1.0 / (1.0 + a), -1.0 / (1.0 + a)) if highpass else (a / (1.0 + a),) * 2
+        self.a1 = (a - 1.0) / (1.0 + a)
+        self.reset()
+
+    def reset(self) -> None:
+        self.x1 = 0.0
+        self.y1 = 0.0
+
+    def __call__(self, x):
+        y = self.b0 * x + self.b1 * self.x1 - self.a1 * self.y1
+        self.x1, self.y1 = x, y
+        return y
+
+
+class RealisedChain:
+    """A conditioning chain at sample rate ``fs``; call it once per sample with a value or a
+    vector of channels (processed element-wise, each channel with its own filter state)."""
+
+    def __init__(self, config: ElectricalChain, fs: float, rng: np.random.Generator):
+        if not fs > 0:
+            raise ValueError(f"sample rate fs must be > 0, got {fs}")
+        self.config = config
+        self.fs = fs
+        self.rng = rng
+        self._filters = [
+            _FirstOrder(fc, fs, highpass)
+            for fc, highpass in ((config.highpass_hz, True), (config.lowpass_hz, False))
+            if fc is not None
+        ]
+        if config.adc_bits is not None:
+            lo, hi = config.adc_range
+            self.lsb = (hi - lo) / 2**config.adc_bits
+
+    def reset(self) -> None:
+        """Zero the filter states (the noise generator runs on)."""
+        for f in self._filters:
+            f.reset()
+
+    def __call__(self, x):
+        c = self.config
+        scalar = np.ndim(x) == 0
+        y = c.gain * np.asarray(x, dtype=float)
+        for f in self._filters:
+            y = f(y)
+        y = y + c.offset
+        if c.noise_std > 0:
+            y = y + self.rng.normal(0.0, c.noise_std, size=y.shape)
+        if c.saturation is not None:
+            y = np.clip(y, *c.saturation)
+        if c.adc_bits is not None:
+            y = self._quantise(y)
+        return float(y) if scalar else y
+
+    def _quantise(self, y):
+        """Mid-tread ADC: codes k = 0 .. 2^bits - 1 at min + k LSB, LSB = (max - min) / 2^bits;
+        for a symmetric range the levels are the integer multiples of LSB, zero included."""
+        lo, _ = self.config.adc_range
+        k = np.clip(np.round((y - lo) / self.lsb), 0, 2**self.config.adc_bits - 1)
+        return lo + k * self.lsb

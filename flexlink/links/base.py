@@ -1,0 +1,123 @@
+"""Layer 2: the link interface shared by every discretization.
+
+A link is built inside a *root body* (``<name>_root``) that the arm places at a mount frame.
+The link's undeformed centre line runs along the root body's x axis from x = 0 to x = L, and
+it bends in the root body's x–y plane. Everything above this layer (instruments, modal
+projections, viewers) talks to a link only through the methods below: they never look at
+joints or vertices directly.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from abc import ABC, abstractmethod
+
+import mujoco
+import numpy as np
+
+from flexlink.beam import Beam
+
+
+class Link(ABC):
+    """A flexible link: a beam discretized into MuJoCo structure."""
+
+    discretization: str = ""
+    default_elements: int = 20
+
+    def __init__(self, name: str, beam: Beam, elements: int | None = None):
+        self.name = name
+        self.beam = beam
+        self.elements = int(elements or self.default_elements)
+        if self.elements < 2:
+            raise ValueError(f"link {name!r}: elements must be >= 2")
+        self.model: mujoco.MjModel | None = None
+        self.root_id = -1
+
+    @property
+    def element_length(self) -> float:
+        return self.beam.length / self.elements
+
+    @property
+    def root_body(self) -> str:
+        return f"{self.name}_root"
+
+    # ---- building -------------------------------------------------------------------------
+    @abstractmethod
+    def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
+        """The ``<body name="<name>_root">`` element holding the link, to put in a mount body."""
+
+    def attach_tip_body(self, root: ET.Element, mass: float, offset: float, inertia: float) -> None:
+        """Rigidly attach a payload at x = L: mass m_t, centre offset a_t, inertia I_t about the tip."""
+        raise NotImplementedError(f"{self.discretization} links do not support tip bodies")
+
+    def finalize(self, spec: mujoco.MjSpec) -> None:
+        """Edit the parsed spec before compiling (e.g. correct vertex masses)."""
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        """Resolve ids against the compiled model."""
+        self.model = model
+        self.root_id = model.body(self.root_body).id
+
+    @property
+    @abstractmethod
+    def dofs(self) -> np.ndarray:
+        """Indices of the link's own degrees of freedom in ``qvel``."""
+
+    @abstractmethod
+    def inplane_mask(self) -> np.ndarray:
+        """Boolean mask over ``dofs``: True where a dof moves the link in its bending plane."""
+
+    # ---- kinematics in the root frame -----------------------------------------------------
+    def to_root(self, data: mujoco.MjData, points_world: np.ndarray) -> np.ndarray:
+        """World points (N, 3) expressed in the link's root frame."""
+        R = data.xmat[self.root_id].reshape(3, 3)
+        return (np.asarray(points_world) - data.xpos[self.root_id]) @ R
+
+    @abstractmethod
+    def centerline(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """(x_material (N,), points in the root frame (N, 3)) of the discretization's nodes."""
+
+    @abstractmethod
+    def deflection(self, data: mujoco.MjData, x) -> np.ndarray:
+        """Transverse in-plane deflection w(x) [m] relative to the root frame."""
+
+    @abstractmethod
+    def slope(self, data: mujoco.MjData, x) -> np.ndarray:
+        """Slope w'(x) [rad] relative to the root frame."""
+
+    @abstractmethod
+    def curvature(self, data: mujoco.MjData, x) -> np.ndarray:
+        """Bending curvature w''(x) [1/m]."""
+
+    @abstractmethod
+    def moment_pair_qfrc(self, data: mujoco.MjData, x1: float, x2: float, moment: float) -> np.ndarray:
+        """Generalised force (nv,) of a bending-moment pair: -M at x1 and +M at x2 (x1 < x2).
+
+        Inside [x1, x2] the beam carries the bending moment M (a PZT patch pair's effect,
+        Crawley & de Luis); the resulting static curvature there is M / EI.
+        """
+
+    def check_x(self, x) -> np.ndarray:
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        if np.any(x < -1e-12) or np.any(x > self.beam.length + 1e-12):
+            raise ValueError(f"link {self.name!r}: x must lie in [0, {self.beam.length}] m")
+        return x
+
+    def region_overlap(self, lo: np.ndarray, hi: np.ndarray, x1: float, x2: float) -> np.ndarray:
+        """Fraction of each region [lo_i, hi_i] covered by [x1, x2]."""
+        self.check_x([x1, x2])
+        if not x1 < x2:
+            raise ValueError(f"link {self.name!r}: moment pair needs x1 < x2")
+        return np.clip(np.minimum(hi, x2) - np.maximum(lo, x1), 0.0, None) / (hi - lo)
+
+
+def linear_weights(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Matrix W (len(x), len(nodes)) of piecewise-linear interpolation, extrapolating linearly
+    beyond the first and last node; nodes ascending."""
+    k = np.clip(np.searchsorted(nodes, x) - 1, 0, len(nodes) - 2)
+    t = (x - nodes[k]) / (nodes[k + 1] - nodes[k])
+    W = np.zeros((len(x), len(nodes)))
+    rows = np.arange(len(x))
+    W[rows, k] = 1.0 - t
+    W[rows, k + 1] = t
+    return W
