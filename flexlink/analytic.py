@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Union
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -97,7 +96,7 @@ class TipBody:
             )
 
 
-End = Union[Clamped, Pinned, Free, Sliding, Hub, TipBody]
+End = Clamped | Pinned | Free | Sliding | Hub | TipBody
 
 _CLASSICAL = {
     Clamped: ((1, 0, 0, 0), (0, 1, 0, 0)),
@@ -114,7 +113,7 @@ def _conditions(end: End, beam: Beam, b: np.ndarray) -> np.ndarray:
     """
     b = np.asarray(b, dtype=float)
     one, zero = np.ones_like(b), np.zeros_like(b)
-    L, m = beam.length, beam.mu
+    L, mu = beam.length, beam.mu
     if isinstance(end, Hub) and end.locked:
         end = Clamped()
     if type(end) in _CLASSICAL:
@@ -122,10 +121,10 @@ def _conditions(end: End, beam: Beam, b: np.ndarray) -> np.ndarray:
         return np.broadcast_to(rows, b.shape + (2, 4)).copy()
     b4 = b**4
     if isinstance(end, Hub):
-        a, J = end.offset / L, end.inertia / (m * L**3)
+        a, J = end.offset / L, end.inertia / (mu * L**3)
         rows = [[one, -a * one, zero, zero], [zero, J * b4, one, -a * one]]
     else:
-        a, M, j = end.offset / L, end.mass / (m * L), end.inertia / (m * L**3)
+        a, M, j = end.offset / L, end.mass / (mu * L), end.inertia / (mu * L**3)
         rows = [[M * b4, M * a * b4, zero, one], [-M * a * b4, -j * b4, one, zero]]
     return np.moveaxis(np.array(rows), (0, 1), (-2, -1))
 
@@ -177,6 +176,7 @@ _B_MIN = 1e-2  # lowest beta L searched: below it the beam is rigid for any prac
 _STEP = 0.05  # grid step in beta L, against a root spacing that tends to pi
 _NULL_TOL = 1e-8  # sigma_min / sigma_max accepted at a root
 _MAX_PAYLOAD = 1e6  # largest m_t / (mu L), I_t / (mu L^3): then beta_1 L >~ 0.025 > _B_MIN
+_X_TOL = 1e-9  # relative slack on x = 0 and x = L for sampled positions
 
 
 def _roots(f, grid: np.ndarray, values: np.ndarray) -> list[float]:
@@ -209,10 +209,10 @@ def _validate(beam: Beam, root: End, tip: End, n: int) -> None:
         raise ValueError(f"n must be an integer >= 1, got {n!r}")
     if not (beam.length > 0 and beam.EI > 0 and beam.mu > 0):
         raise ValueError("beam length, EI and mu must be > 0")
-    ends = (Clamped, Pinned, Free, Sliding, Hub, TipBody)
     for name, end in (("root", root), ("tip", tip)):
-        if not isinstance(end, ends):
-            raise ValueError(f"{name} must be one of {[e.__name__ for e in ends]}, got {end!r}")
+        if not isinstance(end, End):
+            kinds = ", ".join(e.__name__ for e in End.__args__)
+            raise ValueError(f"{name} must be one of {kinds}, got {end!r}")
     if isinstance(root, TipBody):
         raise ValueError("TipBody is a tip condition; it cannot be the root")
     if isinstance(tip, Hub):
@@ -238,20 +238,22 @@ def modes(beam: Beam, root: End, tip: End, n: int) -> Modes:
     _validate(beam, root, tip, n)
     rigid = _rigid_count(beam, root, tip)
     hi = (n + rigid + 1) * math.pi
-    grid = np.concatenate([np.geomspace(_B_MIN, 1.0, 40, endpoint=False), np.arange(1.0, hi, _STEP)])
+    low = np.geomspace(_B_MIN, 1.0, 40, endpoint=False)
+    grid = np.concatenate([low, np.arange(1.0, hi, _STEP)])
 
     def det(b: float) -> float:
         return float(np.linalg.det(_characteristic(beam, root, tip, b)))
 
     found = _roots(det, grid, np.linalg.det(_characteristic(beam, root, tip, grid)))
     if len(found) < n:
-        raise RuntimeError(f"found {len(found)} elastic roots below beta L = {hi:.3f}, expected >= {n}")
+        raise RuntimeError(f"{len(found)} elastic roots below beta L = {hi:.3f}, expected >= {n}")
     beta_l = np.array(found[:n])
     coefficients = np.empty((n, 4))
     for i, b in enumerate(beta_l):
         _, sv, vt = np.linalg.svd(_characteristic(beam, root, tip, b))
         if sv[-1] > _NULL_TOL * sv[0]:
-            raise RuntimeError(f"spurious root at beta L = {b!r}: sigma_min / sigma_max = {sv[-1] / sv[0]:.1e}")
+            ratio = sv[-1] / sv[0]
+            raise RuntimeError(f"no null vector at beta L = {b:.12g} (sigma ratio {ratio:.0e})")
         coefficients[i] = vt[-1]
     return Modes(beam, root, tip, beta_l, coefficients, rigid)
 
@@ -289,7 +291,8 @@ class Modes:
         self._coef = np.asarray(coefficients, dtype=float)
         self._coef = self._coef / np.sqrt(self._norms_squared())[:, None]
         tip_values = np.einsum("kjn,nj->nk", _basis(self.beta_l, 1.0), self._coef)
-        first = np.argmax(np.abs(tip_values) > 1e-8 * np.abs(tip_values).max(axis=1, keepdims=True), axis=1)
+        vanishing = np.abs(tip_values) <= 1e-8 * np.abs(tip_values).max(axis=1, keepdims=True)
+        first = np.argmin(vanishing, axis=1)
         self._coef *= np.sign(tip_values[np.arange(len(first)), first])[:, None]
 
     @property
@@ -312,9 +315,10 @@ class Modes:
         x = np.asarray(x, dtype=float)
         if x.ndim != 1:
             raise ValueError("x must be a one-dimensional array")
-        if np.any((x < 0.0) | (x > self.beam.length)):
-            raise ValueError(f"x must lie in [0, L] = [0, {self.beam.length}]")
-        scaled = _basis(self.beta_l[:, None], x[None, :] / self.beam.length)[k]  # (4 j, n, len(x))
+        L = self.beam.length
+        if np.any((x < -_X_TOL * L) | (x > (1.0 + _X_TOL) * L)):
+            raise ValueError(f"x must lie in [0, L] = [0, {L}]")
+        scaled = _basis(self.beta_l[:, None], x[None, :] / L)[k]  # (4 j, n, len(x))
         return self.beta[:, None] ** k * np.einsum("jnx,nj->nx", scaled, self._coef)
 
     def _ends(self) -> np.ndarray:
@@ -354,7 +358,8 @@ class Modes:
         L = self.beam.length
         if x.ndim != 1 or w.shape != x.shape or len(x) < 4:
             raise ValueError("x and w must be one-dimensional of equal length >= 4")
-        if x[0] != 0.0 or x[-1] != L or np.any(np.diff(x) <= 0.0):
+        ends_off = abs(x[0]) > _X_TOL * L or abs(x[-1] - L) > _X_TOL * L
+        if ends_off or np.any(np.diff(x) <= 0.0):
             raise ValueError(f"x must be strictly ascending from 0 to L = {L}")
         spline = CubicSpline(x, w)
         nodes = self._nodes * L

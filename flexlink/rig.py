@@ -59,6 +59,11 @@ class Rig:
         modes = modal.model_modes(self.linearise(name))
         return modes, modes.elastic(self.inplane_mask(name))
 
+    def recompile(self) -> None:
+        """Compile the (edited) spec again and rebind the links; fresh data at qpos0."""
+        self.model = _compile(self.spec, self.links)
+        self.data = mujoco.MjData(self.model)
+
     @property
     def integrator(self) -> str:
         return next(k for k, v in INTEGRATORS.items() if v == self.model.opt.integrator)
@@ -118,8 +123,7 @@ def build(scenario: Scenario) -> Rig:
             _add_modal_dampers(rig, name, ls.damping_ratios)
     rig.model = _compile(spec, links)
     _choose_integration(rig)
-    rig.model = _compile(spec, links)
-    rig.data = mujoco.MjData(rig.model)
+    rig.recompile()
     return rig
 
 

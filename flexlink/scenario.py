@@ -11,7 +11,7 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
 from flexlink import analytic
 from flexlink.beam import Beam, Material, Rectangle, Tube
@@ -102,6 +102,12 @@ class BodyTip(Strict):
     offset: NonNegative = 0.0
     inertia: NonNegative = 0.0
 
+    @model_validator(mode="after")
+    def _parallel_axis(self):
+        if self.inertia < self.mass * self.offset**2:
+            raise ValueError("inertia about the tip must be at least mass * offset^2 (parallel-axis theorem)")
+        return self
+
     def end(self):
         return analytic.TipBody(self.mass, self.offset, self.inertia)
 
@@ -131,6 +137,12 @@ class LinkSpec(Strict):
 class SimulationSpec(Strict):
     dt: Positive | Literal["auto"] = "auto"
     integrator: Literal["auto", "Euler", "RK4", "discrete"] = "auto"
+    duration: Positive = 1.0
+    seed: Annotated[int, Field(ge=0)] = 0
+    record_rate: Positive = 1000.0  # Hz, for sensors that no controller reads
+
+
+INSTRUMENT_SECTIONS = ("sensors", "actuators", "controllers")
 
 
 class Scenario(Strict):
@@ -138,6 +150,15 @@ class Scenario(Strict):
     description: str = ""
     links: Annotated[dict[str, LinkSpec], Field(min_length=1)]
     simulation: SimulationSpec = SimulationSpec()
+    # tables validated against their kind's Config in ``load`` (see ``flexlink.registry``)
+    sensors: dict[str, Any] = {}
+    actuators: dict[str, Any] = {}
+    controllers: dict[str, Any] = {}
+    _source: str = PrivateAttr(default="<scenario>")
+
+    @property
+    def source(self) -> str:
+        return self._source
 
 
 def _key_path(data: Any, loc: tuple) -> str:
@@ -196,9 +217,38 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
         raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
     data = apply_overrides(data, overrides or [], source)
     try:
-        return Scenario.model_validate(data)
+        scenario = Scenario.model_validate(data)
+        configs = {section: _instrument_configs(data, section, source) for section in INSTRUMENT_SECTIONS}
     except ValidationError as exc:
-        err = exc.errors()[0]
-        more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
-        msg = err["msg"].removeprefix("Value error, ")
-        raise ScenarioError(f"{source}: {_key_path(data, err['loc'])}: {msg}{more}") from None
+        raise ScenarioError(_validation_message(source, data, exc)) from None
+    scenario = scenario.model_copy(update=configs)
+    scenario._source = source
+    return scenario
+
+
+def _validation_message(source: str, data: Any, exc: ValidationError, prefix: tuple = ()) -> str:
+    err = exc.errors()[0]
+    more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
+    msg = err["msg"].removeprefix("Value error, ")
+    return f"{source}: {_key_path(data, prefix + tuple(err['loc']))}: {msg}{more}"
+
+
+def _instrument_configs(data: dict, section: str, source: str) -> dict:
+    """Validate each ``[section.NAME]`` table against the Config of its ``kind``."""
+    from flexlink import controllers, instruments  # noqa: F401  (register the built-in kinds)
+    from flexlink.registry import ACTUATORS, CONTROLLERS, SENSORS
+
+    registry = {"sensors": SENSORS, "actuators": ACTUATORS, "controllers": CONTROLLERS}[section]
+    out = {}
+    for name, table in data.get(section, {}).items():
+        if not isinstance(table, dict) or "kind" not in table:
+            raise ScenarioError(f"{source}: {section}.{name}.kind: a kind is required")
+        try:
+            cls = registry.get(table["kind"])
+        except KeyError as exc:
+            raise ScenarioError(f"{source}: {section}.{name}.kind: {exc.args[0]}") from None
+        try:
+            out[name] = cls.Config.model_validate(table)
+        except ValidationError as exc:
+            raise ScenarioError(_validation_message(source, data, exc, (section, name))) from None
+    return out

@@ -11,7 +11,7 @@ from scipy.integrate import simpson
 from flexlink.analytic import Clamped, Free, Hub, Pinned, Sliding, TipBody, _roots, modes
 from flexlink.beam import Beam, Material, Rectangle
 
-# Unit beam: L = 1, EI = 1, mu = 1 (density 1, 1 x 12 section: I = 12 * 1 / 12 = 1, A = 12, so rho = 1/12).
+# Unit beam L = 1, EI = 1, mu = 1: section 1 (bending) x 12, I = 12 / 12, A = 12, rho = 1/12.
 UNIT = Beam(1.0, Material(1.0, 1.0 / 12.0), Rectangle(1.0, 12.0))
 
 # Seed 002 Table 1: aluminium strip 0.736 m x 76 mm x 3.18 mm, bending through its thickness.
@@ -24,7 +24,7 @@ def test_unit_beam():
     assert UNIT.EI == pytest.approx(1.0) and UNIT.mu == pytest.approx(1.0)
 
 
-# Textbook beta L (Blevins, Formulas for Natural Frequency and Mode Shape, Table 8-1), rigid modes.
+# Textbook beta L (Blevins, Formulas for Natural Frequency and Mode Shape, single-span beams).
 PI = math.pi
 CLASSICAL = [
     (Clamped(), Free(), [1.875104, 4.694091, 7.854757], 0),
@@ -64,10 +64,10 @@ def test_high_modes_follow_the_asymptotes():
 
 
 def test_tip_mass_blevins():
-    """Clamped-free with m_t = mu L: beta L = 1.24792 (Blevins Table 8-8); m_t = 0 is clamped-free."""
+    """Clamped-free, m_t = mu L: beta L = 1.24792 (Blevins); m_t = 0 is clamped-free."""
     assert modes(UNIT, Clamped(), TipBody(1.0), 1).beta_l[0] == pytest.approx(1.24792, abs=5e-6)
-    plain = modes(UNIT, Clamped(), Free(), 4)
-    np.testing.assert_allclose(modes(UNIT, Clamped(), TipBody(0.0), 4).beta_l, plain.beta_l, rtol=1e-13)
+    plain = modes(UNIT, Clamped(), Free(), 4).beta_l
+    np.testing.assert_allclose(modes(UNIT, Clamped(), TipBody(0.0), 4).beta_l, plain, rtol=1e-13)
 
 
 def test_heavy_tip_mass_limit():
@@ -188,14 +188,17 @@ SHAPE_CASES = [
 ]
 
 
-def inner(beam, root, tip, f, df, g, dg, x):
-    """Kinetic-energy inner product (seed 002 eq. 6) by Simpson's rule plus end-body terms."""
+def inner(beam, root, tip, u, v, x):
+    """Kinetic-energy inner product (seed 002 eq. 6) of u = (f, f') and v = (g, g') sampled on x:
+    Simpson's rule for the beam plus the hub and payload terms."""
+    (f, df), (g, dg) = u, v
     value = beam.mu * simpson(f * g, x=x)
     if isinstance(root, Hub) and not root.locked:
         value += root.inertia * df[0] * dg[0]
     if isinstance(tip, TipBody):
         m, a = tip.mass, tip.offset
-        value += m * (f[-1] + a * df[-1]) * (g[-1] + a * dg[-1]) + (tip.inertia - m * a * a) * df[-1] * dg[-1]
+        value += m * (f[-1] + a * df[-1]) * (g[-1] + a * dg[-1])
+        value += (tip.inertia - m * a * a) * df[-1] * dg[-1]
     return value
 
 
@@ -203,15 +206,15 @@ def inner(beam, root, tip, f, df, g, dg, x):
 def test_mass_orthonormal(beam, root, tip):
     m = modes(beam, root, tip, 5)
     x = np.linspace(0, beam.length, 4001)
-    phi, dphi = m.phi(x), m.dphi(x)
-    gram = np.array([[inner(beam, root, tip, phi[i], dphi[i], phi[j], dphi[j], x) for j in range(5)] for i in range(5)])
+    shapes = list(zip(m.phi(x), m.dphi(x)))
+    gram = np.array([[inner(beam, root, tip, u, v, x) for v in shapes] for u in shapes])
     np.testing.assert_allclose(gram, np.eye(5), atol=1e-8)
 
 
 def rigid_shapes(beam, root, tip):
     """Zero-frequency shapes (value, slope) as functions of x."""
     L = beam.length
-    if isinstance(root, Hub) and isinstance(tip, (Free, TipBody)):  # rotation about the axis (seed 002 eq. 7)
+    if isinstance(root, Hub) and isinstance(tip, (Free, TipBody)):  # seed 002 eq. 7: rotation
         return [(lambda x: x + root.offset, np.ones_like)]
     shapes = {
         (Free, Free): [(np.ones_like, np.zeros_like), (lambda x: x - L / 2, np.ones_like)],
@@ -228,10 +231,11 @@ def test_elastic_modes_orthogonal_to_rigid_modes(beam, root, tip):
     rigid = rigid_shapes(beam, root, tip)
     assert m.rigid_modes == len(rigid)
     x = np.linspace(0, beam.length, 4001)
-    phi, dphi = m.phi(x), m.dphi(x)
-    for r, dr in rigid:
-        norm = math.sqrt(inner(beam, root, tip, r(x), dr(x), r(x), dr(x), x))
-        overlaps = [inner(beam, root, tip, r(x), dr(x), phi[i], dphi[i], x) / norm for i in range(5)]
+    shapes = list(zip(m.phi(x), m.dphi(x)))
+    for shape, slope in rigid:
+        r = (shape(x), slope(x))
+        norm = math.sqrt(inner(beam, root, tip, r, r, x))
+        overlaps = [inner(beam, root, tip, r, u, x) / norm for u in shapes]
         np.testing.assert_allclose(overlaps, 0.0, atol=1e-8)
 
 
@@ -241,18 +245,18 @@ def end_conditions(end, beam, omega):
     if isinstance(end, Hub) and end.locked:
         end = Clamped()
     if isinstance(end, Hub):
-        a, I = end.offset, end.inertia  # I_h theta_tt = EI w''(0) - a_h EI w'''(0), theta = w'(0)
-        return [[(1, 0), (-a, 1)], [(EI, 2), (-a * EI, 3), (w2 * I, 1)]]
+        a, J = end.offset, end.inertia  # I_h theta_tt = EI w''(0) - a_h EI w'''(0), theta = w'(0)
+        return [[(1, 0), (-a, 1)], [(EI, 2), (-a * EI, 3), (w2 * J, 1)]]
     if isinstance(end, TipBody):
-        m, a, I = end.mass, end.offset, end.inertia
-        return [[(EI, 3), (w2 * m, 0), (w2 * m * a, 1)], [(EI, 2), (-w2 * I, 1), (-w2 * m * a, 0)]]
+        m, a, J = end.mass, end.offset, end.inertia
+        return [[(EI, 3), (w2 * m, 0), (w2 * m * a, 1)], [(EI, 2), (-w2 * J, 1), (-w2 * m * a, 0)]]
     orders = {Clamped: (0, 1), Pinned: (0, 2), Free: (2, 3), Sliding: (1, 3)}[type(end)]
     return [[(1, k)] for k in orders]
 
 
 @pytest.mark.parametrize("beam, root, tip", SHAPE_CASES)
 def test_boundary_conditions(beam, root, tip):
-    """Residual of each condition below 1e-9 of the size of its terms (phi^(k) ~ beta^k max|phi|)."""
+    """Residual of each condition < 1e-9 of the size of its terms (phi^(k) ~ beta^k max|phi|)."""
     m = modes(beam, root, tip, 5)
     ends = np.array([0.0, beam.length])
     derivs = np.stack([m.phi(ends), m.dphi(ends), m.ddphi(ends), m.dddphi(ends)])  # (k, mode, end)
@@ -280,6 +284,14 @@ def test_shapes_solve_the_beam_equation(beam, root, tip):
         assert np.all(np.abs(fd - exact) < 1e-7 * scale)
 
 
+def test_textbook_end_values_of_normalised_modes():
+    """Mass-normalised (mu L = 1) clamped-free and free-free modes have |phi| = 2 at free ends."""
+    ends = np.array([0.0, 1.0])
+    np.testing.assert_allclose(modes(UNIT, Clamped(), Free(), 8).phi(ends)[:, 1], 2.0, rtol=1e-10)
+    free = modes(UNIT, Free(), Free(), 8).phi(ends)
+    np.testing.assert_allclose(np.abs(free), 2.0, rtol=1e-10)
+
+
 def test_sign_convention():
     """phi(L) > 0; at a pinned tip phi'(L) > 0; at a clamped tip phi''(L) > 0."""
     tip = np.array([UNIT.length])
@@ -287,7 +299,8 @@ def test_sign_convention():
     pinned = modes(UNIT, Clamped(), Pinned(), 6)
     assert np.all(np.abs(pinned.phi(tip)) < 1e-12) and np.all(pinned.dphi(tip) > 0)
     clamped = modes(UNIT, Free(), Clamped(), 6)
-    assert np.all(np.abs(clamped.dphi(tip)) < 1e-11 * clamped.beta[:, None]) and np.all(clamped.ddphi(tip) > 0)
+    assert np.all(np.abs(clamped.dphi(tip)) < 1e-11 * clamped.beta[:, None])
+    assert np.all(clamped.ddphi(tip) > 0)
 
 
 # ---- projection ------------------------------------------------------------------------------
@@ -300,7 +313,8 @@ def test_project_recovers_modal_coordinates(beam, root, tip):
     phi = m.phi(x)
     for j in range(3):
         np.testing.assert_allclose(m.project(x, phi[j]), np.eye(6)[j], atol=1e-4)
-    np.testing.assert_allclose(m.project(x, 0.3 * phi[0] - 0.7 * phi[2]), [0.3, 0, -0.7, 0, 0, 0], atol=1e-4)
+    mix = m.project(x, 0.3 * phi[0] - 0.7 * phi[2])
+    np.testing.assert_allclose(mix, [0.3, 0, -0.7, 0, 0, 0], atol=1e-4)
 
 
 def test_project_ignores_the_rigid_mode():
@@ -308,7 +322,8 @@ def test_project_ignores_the_rigid_mode():
     m = modes(SEED, SEED_HUB, SEED_TIP, 3)
     x = np.linspace(0, SEED.length, 50)
     rotation = x + SEED_HUB.offset
-    norm = math.sqrt(inner(SEED, SEED_HUB, SEED_TIP, rotation, np.ones_like(x), rotation, np.ones_like(x), x))
+    r = (rotation, np.ones_like(x))
+    norm = math.sqrt(inner(SEED, SEED_HUB, SEED_TIP, r, r, x))
     np.testing.assert_allclose(m.project(x, rotation) / norm, 0.0, atol=1e-8)
 
 
@@ -321,6 +336,9 @@ def test_near_double_root_pair_is_split():
     grid = np.arange(0.5017, 1.5, 0.05)
     assert np.all(f(grid) > 0)
     np.testing.assert_allclose(_roots(f, grid, f(grid)), [1.0, 1.001], atol=1e-12)
+
+
+CF = modes(UNIT, Clamped(), Free(), 2)
 
 
 @pytest.mark.parametrize(
@@ -337,8 +355,8 @@ def test_near_double_root_pair_is_split():
         (lambda: TipBody(-1.0), "TipBody mass"),
         (lambda: TipBody(1.0, 0.5, 0.2), "inertia about the attachment"),
         (lambda: TipBody(1.0, math.nan), "offset must be finite"),
-        (lambda: modes(UNIT, Clamped(), Free(), 2).phi(np.array([1.5])), r"\[0, L\]"),
-        (lambda: modes(UNIT, Clamped(), Free(), 2).project(np.linspace(0, 0.9, 10), np.zeros(10)), "from 0 to L"),
+        (lambda: CF.phi(np.array([1.5])), r"\[0, L\]"),
+        (lambda: CF.project(np.linspace(0, 0.9, 10), np.zeros(10)), "from 0 to L"),
     ],
 )
 def test_invalid_input(call, message):

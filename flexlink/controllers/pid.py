@@ -1,0 +1,71 @@
+"""PID/PD joint control and open-loop drive.
+
+``pid``: u = K_p e + K_i integral(e) dt - K_d dy/dt with e = r(t) - y (derivative on the
+measurement, so a reference step gives no derivative kick). With two inputs the second is the
+measured rate (a tachometer: seed 004's collocated PD tau = K_p (theta_r - theta) - K_v
+theta_dot); with one, dy/dt is the backward difference of y. Output limited to
+``output_limit`` with conditional integration (no wind-up).
+``open_loop``: u = signal(t), e.g. an exciter voltage or a chirp.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import Field
+
+from flexlink.controllers.base import Controller, ControllerConfig
+from flexlink.registry import CONTROLLERS
+from flexlink.signals import Constant, Signal
+
+
+class PIDConfig(ControllerConfig):
+    kind: Literal["pid"] = "pid"
+    kp: float
+    ki: float = 0.0
+    kd: float = 0.0
+    reference: Signal = Constant(kind="constant")
+    output_limit: Annotated[float, Field(gt=0)] | None = None
+    outputs: Annotated[list[str], Field(min_length=1, max_length=1)]
+
+
+@CONTROLLERS.register("pid")
+class PID(Controller):
+    Config = PIDConfig
+    n_inputs = (1, 2)
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self.previous: float | None = None
+
+    def step(self, t, inputs):
+        c = self.config
+        y = inputs[0]
+        if len(inputs) == 2:
+            rate = inputs[1]
+        else:
+            rate = 0.0 if self.previous is None else (y - self.previous) / self.dt
+            self.previous = y
+        error = float(c.reference(t)) - y
+        u = c.kp * error + c.ki * (self.integral + error * self.dt) - c.kd * rate
+        limit = c.output_limit
+        if limit is None or abs(u) < limit:
+            self.integral += error * self.dt
+        else:
+            u = float(np.clip(u, -limit, limit))
+        return np.array([u])
+
+
+class OpenLoopConfig(ControllerConfig):
+    kind: Literal["open_loop"] = "open_loop"
+    signal: Signal
+
+
+@CONTROLLERS.register("open_loop")
+class OpenLoop(Controller):
+    Config = OpenLoopConfig
+    n_inputs = (0,)
+
+    def step(self, t, inputs):
+        return np.full(len(self.config.outputs), float(self.config.signal(t)))

@@ -1,0 +1,98 @@
+"""Layer 4: the instrument protocol — sensors and actuators as small plugin classes.
+
+Each kind has a validated ``Config`` (pydantic, a table of the scenario), an optional
+``attach`` step that edits the MuJoCo spec before the final compile (native actuators,
+sites, joint friction), a ``bind`` step against the compiled rig, and read/write at sample
+instants. Instruments reach the structure only through the link interface and named joints.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import mujoco
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from flexlink.instruments.electrical import ElectricalChain
+
+
+class InstrumentError(ValueError):
+    """A config that does not fit the built rig; ``key`` is the offending key."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(message)
+        self.key = key
+
+
+class InstrumentConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    kind: str
+
+
+class SensorConfig(InstrumentConfig):
+    electrical: ElectricalChain = ElectricalChain()
+
+
+class Instrument:
+    Config: ClassVar[type[InstrumentConfig]] = InstrumentConfig
+    kind: ClassVar[str] = ""
+
+    def __init__(self, name: str, config: InstrumentConfig):
+        self.name = name
+        self.config = config
+
+    def attach(self, rig) -> None:
+        """Edit ``rig.spec`` before the final compile (default: nothing)."""
+
+    def bind(self, rig) -> None:
+        """Resolve names against the compiled ``rig`` (default: nothing)."""
+
+    # helpers shared by kinds ------------------------------------------------------------
+    @staticmethod
+    def link_of(rig, link: str):
+        if link not in rig.links:
+            raise InstrumentError("link", f"no link {link!r} (links: {', '.join(rig.links)})")
+        return rig.links[link]
+
+    @staticmethod
+    def joint_of(rig, joint: str) -> Any:
+        try:
+            return rig.model.joint(joint)
+        except KeyError:
+            names = [rig.model.joint(j).name for j in range(rig.model.njnt) if rig.model.joint(j).name]
+            raise InstrumentError("joint", f"no joint {joint!r} (named joints: {', '.join(names[:12])}...)") from None
+
+    @staticmethod
+    def check_on_link(link, key: str, *xs: float) -> None:
+        for x in xs:
+            if not 0.0 <= x <= link.beam.length:
+                raise InstrumentError(key, f"{x} m lies outside link {link.name!r} [0, {link.beam.length}] m")
+
+
+class Sensor(Instrument):
+    """A transducer plus its electrical chain. ``measure`` returns the transducer output (one
+    value per channel); ``sample`` passes it through the chain realised at the sample rate."""
+
+    Config: ClassVar[type[SensorConfig]] = SensorConfig
+    channels: tuple[str, ...] = ("",)
+
+    def channel_names(self) -> list[str]:
+        return [self.name if not c else f"{self.name}.{c}" for c in self.channels]
+
+    def measure(self, data: mujoco.MjData) -> np.ndarray:
+        raise NotImplementedError
+
+    def realise(self, fs: float, rng: np.random.Generator) -> None:
+        self._chain = self.config.electrical.realise(fs, rng)
+
+    def sample(self, data: mujoco.MjData) -> np.ndarray:
+        return np.atleast_1d(self._chain(self.measure(data)))
+
+
+class Actuator(Instrument):
+    """Turns a held command into generalised forces (``apply`` adds to ``qfrc``) or native
+    MuJoCo controls (``apply`` writes ``data.ctrl``). Called at every sample instant."""
+
+    def apply(self, data: mujoco.MjData, command: float, qfrc: np.ndarray) -> None:
+        raise NotImplementedError

@@ -1,0 +1,56 @@
+"""Kind-name registries for sensors, actuators and controllers.
+
+Built-in kinds register with a decorator; third-party packages add kinds through Python entry
+points in the groups ``flexlink.sensors``, ``flexlink.actuators`` and ``flexlink.controllers``
+(``[project.entry-points."flexlink.sensors"] my_gauge = "pkg.module:MyGauge"``).
+Scenarios only ever name kinds: no code is evaluated from a scenario.
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import entry_points
+
+
+class Registry:
+    def __init__(self, what: str, group: str):
+        self.what = what
+        self.group = group
+        self._kinds: dict[str, type] = {}
+        self._loaded = False
+
+    def register(self, kind: str):
+        """Class decorator: register ``cls`` under ``kind`` and set ``cls.kind``."""
+
+        def decorate(cls):
+            if kind in self._kinds:
+                raise ValueError(f"{self.what} kind {kind!r} is registered twice")
+            cls.kind = kind
+            self._kinds[kind] = cls
+            return cls
+
+        return decorate
+
+    def _load_plugins(self) -> None:
+        if not self._loaded:
+            self._loaded = True
+            for ep in entry_points(group=self.group):
+                if ep.name not in self._kinds:
+                    cls = ep.load()
+                    cls.kind = ep.name
+                    self._kinds[ep.name] = cls
+
+    def kinds(self) -> list[str]:
+        self._load_plugins()
+        return sorted(self._kinds)
+
+    def get(self, kind: str) -> type:
+        self._load_plugins()
+        try:
+            return self._kinds[kind]
+        except KeyError:
+            raise KeyError(f"unknown {self.what} kind {kind!r} (known: {', '.join(self.kinds())})") from None
+
+
+SENSORS = Registry("sensor", "flexlink.sensors")
+ACTUATORS = Registry("actuator", "flexlink.actuators")
+CONTROLLERS = Registry("controller", "flexlink.controllers")
