@@ -1,17 +1,31 @@
 """Built-in sensor kinds. Each returns the transducer's output; the electrical chain
-(``electrical = {...}`` in the scenario) turns it into what the ADC delivers."""
+(``electrical = {...}`` in the scenario) turns it into what the ADC delivers.
+
+Joint kinds read named joints. Link kinds read the structure only through the link interface
+(deflection, slope and curvature in the root frame, sites placed by ``Link.attach_site``);
+their positions x are material coordinates along the link, 0 <= x <= L. The links bend in the
+horizontal x-y plane with gravity along -z (``flexlink.rig``), so no in-plane reading sees
+gravity.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
 
-from pydantic import Field
+import mujoco
+import numpy as np
+from pydantic import Field, model_validator
 
-from flexlink.instruments.base import Sensor, SensorConfig
+from flexlink import analytic
+from flexlink.beam import Rectangle
+from flexlink.instruments import piezo
+from flexlink.instruments.base import InstrumentError, Sensor, SensorConfig
 from flexlink.registry import SENSORS
 
 Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
 
 
 class JointConfig(SensorConfig):
@@ -74,4 +88,325 @@ class Tachometer(Sensor):
         return self.config.gain * data.qvel[self._adr]
 
 
-__all__ = ["JointSensor", "Encoder", "Tachometer"]
+
+
+# ---- sensors on a link ------------------------------------------------------------------
+class LinkSensorConfig(SensorConfig):
+    link: str
+
+
+class LinkSensor(Sensor):
+    """A sensor on one link; ``positions`` names the config keys holding material x [m]."""
+
+    Config = LinkSensorConfig
+    positions: ClassVar[tuple[str, ...]] = ()
+
+    def _resolve(self, rig) -> None:
+        self.link = self.link_of(rig, self.config.link)
+        for key in self.positions:
+            if getattr(self.config, key) is not None:
+                self.check_on_link(self.link, key, getattr(self.config, key))
+
+    def bind(self, rig):
+        self._resolve(rig)
+
+
+class StrainGaugeConfig(LinkSensorConfig):
+    """Gauge bridge at ``x``: either ``K_s`` [V m] directly, or ``gauge_factor``,
+    ``excitation_v`` [V], ``amplifier_gain`` and ``bridge`` ("quarter", "half", "full")."""
+
+    kind: Literal["strain_gauge"] = "strain_gauge"
+    x: NonNegative
+    K_s: float | None = None
+    gauge_factor: Positive | None = None
+    excitation_v: Positive | None = None
+    amplifier_gain: Positive = 1.0
+    bridge: Literal["quarter", "half", "full"] = "quarter"
+
+    @model_validator(mode="after")
+    def _one_gain(self):
+        bridge = sorted({"gauge_factor", "excitation_v", "amplifier_gain", "bridge"} & self.model_fields_set)
+        if self.K_s is not None and bridge:
+            raise ValueError(f"give K_s or the bridge ({', '.join(bridge)}), not both")
+        if self.K_s is None and (self.gauge_factor is None or self.excitation_v is None):
+            raise ValueError("give K_s, or gauge_factor and excitation_v")
+        return self
+
+
+@SENSORS.register("strain_gauge")
+class StrainGauge(LinkSensor):
+    """V = K_s w''(x) (seed 004 eq. 1); K_s from the bridge by ``piezo.strain_gauge_gain`` with
+    the gauges on the section's surfaces (half depth)."""
+
+    Config = StrainGaugeConfig
+    positions = ("x",)
+
+    def bind(self, rig):
+        super().bind(rig)
+        c = self.config
+        self._x = np.array([c.x])
+        self._gain = c.K_s if c.K_s is not None else piezo.strain_gauge_gain(
+            c.gauge_factor, c.excitation_v, c.amplifier_gain, self.link.beam.section.half_depth, c.bridge)
+
+    def measure(self, data):
+        return self._gain * self.link.curvature(data, self._x)[0]
+
+
+MATERIALS = {"BM532": piezo.BM532, "PVDF": piezo.PVDF, "MFC_P1": piezo.MFC_P1}
+Preset = Literal["BM532", "PVDF", "MFC_P1"]
+GAUSS_ORDER = 6  # Gauss–Legendre points per half element
+
+
+class PiezoSensorConfig(LinkSensorConfig):
+    """A piezo layer bonded to one face of the link, read by a voltage follower.
+
+    ``material`` names a preset of ``flexlink.instruments.piezo``; ``d31`` [C/N], ``young`` [Pa]
+    and ``thickness`` [m] override it (all three are needed without a preset). ``face`` is the
+    surface ("+y" or "-y", y the bending direction); ``z`` [m], the distance from the neutral
+    axis to the layer's mid-plane (seed 002 eq. 1), defaults to the section's half depth plus
+    half the layer thickness (bond line neglected). The layer's ``capacitance`` [F] and the
+    follower's ``input_capacitance`` [F] add up to C; an ``input_resistance`` R [ohm] makes the
+    follower input a first-order high pass with corner 1 / (2 pi R C) (seed 002, "Modal Sensor
+    Output Gains"), realised as the electrical chain's ``highpass_hz``, which may then not be
+    given as well (the chain has one high-pass stage).
+    """
+
+    material: Preset | None = None
+    d31: float | None = None
+    young: Positive | None = None
+    thickness: Positive | None = None
+    face: Literal["+y", "-y"] = "+y"
+    z: Positive | None = None
+    capacitance: Positive
+    input_capacitance: NonNegative = 0.0
+    input_resistance: Positive | None = None
+
+    @model_validator(mode="after")
+    def _layer_given(self):
+        if self.material is None and None in (self.d31, self.young, self.thickness):
+            raise ValueError("give a material preset or all of d31, young and thickness")
+        return self
+
+    def layer(self) -> piezo.PiezoMaterial:
+        given = {k: getattr(self, k) for k in ("d31", "young", "thickness") if getattr(self, k) is not None}
+        if self.material is None:
+            return piezo.PiezoMaterial(**given)
+        return dataclasses.replace(MATERIALS[self.material], **given)
+
+    @property
+    def total_capacitance(self) -> float:
+        return self.capacitance + self.input_capacitance
+
+
+class PiezoSensor(LinkSensor):
+    """An electrode of signed width b(x) over [x1, x2]: charge Q = -z e31 int b(x) w''(x) dx
+    (seed 002 eq. 1; for constant b it is -z e31 b (w'(x2) - w'(x1)), ``piezo.patch_sensor_charge``),
+    output V = Q / C (voltage follower). The integral uses the link's curvature at Gauss–Legendre
+    points on panels of half an element, set up at bind; the chain's curvature is linear on each
+    element, the flex link's between vertices, so on every panel. (The chain's slope is piecewise
+    constant: a slope difference would see only the hinges inside a patch.)"""
+
+    Config = PiezoSensorConfig
+
+    def span(self) -> tuple[float, float]:
+        raise NotImplementedError
+
+    def width(self, rig, x: np.ndarray) -> np.ndarray:
+        """Signed electrode width b [m] at the material points x."""
+        raise NotImplementedError
+
+    def _panels(self, x1: float, x2: float) -> np.ndarray:
+        half = self.link.element_length / 2.0
+        inner = half * np.arange(math.floor(x1 / half) + 1, math.ceil(x2 / half))
+        return np.unique(np.concatenate([[x1], inner, [x2]]))
+
+    def bind(self, rig):
+        super().bind(rig)
+        c = self.config
+        if c.input_resistance is not None and c.electrical.highpass_hz is not None:
+            raise InstrumentError("electrical.highpass_hz", "input_resistance already sets the high-pass "
+                                  "corner 1 / (2 pi R C); give one of them")
+        edges = self._panels(*self.span())
+        t, w = np.polynomial.legendre.leggauss(GAUSS_ORDER)
+        half = np.diff(edges)[:, None] / 2.0
+        self._x = (edges[:-1, None] + half * (t + 1.0)).ravel()
+        layer = c.layer()
+        z = c.z if c.z is not None else self.link.beam.section.half_depth + layer.thickness / 2.0
+        if c.face == "-y":
+            z = -z  # the -y face stretches where the +y face shortens
+        b = self.width(rig, self._x)
+        self._weights = -z * layer.e31 * (half * w).ravel() * b / c.total_capacitance
+
+    def measure(self, data):
+        return self._weights @ self.link.curvature(data, self._x)
+
+    def realise(self, fs, rng):
+        c = self.config
+        chain = c.electrical
+        if c.input_resistance is not None:
+            corner = piezo.follower_corner_hz(c.input_resistance, c.total_capacitance)
+            chain = chain.model_copy(update={"highpass_hz": corner})
+        self._chain = chain.realise(fs, rng)
+
+
+def _face_width(link) -> float | None:
+    """Width of the flat bonding face of a rectangular section (None for a tube)."""
+    section = link.beam.section
+    return section.width if isinstance(section, Rectangle) else None
+
+
+class PztPatchConfig(PiezoSensorConfig):
+    """Rectangular patch over [``x1``, ``x2``] [m], ``width`` [m] across the face (seed 000
+    section 6: BM532 sensors 6.35 x 6.35 x 0.254 mm)."""
+
+    kind: Literal["pzt_patch"] = "pzt_patch"
+    x1: NonNegative
+    x2: NonNegative
+    width: Positive
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.x1 < self.x2:
+            raise ValueError(f"the patch needs x1 < x2, got [{self.x1}, {self.x2}]")
+        return self
+
+
+@SENSORS.register("pzt_patch")
+class PztPatch(PiezoSensor):
+    """PZT or MFC patch used as a sensor: constant electrode width."""
+
+    Config = PztPatchConfig
+    positions = ("x1", "x2")
+
+    def span(self):
+        return self.config.x1, self.config.x2
+
+    def width(self, rig, x):
+        face = _face_width(self.link)
+        if face is not None and self.config.width > face:
+            raise InstrumentError("width", f"{self.config.width} m is wider than link {self.link.name!r} ({face} m)")
+        return np.full_like(x, self.config.width)
+
+
+class PvdfModalConfig(PiezoSensorConfig):
+    """Film over the whole link. ``width_profile = "modal"``: electrode width proportional to the
+    curvature phi_i'' of analytic mode ``mode`` = i of the link (its scenario root and tip),
+    film flipped where phi_i'' changes sign; ``"uniform"``: constant width. ``width_fraction``
+    is the largest |b| as a share of the face width (seed 002: 1.0 full, 0.5 half width)."""
+
+    kind: Literal["pvdf_modal"] = "pvdf_modal"
+    material: Preset | None = "PVDF"
+    width_profile: Literal["modal", "uniform"] = "modal"
+    mode: Annotated[int, Field(ge=1, le=20)] | None = None
+    width_fraction: Annotated[float, Field(gt=0, le=1)] = 1.0
+
+    @model_validator(mode="after")
+    def _mode_given(self):
+        if (self.mode is None) == (self.width_profile == "modal"):
+            raise ValueError("a modal film needs a mode; a uniform one takes none")
+        return self
+
+
+@SENSORS.register("pvdf_modal")
+class PvdfModal(PiezoSensor):
+    """Shaped PVDF modal sensor (seed 002 eqs. 1-3): with b proportional to phi_i'', the
+    secondary orthogonality int phi_i'' phi_j'' dx = 0 (i != j) makes V proportional to the
+    modal coordinate q_i. The polarity is that of the mode with phi_i(L) > 0
+    (``flexlink.analytic``)."""
+
+    Config = PvdfModalConfig
+
+    def span(self):
+        return 0.0, self.link.beam.length
+
+    def width(self, rig, x):
+        face = _face_width(self.link)
+        if face is None:
+            raise InstrumentError("link", f"link {self.link.name!r}: a shaped film needs a rectangular section")
+        c = self.config
+        if c.width_profile == "uniform":
+            return np.full_like(x, c.width_fraction * face)
+        spec = rig.scenario.links[self.link.name]
+        shape = analytic.modes(self.link.beam, spec.root.end(), spec.tip.end(), c.mode)
+        # normalised over the quadrature points and panel edges (ends included)
+        grid = np.concatenate([x, self._panels(*self.span())])
+        return piezo.modal_electrode_width(shape.ddphi(grid)[c.mode - 1], c.width_fraction * face)[: len(x)]
+
+
+class AccelerometerConfig(LinkSensorConfig):
+    """At ``x`` [m] (default: the tip), along ``axes`` of the link's local frame there ("y"
+    transverse, "x" along the centre line; channels ``<name>.y``, ``<name>.x``), with gain
+    ``K_a`` [V per m/s^2] (seed 004 eq. 2)."""
+
+    kind: Literal["accelerometer"] = "accelerometer"
+    x: NonNegative | None = None
+    axes: Annotated[list[Literal["x", "y"]], Field(min_length=1, max_length=2)] = ["y"]
+    K_a: float = 1.0
+
+    @model_validator(mode="after")
+    def _distinct(self):
+        if len(set(self.axes)) != len(self.axes):
+            raise ValueError(f"axes must be distinct, got {self.axes}")
+        return self
+
+
+@SENSORS.register("accelerometer")
+class Accelerometer(LinkSensor):
+    """Acceleration of the material point at x in the link's local frame there, hub and
+    rigid-body motion included: transversally V = K_a (theta_tt (r + x) + w_tt) (seed 004
+    eq. 2), axially the centripetal part too. MuJoCo's native accelerometer on a site that the
+    link places at x; MuJoCo evaluates it in the forward pass of the last step, one timestep
+    behind qpos. The site's z axis stays vertical, so gravity shows on neither axis."""
+
+    Config = AccelerometerConfig
+    positions = ("x",)
+
+    def __init__(self, name, config):
+        super().__init__(name, config)
+        self.channels = tuple(config.axes)
+
+    @property
+    def site(self) -> str:
+        return f"{self.name}_accelerometer"
+
+    def attach(self, rig):
+        self._resolve(rig)
+        x = self.link.beam.length if self.config.x is None else self.config.x
+        try:
+            self.link.attach_site(rig.spec, x, self.site)
+        except NotImplementedError as exc:
+            raise InstrumentError("link", str(exc)) from None
+        rig.spec.add_sensor(name=self.site, type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+                            objtype=mujoco.mjtObj.mjOBJ_SITE, objname=self.site)
+
+    def bind(self, rig):
+        super().bind(rig)
+        adr = rig.model.sensor(self.site).adr[0]
+        self._adr = adr + np.array(["xy".index(a) for a in self.config.axes])
+
+    def measure(self, data):
+        return self.config.K_a * data.sensordata[self._adr]
+
+
+class TipPositionConfig(LinkSensorConfig):
+    kind: Literal["tip_position"] = "tip_position"
+    gain: float = 1.0  # V per m
+
+
+@SENSORS.register("tip_position")
+class TipPosition(LinkSensor):
+    """Optical tip sensor (seed 001 section II: an LED on the hub and a position-sensitive
+    detector): V = gain w(L), the tip's deflection from the hub line (the root frame's x axis)."""
+
+    Config = TipPositionConfig
+
+    def bind(self, rig):
+        super().bind(rig)
+        self._x = np.array([self.link.beam.length])
+
+    def measure(self, data):
+        return self.config.gain * self.link.deflection(data, self._x)[0]
+
+
+__all__ = ["JointSensor", "Encoder", "Tachometer", "StrainGauge", "PztPatch", "PvdfModal", "Accelerometer",
+           "TipPosition"]

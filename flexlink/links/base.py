@@ -50,6 +50,11 @@ class Link(ABC):
         """Rigidly attach a payload at x = L: mass m_t, centre offset a_t, inertia I_t about the tip."""
         raise NotImplementedError(f"{self.discretization} links do not support tip bodies")
 
+    def attach_site(self, spec: mujoco.MjSpec, x: float, name: str) -> None:
+        """Add a site ``name`` (to the spec of the bound link) that moves with the link's local
+        frame at material x: x axis along the centre line, bending in its x–y plane."""
+        raise NotImplementedError(f"{self.discretization} links do not support sites")
+
     def finalize(self, spec: mujoco.MjSpec) -> None:
         """Edit the parsed spec before compiling (e.g. correct vertex masses)."""
 
@@ -121,3 +126,8 @@ def linear_weights(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
     W[rows, k] = 1.0 - t
     W[rows, k + 1] = t
     return W
+
+
+def fmt(v) -> str:
+    """Numbers as an MJCF attribute value (12 significant digits)."""
+    return " ".join(f"{float(a):.12g}" for a in np.atleast_1d(v))

@@ -12,7 +12,7 @@ import xml.etree.ElementTree as ET
 import mujoco
 import numpy as np
 
-from flexlink.links.base import Link, linear_weights
+from flexlink.links.base import Link
 
 
 def _fmt(v) -> str:
@@ -59,6 +59,13 @@ class ChainLink(Link):
         icm = max(inertia - mass * offset**2, 1e-12)
         ET.SubElement(body, "inertial", pos=_fmt([offset, 0, 0]), mass=f"{mass:.12g}", diaginertia=_fmt([icm] * 3))
 
+    def attach_site(self, spec, x, name):
+        """The site rides on the rigid piece that carries x."""
+        x = self.check_x(x)
+        j = int(self._piece(x)[0])
+        body = spec.body(self.root_body if j == 0 else f"{self.name}_seg{j}")
+        body.add_site(name=name, pos=[float(x[0] - self._piece_start[j]), 0.0, 0.0])
+
     def bind(self, model: mujoco.MjModel) -> None:
         super().bind(model)
         n, l = self.elements, self.element_length
@@ -102,11 +109,16 @@ class ChainLink(Link):
         return np.arctan2(axis[:, 1], axis[:, 0])
 
     def curvature(self, data, x):
-        """Hinge j's angle q_j is the curvature integrated over element j: kappa_j = q_j / l at the
-        element midpoint; linear interpolation between midpoints (exact for linear moments)."""
+        """Hinge j's angle q_j is the curvature integrated over element j = [j l, (j + 1) l]. On
+        each element the curvature is the line with mean q_j / l and the slope of the neighbouring
+        means (central differences, one-sided at the ends): exact for linear moments, and it keeps
+        the lumping, int_j w'' dx = q_j, so integrals int b w'' dx (film sensors) err by O(l^4)
+        for smooth b and w, where interpolating the means as midpoint values errs by O(l^2)."""
         x = self.check_x(x)
-        kappa = data.qpos[self._hinge_qpos] / self.element_length
-        return linear_weights(self._hinge_x, x) @ kappa
+        l = self.element_length
+        mean = data.qpos[self._hinge_qpos] / l
+        j = np.clip((x // l).astype(int), 0, self.elements - 1)
+        return mean[j] + np.gradient(mean, l)[j] * (x - self._hinge_x[j])
 
     def moment_pair_qfrc(self, data, x1, x2, moment):
         l = self.element_length
