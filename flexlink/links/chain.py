@@ -12,11 +12,7 @@ import xml.etree.ElementTree as ET
 import mujoco
 import numpy as np
 
-from flexlink.links.base import Link
-
-
-def _fmt(v) -> str:
-    return " ".join(f"{float(a):.12g}" for a in np.atleast_1d(v))
+from flexlink.links.base import Link, fmt
 
 
 class ChainLink(Link):
@@ -31,33 +27,33 @@ class ChainLink(Link):
         h = 2.0 * self.beam.section.half_depth
         izz = m * length**2 / 12.0
         ixx = min(m * h**2 / 6.0, izz)
-        ET.SubElement(body, "inertial", pos=_fmt([length / 2, 0, 0]), mass=f"{m:.12g}",
-                      diaginertia=_fmt([ixx, izz, izz]))
-        ET.SubElement(body, "geom", type="capsule", fromto=_fmt([0, 0, 0, length, 0, 0]),
+        ET.SubElement(body, "inertial", pos=fmt([length / 2, 0, 0]), mass=f"{m:.12g}",
+                      diaginertia=fmt([ixx, izz, izz]))
+        ET.SubElement(body, "geom", type="capsule", fromto=fmt([0, 0, 0, length, 0, 0]),
                       size=f"{h / 2:.6g}", mass="0", contype="0", conaffinity="0", group="1",
                       rgba="0.75 0.6 0.3 1")
 
     def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
         n, l = self.elements, self.element_length
         k = self.beam.EI / l
-        root = ET.Element("body", name=self.root_body, pos=_fmt(pos), quat=_fmt(quat))
+        root = ET.Element("body", name=self.root_body, pos=fmt(pos), quat=fmt(quat))
         self._inertial(root, l / 2)
         parent, offset = root, l / 2
         for j in range(n):
-            seg = ET.SubElement(parent, "body", name=f"{self.name}_seg{j + 1}", pos=_fmt([offset, 0, 0]))
+            seg = ET.SubElement(parent, "body", name=f"{self.name}_seg{j + 1}", pos=fmt([offset, 0, 0]))
             ET.SubElement(seg, "joint", name=f"{self.name}_hinge{j}", type="hinge", axis="0 0 1",
                           stiffness=f"{k:.12g}")
             length = l / 2 if j == n - 1 else l
             self._inertial(seg, length)
             parent, offset = seg, l
-        ET.SubElement(parent, "site", name=f"{self.name}_tip", pos=_fmt([l / 2, 0, 0]))
+        ET.SubElement(parent, "site", name=f"{self.name}_tip", pos=fmt([l / 2, 0, 0]))
         return root
 
     def attach_tip_body(self, root: ET.Element, mass: float, offset: float, inertia: float) -> None:
         tip_seg = root.find(f".//body[@name='{self.name}_seg{self.elements}']")
-        body = ET.SubElement(tip_seg, "body", name=f"{self.name}_payload", pos=_fmt([self.element_length / 2, 0, 0]))
+        body = ET.SubElement(tip_seg, "body", name=f"{self.name}_payload", pos=fmt([self.element_length / 2, 0, 0]))
         icm = max(inertia - mass * offset**2, 1e-12)
-        ET.SubElement(body, "inertial", pos=_fmt([offset, 0, 0]), mass=f"{mass:.12g}", diaginertia=_fmt([icm] * 3))
+        ET.SubElement(body, "inertial", pos=fmt([offset, 0, 0]), mass=f"{mass:.12g}", diaginertia=fmt([icm] * 3))
 
     def attach_site(self, spec, x, name):
         """The site rides on the rigid piece that carries x."""

@@ -1,0 +1,246 @@
+"""MuJoCo 4 flexcomp discrete elastic rod (Bergou et al. 2008): the beam is cut into n edges
+of length l between n + 1 vertex point masses with three slide joints each, plus one twist
+hinge per free edge; the edges are kept at length by the flex edge equality constraint.
+
+Each interior vertex with adjacent edges l0, l1 stores the bending energy
+EI phi^2 / (l0 + l1) of its turning angle phi, i.e. the continuum energy of a curvature
+kappa = 2 phi / (l0 + l1) over its half edges. A clamp is a *ghost* edge of length
+eps << l pinned with the root vertex, so the root vertex bends with stiffness
+EI / (l + eps) over its half element, like the root hinge of the rigid-element chain; the
+modes converge with second order in l. Pinning only the first real edge would make it rigid
+(first order). A tip body is clamped to the rod the same way, by a ghost edge at x = L.
+
+Masses are lumped: mu l on interior vertices, mu l / 2 at each end (the root's half moves
+with the root body). Point masses lack the rotary inertia of the chain's rigid pieces, so
+the error constant is larger: 24 elements keep the first three modes within 2 %. Each twist
+hinge carries its edge's polar mass moment rho l (I_y + I_z).
+
+The rod bends in the root frame's x-y plane; flexcomp has only solid circle and box
+sections, so a tube is a circle of its outer radius whose moduli are scaled by
+I_tube / I_circle, which reproduces its bending (EI) and torsional (GJ, J = 2 I) stiffness
+exactly. A plate strip's rigidity D = EI / (1 - nu^2) enters the same way.
+
+The rod is three-dimensional: it also bends out of plane (which sets the stable timestep)
+and twists, and its weight sags it out of plane, which couples in-plane bending with
+torsion (lateral-torsional coupling). Planar beam theory, and a linearisation at qpos0,
+leave that coupling out.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+import mujoco
+import numpy as np
+
+from flexlink.beam import Beam, Rectangle
+from flexlink.links.base import Link, fmt, linear_weights
+
+GHOST = 1e-3  # ghost edge length / element length
+# Edge equality time constant, below any usable step: MuJoCo's refsafe raises it to 2 dt, the
+# stiffest stable edge. The default (0.02 s) puts axial modes at a few Hz, where foreshortening
+# of the bending motion turns into a spurious amplitude-dependent frequency shift.
+EDGE_SOLREF = "1e-9 1"
+
+
+class FlexLink(Link):
+    discretization = "flex"
+    default_elements = 24
+
+    def __init__(self, name: str, beam: Beam, elements: int | None = None):
+        super().__init__(name, beam, elements)
+        self.has_payload = False
+
+    @property
+    def rod(self) -> str:
+        """Name of the flexcomp; MuJoCo names its bodies ``<rod>_<point>`` and ``<rod>_twist*``."""
+        return f"{self.name}_rod"
+
+    @property
+    def ghost(self) -> float:
+        return GHOST * self.element_length
+
+    def _points(self) -> np.ndarray:
+        """Material x of the flexcomp points: root ghost, the n + 1 vertices, tip ghost."""
+        x = np.concatenate([[-self.ghost], np.arange(self.elements + 1) * self.element_length])
+        return np.append(x, self.beam.length + self.ghost) if self.has_payload else x
+
+    def _free_vertices(self) -> range:
+        """Indices i (x = i l) of the vertices that have their own slide joints."""
+        return range(1, self.elements if self.has_payload else self.elements + 1)
+
+    # ---- building -------------------------------------------------------------------------
+    def _elasticity(self) -> tuple[dict, dict]:
+        """(flexcomp, elasticity) attributes; moduli scaled so that MuJoCo's section has the
+        beam's EI (plate rigidity included) and GJ."""
+        section, material = self.beam.section, self.beam.material
+        if isinstance(section, Rectangle):
+            # box half-sizes: the first lies along local y, the bending direction
+            shape = {"section": "box", "sectionsize": fmt([section.thickness / 2, section.width / 2])}
+            comp, i_model = {}, section.second_moment
+        else:
+            r = section.half_depth
+            shape, comp, i_model = {"section": "circle"}, {"radius": f"{r:.12g}"}, math.pi * r**4 / 4
+        scale = section.second_moment / i_model
+        return comp, {"young": f"{self.beam.EI / i_model:.12g}", "shear": f"{material.shear * scale:.12g}",
+                      "poisson": f"{material.poisson:.12g}", **shape}
+
+    def _write_rod(self, flexcomp: ET.Element) -> None:
+        x = self._points()
+        pins = [0, 1] + ([len(x) - 2, len(x) - 1] if self.has_payload else [])
+        flexcomp.set("point", " ".join(f"{xi:.12g} 0 0" for xi in x))
+        flexcomp.set("element", " ".join(f"{k} {k + 1}" for k in range(len(x) - 1)))
+        flexcomp.find("pin").set("id", " ".join(map(str, pins)))
+
+    def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
+        root = ET.Element("body", name=self.root_body, pos=fmt(pos), quat=fmt(quat))
+        # the root vertex's half element moves with the root body
+        ET.SubElement(root, "inertial", pos="0 0 0", mass=f"{self.beam.mu * self.element_length / 2:.12g}",
+                      diaginertia="0 0 0")
+        comp_attrs, elastic_attrs = self._elasticity()
+        flexcomp = ET.SubElement(root, "flexcomp", name=self.rod, type="direct", dim="1", dof="full",
+                                 mass=f"{self.beam.mass:.12g}", rgba="0.75 0.6 0.3 1", **comp_attrs)
+        ET.SubElement(flexcomp, "elasticity", **elastic_attrs)
+        ET.SubElement(flexcomp, "edge", equality="true", solref=EDGE_SOLREF)
+        ET.SubElement(flexcomp, "contact", contype="0", conaffinity="0")
+        ET.SubElement(flexcomp, "pin")
+        self._write_rod(flexcomp)
+        return root
+
+    def attach_tip_body(self, root: ET.Element, mass: float, offset: float, inertia: float) -> None:
+        """The payload body carries the tip vertex (mass mu l / 2) and the tip ghost edge; it
+        moves on three slides and three hinges at the tip point."""
+        self.has_payload = True
+        self._write_rod(root.find(f"flexcomp[@name='{self.rod}']"))
+        half = self.beam.mu * self.element_length / 2
+        m = mass + half
+        c = mass * offset / m
+        # a point payload (I_t = 0) still needs rotary inertia for its hinges: at least that of
+        # the half element it carries, about the tip
+        icm = max(inertia, half * self.element_length**2 / 12) - m * c**2
+        body = ET.SubElement(root, "body", name=self._payload_body, pos=fmt([self.beam.length, 0, 0]))
+        for k, name in enumerate(self._payload_joints()):
+            ET.SubElement(body, "joint", name=name, type="slide" if k < 3 else "hinge", axis=fmt(np.eye(3)[k % 3]))
+        ET.SubElement(body, "inertial", pos=fmt([c, 0, 0]), mass=f"{m:.12g}", diaginertia=fmt([icm] * 3))
+
+    @property
+    def _payload_body(self) -> str:
+        return f"{self.name}_payload"
+
+    def _payload_joints(self) -> list[str]:
+        """Three slides, then three hinges about the tip point."""
+        return [f"{self._payload_body}_{s}" for s in ("x", "y", "z", "rx", "ry", "rz")]
+
+    def _vertex_joints(self, i: int) -> list[str]:
+        return [f"{self.name}_v{i}_{a}" for a in "xyz"]
+
+    def _twist_joints(self) -> list[str]:
+        """MuJoCo's twist hinges of the free edges (the clamped ghost edges have none)."""
+        n = self.elements
+        last = f"{self.rod}_twist_{n}" if self.has_payload else f"{self.rod}_twist"
+        return [f"{self.rod}_twist_{e}" for e in range(1, n)] + [last]
+
+    def finalize(self, spec: mujoco.MjSpec) -> None:
+        """Lumped vertex masses, twist inertias, names for the vertex slides (for tendons) and,
+        with a payload, the tip vertex and ghost re-pointed to the payload body."""
+        l, mu = self.element_length, self.beam.mu
+        for i in self._free_vertices():
+            body = spec.body(f"{self.rod}_{i + 1}")
+            body.mass = mu * l / 2 if i == self.elements else mu * l
+            for joint, name in zip(body.joints, self._vertex_joints(i)):
+                joint.name = name
+        section = self.beam.section
+        polar = self.beam.material.density * l * (section.second_moment + section.second_moment_out_of_plane)
+        for name in self._twist_joints():
+            spec.body(name).inertia = [polar] * 3
+        if self.has_payload:
+            flex = spec.flex(self.rod)
+            bodies, vert = list(flex.vertbody), np.array(flex.vert).reshape(-1, 3)
+            bodies[-2:] = [self._payload_body] * 2
+            vert[-2:, 0] -= self.beam.length
+            flex.vertbody, flex.vert = bodies, vert.ravel().tolist()
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        super().bind(model)
+        joints = [(j, a == "y") for i in self._free_vertices() for j, a in zip(self._vertex_joints(i), "xyz")]
+        joints += [(j, False) for j in self._twist_joints()]
+        if self.has_payload:  # in plane: slide y and hinge z
+            joints += list(zip(self._payload_joints(), (False, True, False, False, False, True)))
+        self._dofs = np.array([model.joint(j).dofadr[0] for j, _ in joints])
+        self._inplane = np.array([inplane for _, inplane in joints])
+        flex = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, self.rod)
+        adr, num = model.flex_vertadr[flex], model.flex_vertnum[flex]
+        self._vert = np.arange(adr, adr + num)  # flex vertices: root ghost, vertices 0..n, tip ghost
+        self._vert_body = model.flex_vertbodyid[self._vert]
+        self._x = np.arange(self.elements + 1) * self.element_length
+
+    @property
+    def dofs(self) -> np.ndarray:
+        return self._dofs
+
+    def inplane_mask(self) -> np.ndarray:
+        return self._inplane
+
+    # ---- kinematics in the root frame -----------------------------------------------------
+    def _vertices_root(self, data) -> np.ndarray:
+        """All flex vertices (ghosts included) in the root frame."""
+        return self.to_root(data, data.flexvert_xpos[self._vert])
+
+    def _edges(self, data) -> np.ndarray:
+        """In-plane (root x-y) projections of all edges, ghosts included."""
+        return np.diff(self._vertices_root(data), axis=0)[:, :2]
+
+    def _turning(self, data) -> np.ndarray:
+        """Signed in-plane turning angle phi at every vertex between two edges."""
+        e = self._edges(data)
+        cross = e[:-1, 0] * e[1:, 1] - e[:-1, 1] * e[1:, 0]
+        return np.arctan2(cross, np.sum(e[:-1] * e[1:], axis=1))
+
+    def _edge_lengths(self) -> np.ndarray:
+        return np.diff(self._points())
+
+    def centerline(self, data):
+        return self._x.copy(), self._vertices_root(data)[1 : self.elements + 2]
+
+    def deflection(self, data, x):
+        x = self.check_x(x)
+        return linear_weights(self._x, x) @ self._vertices_root(data)[1 : self.elements + 2, 1]
+
+    def slope(self, data, x):
+        """Edge angles, taken at the edge midpoints (the ghost edges give the end slopes),
+        interpolated linearly."""
+        x = self.check_x(x)
+        pts = self._points()
+        e = self._edges(data)
+        return linear_weights(0.5 * (pts[:-1] + pts[1:]), x) @ np.arctan2(e[:, 1], e[:, 0])
+
+    def curvature(self, data, x):
+        """kappa_i = 2 phi_i / (l0 + l1) at the vertices (zero at a free tip), interpolated
+        linearly: exact at the vertices for a linear bending moment."""
+        x = self.check_x(x)
+        phi = self._turning(data)
+        le = self._edge_lengths()
+        kappa = np.zeros(self.elements + 1)
+        kappa[: len(phi)] = 2 * phi / (le[:-1] + le[1:])
+        return linear_weights(self._x, x) @ kappa
+
+    def moment_pair_qfrc(self, data, x1, x2, moment):
+        """Each bending vertex i takes the torque tau_i = M * (share of its region
+        [x_i - l0/2, x_i + l1/2] inside [x1, x2]), the work conjugate of phi_i, applied as
+        forces through d phi_i / d(vertex positions). A free tip's last half element carries
+        no bending in this model, so a pair reaching into it acts only up to L - l/2."""
+        le = self._edge_lengths()
+        xv = self._points()[1 : 1 + len(le) - 1]
+        tau = moment * self.region_overlap(xv - le[:-1] / 2, xv + le[1:] / 2, x1, x2)
+        e = self._edges(data)
+        grad = np.column_stack([-e[:, 1], e[:, 0], np.zeros(len(e))]) / np.sum(e * e, axis=1)[:, None]
+        force = np.zeros((len(e) + 1, 3))  # root frame; grad = d theta_e / d (end vertex of edge e)
+        force[:-2] += tau[:, None] * grad[:-1]
+        force[1:-1] -= tau[:, None] * (grad[:-1] + grad[1:])
+        force[2:] += tau[:, None] * grad[1:]
+        force = force @ data.xmat[self.root_id].reshape(3, 3).T
+        qfrc = np.zeros(self.model.nv)
+        for f, p, b in zip(force, data.flexvert_xpos[self._vert], self._vert_body):
+            mujoco.mj_applyFT(self.model, data, f, np.zeros(3), p, int(b), qfrc)
+        return qfrc
