@@ -1,4 +1,4 @@
-"""Built-in actuator kinds."""
+"""Built-in actuator kinds: the hub motor, a joint force, piezo patches and a point exciter."""
 
 from __future__ import annotations
 
@@ -6,22 +6,37 @@ import math
 from typing import Annotated, Literal
 
 import mujoco
-from pydantic import Field, model_validator
+import numpy as np
+from pydantic import Field, field_validator
 
-from flexlink.instruments.base import Actuator, InstrumentConfig
+from flexlink.beam import Rectangle
+from flexlink.instruments import piezo
+from flexlink.instruments.base import Actuator, InstrumentConfig, InstrumentError, PiezoLayerConfig
 from flexlink.registry import ACTUATORS
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
+# Stick phase of Coulomb friction: MuJoCo's frictionloss is a soft constraint that creeps at
+# v ~ (1 - d) (t_c / 2) tau / I under a torque tau below the break-away level (impedance d, time
+# constant t_c). d = 0.9999 and the shortest stable t_c = 2 dt make that ~1e-4 dt tau / I
+# instead of ~1e-3 s tau / I with the defaults (d = 0.9, t_c = 0.02 s).
+STICK_IMPEDANCE = [0.9999, 0.9999, 0.001, 0.5, 2.0]
+
+
+def saturate(value: float, limit: float | None) -> float:
+    """value clipped to [-limit, limit] (unchanged when limit is None)."""
+    return value if limit is None else min(max(value, -limit), limit)
 
 
 class MotorConfig(InstrumentConfig):
     """Hub DC motor behind a gear of ratio N. ``command = "torque"`` takes the motor torque
-    [N m], ``"current"`` the armature current [A] (torque = K_t i). Output torque = N x motor
-    torque. The rotor inertia J_r appears at the joint as N^2 J_r (reflected inertia); viscous
-    and Coulomb friction and the torque limit are given at the output (joint) side. With
-    ``current_bandwidth_hz`` the torque follows the command through a first-order lag (the
-    current loop)."""
+    tau_m [N m], ``"current"`` the armature current i [A] (tau_m = K_t i); the joint receives
+    N tau_m. ``torque_limit`` (motor side, e.g. seed 001's 3.54 N m stall torque) and
+    ``current_limit`` saturate the command. The rotor inertia J_r appears at the joint as
+    N^2 J_r (reflected inertia); viscous and Coulomb friction act at the output (joint) side,
+    e.g. seed 004's high-friction 50:1 harmonic drive. With ``current_bandwidth_hz`` f_c the
+    torque follows the command through the first-order lag 1 / (1 + s / (2 pi f_c)) of the
+    current loop."""
 
     kind: Literal["motor"] = "motor"
     joint: str
@@ -35,43 +50,43 @@ class MotorConfig(InstrumentConfig):
     coulomb_friction: NonNegative = 0.0
     current_bandwidth_hz: Positive | None = None
 
-    @model_validator(mode="after")
-    def _limits(self):
-        if self.current_limit is not None and self.command != "current":
+    @field_validator("current_limit")
+    @classmethod
+    def _current_command(cls, value, info):
+        if value is not None and info.data.get("command") != "current":
             raise ValueError("current_limit needs command = 'current'")
-        return self
+        return value
 
 
 @ACTUATORS.register("motor")
 class Motor(Actuator):
-    """A native MuJoCo joint actuator (gear = N or N K_t, ctrlrange from the limits, optional
-    exact first-order filter dynamics) plus joint armature, damping and frictionloss."""
+    """A native MuJoCo joint actuator (gear N, or N K_t for a current command; ctrlrange from
+    the limits; exact first-order filter dynamics for the current loop) plus joint armature,
+    damping and frictionloss."""
 
     Config = MotorConfig
 
     def attach(self, rig):
         c = self.config
-        try:
-            joint = rig.spec.joint(c.joint)
-        except Exception:  # noqa: BLE001 - MjSpec raises a plain error for unknown names
-            joint = None
+        joint = rig.spec.joint(c.joint)
         if joint is None:
-            self.joint_of(rig, c.joint)  # raises with the list of joints
+            self.joint_of(rig, c.joint)  # raises, listing the joints
         joint.armature += c.gear_ratio**2 * c.rotor_inertia
         joint.damping[0] += c.viscous_friction
-        joint.frictionloss += c.coulomb_friction
-        gear = c.gear_ratio * (c.torque_constant if c.command == "current" else 1.0)
+        if c.coulomb_friction:
+            joint.frictionloss += c.coulomb_friction
+            joint.solref_friction = [2.0 * rig.model.opt.timestep, 1.0]
+            joint.solimp_friction = STICK_IMPEDANCE
+        per_unit = c.torque_constant if c.command == "current" else 1.0  # motor torque per command unit
         act = rig.spec.add_actuator(name=f"{self.name}_motor", target=c.joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        act.gear[0] = gear
-        limits = [lim for lim in (c.current_limit, c.torque_limit and c.torque_limit / gear) if lim]
+        act.gear[0] = c.gear_ratio * per_unit
+        limits = [lim for lim in (c.current_limit, c.torque_limit and c.torque_limit / per_unit) if lim]
         if limits:
             act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
             act.ctrlrange = [-min(limits), min(limits)]
         if c.current_bandwidth_hz:
             act.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
             act.dynprm[0] = 1.0 / (2 * math.pi * c.current_bandwidth_hz)
-            act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
-            act.gainprm[0] = 1.0
 
     def bind(self, rig):
         self._id = rig.model.actuator(f"{self.name}_motor").id
@@ -81,7 +96,8 @@ class Motor(Actuator):
 
 
 class JointForceConfig(InstrumentConfig):
-    """Force [N] or torque [N m] on a slide or hinge joint, e.g. a prismatic slider servo."""
+    """Force [N] or torque [N m] on a slide or hinge joint, e.g. a prismatic slider servo,
+    saturated at +-``limit``."""
 
     kind: Literal["joint_force"] = "joint_force"
     joint: str
@@ -96,5 +112,117 @@ class JointForce(Actuator):
         self._dof = self.joint_of(rig, self.config.joint).dofadr[0]
 
     def apply(self, data, command, qfrc):
-        limit = self.config.limit
-        qfrc[self._dof] += command if limit is None else max(-limit, min(limit, command))
+        qfrc[self._dof] += saturate(command, self.config.limit)
+
+
+class PZTActuatorConfig(PiezoLayerConfig):
+    """Piezo patch (``faces = "both"``: a pair wired to bend, ``"one"``: a single patch) of
+    ``width`` b_p bonded over [x1, x2] on ``link``, its layer given by ``material`` (BM532 of
+    seed 000, MFC_P1 of seed 003) and/or ``d31``, ``young``, ``thickness``. The command is the
+    amplifier input [V]; the patch sees V = ``gain`` x command (seed 000: SS08 amplifier, gain
+    30), clipped to ``voltage_limits`` (min, max) [V] (e.g. seed 003's MFC: [-500, 1500]);
+    ``model`` picks the patch-beam coupling of ``piezo.patch_moment_per_volt``."""
+
+    kind: Literal["pzt_actuator"] = "pzt_actuator"
+    link: str
+    x1: NonNegative
+    x2: Positive
+    width: Positive
+    faces: Literal["both", "one"] = "both"
+    model: Literal["euler_bernoulli", "pin_force"] = "euler_bernoulli"
+    gain: float = 30.0
+    voltage_limits: tuple[float, float] | None = None
+
+    @field_validator("x2")
+    @classmethod
+    def _after_x1(cls, x2, info):
+        if "x1" in info.data and not x2 > info.data["x1"]:
+            raise ValueError(f"the patch needs x1 < x2, got x1 = {info.data['x1']}, x2 = {x2}")
+        return x2
+
+    @field_validator("voltage_limits")
+    @classmethod
+    def _ordered(cls, pair):
+        if pair is not None and not pair[0] < pair[1]:
+            raise ValueError(f"voltage_limits must be (min, max) with min < max, got {list(pair)}")
+        return pair
+
+
+@ACTUATORS.register("pzt_actuator")
+class PZTActuator(Actuator):
+    """Bending moment M = (M/V) V_patch on [x1, x2], applied as the link's moment pair.
+
+    M/V is the default Euler-Bernoulli (consistent-strain) model of Crawley & Anderson (1990):
+    unlike the pin-force model it keeps the bending stiffness the patches add under them, which
+    matters for thick patches on thin beams (BM532's 0.254 mm on seed 004's 1 mm steel strip).
+    The moment is applied to the bare beam, so it reproduces the induced curvature but not the
+    local stiffening or the patch mass (both left out of the structure)."""
+
+    Config = PZTActuatorConfig
+
+    def bind(self, rig):
+        c = self.config
+        self._link = self.link_of(rig, c.link)
+        self.check_on_link(self._link, "x1", c.x1)
+        self.check_on_link(self._link, "x2", c.x2)
+        beam = self._link.beam
+        if isinstance(beam.section, Rectangle) and c.width > beam.section.width:
+            raise InstrumentError("width", f"patch width {c.width} m exceeds the beam width {beam.section.width} m")
+        patch = piezo.PiezoPatch(c.layer(), c.x1, c.x2, c.width)
+        self.moment_per_volt = piezo.patch_moment_per_volt(beam, patch, c.faces, c.model)
+
+    def patch_voltage(self, command: float) -> float:
+        v = self.config.gain * command
+        limits = self.config.voltage_limits
+        return v if limits is None else min(max(v, limits[0]), limits[1])
+
+    def apply(self, data, command, qfrc):
+        moment = self.moment_per_volt * self.patch_voltage(command)
+        qfrc += self._link.moment_pair_qfrc(data, self.config.x1, self.config.x2, moment)
+
+
+class ExciterConfig(InstrumentConfig):
+    """Shaker or force actuator: a transverse point force F = ``gain`` x command [N] at
+    material x on ``link`` (gain 1 for a force command; the amplifier and force constant
+    [N/V] for a voltage command), saturated at +-``force_limit``."""
+
+    kind: Literal["exciter"] = "exciter"
+    link: str
+    x: NonNegative
+    gain: float = 1.0
+    force_limit: Positive | None = None
+
+
+@ACTUATORS.register("exciter")
+class Exciter(Actuator):
+    """The force acts along the root frame's y axis (transverse to the undeformed link, in its
+    bending plane) at a site that rides with the material point, through ``mj_applyFT``. Point
+    and direction are those of the sample instant and are held with the force."""
+
+    Config = ExciterConfig
+
+    def attach(self, rig):
+        c = self.config
+        link = self.link_of(rig, c.link)
+        self.check_on_link(link, "x", c.x)
+        try:
+            link.attach_site(rig.spec, c.x, self._site_name)
+        except NotImplementedError as exc:
+            raise InstrumentError("link", str(exc)) from None
+
+    @property
+    def _site_name(self) -> str:
+        return f"{self.name}_exciter"
+
+    def bind(self, rig):
+        self._model = rig.model
+        self._root = self.link_of(rig, self.config.link).root_id
+        self._site = rig.model.site(self._site_name).id
+        self._body = int(rig.model.site_bodyid[self._site])
+        self._torque = np.zeros(3)
+
+    def apply(self, data, command, qfrc):
+        force = saturate(self.config.gain * command, self.config.force_limit)
+        direction = data.xmat[self._root].reshape(3, 3)[:, 1]
+        mujoco.mj_applyFT(self._model, data, force * direction, self._torque, data.site_xpos[self._site],
+                          self._body, qfrc)

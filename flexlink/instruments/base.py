@@ -8,12 +8,14 @@ instants. Instruments reach the structure only through the link interface and na
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+import dataclasses
+from typing import Annotated, Any, ClassVar, Literal
 
 import mujoco
 import numpy as np
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from flexlink.instruments import piezo
 from flexlink.instruments.electrical import ElectricalChain
 
 
@@ -32,6 +34,33 @@ class InstrumentConfig(BaseModel):
 
 class SensorConfig(InstrumentConfig):
     electrical: ElectricalChain = ElectricalChain()
+
+
+PIEZO_PRESETS = {"BM532": piezo.BM532, "PVDF": piezo.PVDF, "MFC_P1": piezo.MFC_P1}
+PiezoPreset = Literal["BM532", "PVDF", "MFC_P1"]
+
+
+class PiezoLayerConfig(InstrumentConfig):
+    """Config keys of a piezo layer (patch sensors and actuators): ``material`` names a preset of
+    ``flexlink.instruments.piezo``; ``d31`` [C/N], ``young`` [Pa] and ``thickness`` [m] override
+    it (all three are needed without a preset)."""
+
+    material: PiezoPreset | None = None
+    d31: float | None = None
+    young: Annotated[float, Field(gt=0)] | None = None
+    thickness: Annotated[float, Field(gt=0)] | None = None
+
+    @model_validator(mode="after")
+    def _layer_given(self):
+        if self.material is None and None in (self.d31, self.young, self.thickness):
+            raise ValueError("give a material preset or all of d31, young and thickness")
+        return self
+
+    def layer(self) -> piezo.PiezoMaterial:
+        given = {k: getattr(self, k) for k in ("d31", "young", "thickness") if getattr(self, k) is not None}
+        if self.material is None:
+            return piezo.PiezoMaterial(**given)
+        return dataclasses.replace(PIEZO_PRESETS[self.material], **given)
 
 
 class Instrument:

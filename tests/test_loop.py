@@ -1,0 +1,173 @@
+"""The experiment loop: controller clocks, zero-order hold, computation delay, determinism."""
+
+from typing import Literal
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import experiment
+
+from flexlink.controllers import Controller, ControllerConfig
+from flexlink.registry import CONTROLLERS
+from flexlink.scenario import ScenarioError
+
+DT = 1e-4
+SCALE = 1e-6  # N m per call: small enough to keep the beam linear
+
+
+class CallCounterConfig(ControllerConfig):
+    kind: Literal["call_counter"] = "call_counter"
+
+
+@CONTROLLERS.register("call_counter")
+class CallCounter(Controller):
+    """Outputs SCALE x (its call number), so every call changes the output; records call times."""
+
+    Config = CallCounterConfig
+
+    def reset(self):
+        self.calls = []
+
+    def step(self, t, inputs):
+        self.calls.append(t)
+        return np.array([SCALE * len(self.calls)])
+
+
+def rig_tables(slow_delay: bool = False, duration: float = 1.0) -> str:
+    """A 1 kHz counter on a motor (native ctrl) at hinge 0 and a 10 kHz counter on a joint
+    force (qfrc_applied) at hinge 1 of a 4-element seed-004 chain, simulated at dt = 1e-4."""
+    return f"""
+[simulation]
+dt = {DT}
+duration = {duration}
+[actuators.motor]
+kind = "motor"
+joint = "beam_hinge0"
+[actuators.force]
+kind = "joint_force"
+joint = "beam_hinge1"
+[controllers.slow]
+kind = "call_counter"
+rate = 1000
+outputs = ["motor"]
+delay = {str(slow_delay).lower()}
+[controllers.fast]
+kind = "call_counter"
+rate = 10000
+outputs = ["force"]
+"""
+
+
+def run_logged(exp, monkeypatch):
+    """Run, logging (t, motor ctrl, hinge-1 qfrc_applied) as every physics step starts."""
+    log = []
+    step = mujoco.mj_step
+    motor = exp.rig.model.actuator("motor_motor").id
+    dof = exp.rig.model.joint("beam_hinge1").dofadr[0]
+
+    def logged_step(m, d, nstep=1):
+        for _ in range(nstep):
+            log.append((d.time, d.ctrl[motor], d.qfrc_applied[dof]))
+            step(m, d)
+
+    monkeypatch.setattr(mujoco, "mj_step", logged_step)
+    result = exp.run()
+    t, ctrl, qfrc = map(np.array, zip(*log))
+    return result, t, ctrl, qfrc
+
+
+@pytest.fixture
+def loop_exp(tmp_path):
+    return lambda **kw: experiment(tmp_path, "seed004_clamped_chain", rig_tables(**kw), "links.beam.elements=4")
+
+
+def held(calls: list[float], t: np.ndarray) -> np.ndarray:
+    """The counter's output held from each call to the next: SCALE x (calls made by t)."""
+    return SCALE * np.searchsorted(calls, t + DT / 2, side="right")
+
+
+def test_clocks_call_each_controller_at_its_rate_and_hold_its_output(loop_exp, monkeypatch):
+    """1 kHz and 10 kHz in one run: calls at t = k / rate for k = 0 .. rate x T (the last at
+    t = T), i.e. 1000 and 10000 per simulated second; the output of each call is applied over
+    every physics step until the next call (zero-order hold), through ctrl and qfrc_applied."""
+    exp = loop_exp()
+    assert exp.rig.model.opt.timestep == DT
+    result, t, ctrl, qfrc = run_logged(exp, monkeypatch)
+    slow, fast = exp.controllers["slow"].calls, exp.controllers["fast"].calls
+    np.testing.assert_allclose(slow, np.arange(1001) / 1000, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast, np.arange(10001) / 10000, rtol=0, atol=1e-12)
+    assert sum(c < 1.0 for c in slow) == 1000 and sum(c < 1.0 for c in fast) == 10000
+    assert len(t) == 10000 and result.time == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_array_equal(ctrl, held(slow, t))
+    np.testing.assert_array_equal(qfrc, held(fast, t))
+
+
+def test_delay_applies_each_output_one_sample_late(loop_exp, monkeypatch):
+    """With delay = true the output computed at t_k acts over [t_k+1, t_k+2): the applied
+    command is the undelayed one shifted by one 1 ms sample, zero during the first."""
+    runs = [run_logged(loop_exp(slow_delay=delay, duration=0.1), monkeypatch) for delay in (False, True)]
+    (plain, t, ctrl, _), (late, t_late, ctrl_late, _) = runs
+    np.testing.assert_array_equal(t, t_late)
+    shift = round(1e-3 / DT)
+    np.testing.assert_array_equal(ctrl_late[shift:], ctrl[:-shift])
+    assert not ctrl_late[:shift].any()
+    np.testing.assert_array_equal(late["actuators/motor"][1:], plain["actuators/motor"][:-1])
+    assert late["actuators/motor"][0] == 0.0
+
+
+def test_rate_not_a_multiple_of_dt_is_a_one_line_error(tmp_path):
+    tables = rig_tables().replace("rate = 10000", "rate = 3000")
+    with pytest.raises(ScenarioError) as err:
+        experiment(tmp_path, "seed004_clamped_chain", tables, "links.beam.elements=4")
+    message = str(err.value)
+    assert ": controllers.fast.rate: " in message and "\n" not in message
+
+
+NOISY = """
+[simulation]
+duration = 0.2
+seed = 7
+[sensors.hinge]
+kind = "joint"
+joint = "beam_hinge0"
+electrical = { noise_std = 1e-4 }
+[sensors.tip_hinge]
+kind = "joint"
+joint = "beam_hinge3"
+quantity = "velocity"
+electrical = { noise_std = 1e-3 }
+[actuators.force]
+kind = "joint_force"
+joint = "beam_hinge0"
+[controllers.servo]
+kind = "pid"
+rate = 1000
+inputs = ["hinge"]
+outputs = ["force"]
+kp = 0.5
+kd = 0.01
+reference = { kind = "step", amplitude = 0.01 }
+"""
+
+
+def test_same_seed_gives_identical_series_and_the_api_returns_arrays(tmp_path):
+    """Sensor noise feeds back through the PID into the motion: identical seeds reproduce every
+    series and the final state bit for bit (re-run or rebuilt); another seed does not."""
+    exp = experiment(tmp_path, "seed004_clamped_chain", NOISY, "links.beam.elements=4")
+    first, again = exp.run(), exp.run()
+    rebuilt = experiment(tmp_path, "seed004_clamped_chain", NOISY, "links.beam.elements=4").run()
+    other = experiment(tmp_path, "seed004_clamped_chain", NOISY, "links.beam.elements=4",
+                       "simulation.seed=8").run()
+    assert set(first.keys()) == {"sensors/hinge", "sensors/tip_hinge", "actuators/force"}
+    samples = round(0.2 * 1000) + 1
+    for key in first.keys():
+        assert isinstance(first[key], np.ndarray) and first[key].shape == (samples,)
+        np.testing.assert_allclose(first.t(key), np.arange(samples) / 1000, rtol=0, atol=1e-12)
+        for same in (again, rebuilt):
+            np.testing.assert_array_equal(same[key], first[key])
+        assert not np.array_equal(other[key], first[key])
+    np.testing.assert_array_equal(first.qpos, exp.rig.data.qpos)
+    for same in (again, rebuilt):
+        np.testing.assert_array_equal(same.qpos, first.qpos)
+        np.testing.assert_array_equal(same.qvel, first.qvel)
+    assert not np.array_equal(other.qpos, first.qpos)
