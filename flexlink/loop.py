@@ -80,6 +80,9 @@ class Experiment:
             for name, inst in getattr(self, section).items():
                 with self._keyed(section, name):
                     inst.bind(self.rig)
+        for name, ctrl in self.controllers.items():
+            with self._keyed("controllers", name):
+                ctrl.bind(self.rig)
         self._wire()
 
     @classmethod
@@ -133,8 +136,8 @@ class Experiment:
             period = self._period(c.rate, f"controllers.{name}.rate")
             clock = clocks.setdefault(period, Clock(c.rate, period))
             clock.controllers.append(ctrl)
-            ctrl.input_index = [self._channel_slot(ch) for ch in c.inputs]
-            ctrl.output_index = [self.actuator_index[a] for a in c.outputs]
+            ctrl.input_index = np.array([self._channel_slot(ch) for ch in c.inputs], dtype=int)
+            ctrl.output_index = np.array([self.actuator_index[a] for a in c.outputs], dtype=int)
         # each sensor is sampled by the fastest clock that reads it, or the record clock
         record = self._period(self.scenario.simulation.record_rate, "simulation.record_rate")
         for sensor in self.sensors.values():
@@ -144,6 +147,8 @@ class Experiment:
             period = min(readers) if readers else record
             clock = clocks.setdefault(period, Clock(1.0 / (period * dt), period))
             clock.sensors.append(sensor)
+        # the record clock always ticks, so recorders see sample instants without any sensors
+        clocks.setdefault(record, Clock(self.scenario.simulation.record_rate, record))
         self.clocks = sorted(clocks.values(), key=lambda c: c.period)
 
     def _channel_slot(self, channel: str) -> int:
@@ -173,7 +178,9 @@ class Experiment:
         for ctrl in self.controllers.values():
             ctrl.reset()
         latest = np.zeros(len(self.channels))
-        slots = {s.name: [self._channel_slot(ch) for ch in s.channel_names()] for s in self.sensors.values()}
+        # a sensor's channels are contiguous in ``latest``
+        slots = {s.name: slice(self._channel_slot(s.channel_names()[0]), self._channel_slot(s.channel_names()[-1]) + 1)
+                 for s in self.sensors.values()}
         commands = np.zeros(len(self.actuators))
         pending = {name: None for name, c in self.controllers.items() if c.config.delay}
         qfrc = np.zeros(m.nv)
@@ -184,6 +191,9 @@ class Experiment:
         while True:
             t = step * self.dt
             due = [c for c in self.clocks if step % c.period == 0]
+            # positions, site frames and sensordata of the state at t (mj_step leaves those of
+            # the last substep's start)
+            mujoco.mj_forward(m, d)
             for clock in due:
                 for sensor in clock.sensors:
                     latest[slots[sensor.name]] = sensor.sample(d)
@@ -220,8 +230,8 @@ class _ClockLog:
     def __init__(self, clock: Clock, total_steps: int, slots: dict, n_actuators: int):
         self.clock = clock
         n = total_steps // clock.period + 1
-        self.cols = [i for s in clock.sensors for i in slots[s.name]]
-        self.outs = [i for c in clock.controllers for i in c.output_index]
+        self.cols = np.array([i for s in clock.sensors for i in range(slots[s.name].start, slots[s.name].stop)], dtype=int)
+        self.outs = np.array([i for c in clock.controllers for i in c.output_index], dtype=int)
         self.t = np.empty(n)
         self.y = np.empty((n, len(self.cols)))
         self.u = np.empty((n, len(self.outs)))

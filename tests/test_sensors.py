@@ -241,7 +241,7 @@ def test_pvdf_follower_corner(modal_experiment):
     for k in range(n):
         set_hinges(exp, math.sin(2 * math.pi * fc * t[k]) * shape)
         raw[k] = sensor.measure(exp.rig.data)
-        out[k] = sensor.sample(exp.rig.data)[0]
+        out[k] = sensor.sample(exp.rig.data)
     steady = t >= 1.0  # 30 time constants R C after the start
     basis = np.column_stack([np.sin(2 * math.pi * fc * t[steady]), np.cos(2 * math.pi * fc * t[steady])])
     gain = [np.hypot(*np.linalg.lstsq(basis, y[steady], rcond=None)[0]) for y in (raw, out)]

@@ -35,6 +35,9 @@ class Controller:
             raise ValueError(f"inputs: {self.kind} takes {' or '.join(map(str, self.n_inputs))} inputs")
         self.reset()
 
+    def bind(self, rig) -> None:
+        """Take what the law needs from the built rig, e.g. an arm's kinematics (default: nothing)."""
+
     def reset(self) -> None:
         """Clear internal state before a run."""
 

@@ -115,8 +115,9 @@ class Sensor(Instrument):
     def realise(self, fs: float, rng: np.random.Generator) -> None:
         self._chain = self.config.electrical.realise(fs, rng)
 
-    def sample(self, data: mujoco.MjData) -> np.ndarray:
-        return np.atleast_1d(self._chain(self.measure(data)))
+    def sample(self, data: mujoco.MjData):
+        """One sample (a float, or an array for several channels)."""
+        return self._chain(self.measure(data))
 
 
 class Actuator(Instrument):

@@ -10,7 +10,6 @@ gravity.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Annotated, ClassVar, Literal
 
@@ -21,7 +20,7 @@ from pydantic import Field, model_validator
 from flexlink import analytic
 from flexlink.beam import Rectangle
 from flexlink.instruments import piezo
-from flexlink.instruments.base import InstrumentError, Sensor, SensorConfig
+from flexlink.instruments.base import InstrumentError, PiezoLayerConfig, PiezoPreset, Sensor, SensorConfig
 from flexlink.registry import SENSORS
 
 Positive = Annotated[float, Field(gt=0)]
@@ -144,24 +143,20 @@ class StrainGauge(LinkSensor):
     def bind(self, rig):
         super().bind(rig)
         c = self.config
-        self._x = np.array([c.x])
+        self._curvature = self.link.curvature_operator([c.x])
         self._gain = c.K_s if c.K_s is not None else piezo.strain_gauge_gain(
             c.gauge_factor, c.excitation_v, c.amplifier_gain, self.link.beam.section.half_depth, c.bridge)
 
     def measure(self, data):
-        return self._gain * self.link.curvature(data, self._x)[0]
+        return self._gain * self._curvature(data)[0]
 
 
-MATERIALS = {"BM532": piezo.BM532, "PVDF": piezo.PVDF, "MFC_P1": piezo.MFC_P1}
-Preset = Literal["BM532", "PVDF", "MFC_P1"]
 GAUSS_ORDER = 6  # Gauss–Legendre points per half element
 
 
-class PiezoSensorConfig(LinkSensorConfig):
-    """A piezo layer bonded to one face of the link, read by a voltage follower.
-
-    ``material`` names a preset of ``flexlink.instruments.piezo``; ``d31`` [C/N], ``young`` [Pa]
-    and ``thickness`` [m] override it (all three are needed without a preset). ``face`` is the
+class PiezoSensorConfig(LinkSensorConfig, PiezoLayerConfig):
+    """A piezo layer (``PiezoLayerConfig``) bonded to one face of the link, read by a voltage
+    follower. ``face`` is the
     surface ("+y" or "-y", y the bending direction); ``z`` [m], the distance from the neutral
     axis to the layer's mid-plane (seed 002 eq. 1), defaults to the section's half depth plus
     half the layer thickness (bond line neglected). The layer's ``capacitance`` [F] and the
@@ -171,27 +166,11 @@ class PiezoSensorConfig(LinkSensorConfig):
     given as well (the chain has one high-pass stage).
     """
 
-    material: Preset | None = None
-    d31: float | None = None
-    young: Positive | None = None
-    thickness: Positive | None = None
     face: Literal["+y", "-y"] = "+y"
     z: Positive | None = None
     capacitance: Positive
     input_capacitance: NonNegative = 0.0
     input_resistance: Positive | None = None
-
-    @model_validator(mode="after")
-    def _layer_given(self):
-        if self.material is None and None in (self.d31, self.young, self.thickness):
-            raise ValueError("give a material preset or all of d31, young and thickness")
-        return self
-
-    def layer(self) -> piezo.PiezoMaterial:
-        given = {k: getattr(self, k) for k in ("d31", "young", "thickness") if getattr(self, k) is not None}
-        if self.material is None:
-            return piezo.PiezoMaterial(**given)
-        return dataclasses.replace(MATERIALS[self.material], **given)
 
     @property
     def total_capacitance(self) -> float:
@@ -229,16 +208,17 @@ class PiezoSensor(LinkSensor):
         edges = self._panels(*self.span())
         t, w = np.polynomial.legendre.leggauss(GAUSS_ORDER)
         half = np.diff(edges)[:, None] / 2.0
-        self._x = (edges[:-1, None] + half * (t + 1.0)).ravel()
+        x = (edges[:-1, None] + half * (t + 1.0)).ravel()
+        self._curvature = self.link.curvature_operator(x)
         layer = c.layer()
         z = c.z if c.z is not None else self.link.beam.section.half_depth + layer.thickness / 2.0
         if c.face == "-y":
             z = -z  # the -y face stretches where the +y face shortens
-        b = self.width(rig, self._x)
+        b = self.width(rig, x)
         self._weights = -z * layer.e31 * (half * w).ravel() * b / c.total_capacitance
 
     def measure(self, data):
-        return self._weights @ self.link.curvature(data, self._x)
+        return self._weights @ self._curvature(data)
 
     def realise(self, fs, rng):
         c = self.config
@@ -295,7 +275,7 @@ class PvdfModalConfig(PiezoSensorConfig):
     is the largest |b| as a share of the face width (seed 002: 1.0 full, 0.5 half width)."""
 
     kind: Literal["pvdf_modal"] = "pvdf_modal"
-    material: Preset | None = "PVDF"
+    material: PiezoPreset | None = "PVDF"
     width_profile: Literal["modal", "uniform"] = "modal"
     mode: Annotated[int, Field(ge=1, le=20)] | None = None
     width_fraction: Annotated[float, Field(gt=0, le=1)] = 1.0

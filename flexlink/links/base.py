@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -93,6 +94,12 @@ class Link(ABC):
     @abstractmethod
     def curvature(self, data: mujoco.MjData, x) -> np.ndarray:
         """Bending curvature w''(x) [1/m]."""
+
+    def curvature_operator(self, x) -> Callable[[mujoco.MjData], np.ndarray]:
+        """A reader of w'' at the fixed points x, for instruments sampled in the loop; a
+        discretization may precompute it (the chain's is one matrix product)."""
+        x = self.check_x(x)
+        return lambda data: self.curvature(data, x)
 
     @abstractmethod
     def moment_pair_qfrc(self, data: mujoco.MjData, x1: float, x2: float, moment: float) -> np.ndarray:

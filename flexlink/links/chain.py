@@ -110,11 +110,19 @@ class ChainLink(Link):
         means (central differences, one-sided at the ends): exact for linear moments, and it keeps
         the lumping, int_j w'' dx = q_j, so integrals int b w'' dx (film sensors) err by O(l^4)
         for smooth b and w, where interpolating the means as midpoint values errs by O(l^2)."""
-        x = self.check_x(x)
+        return self._curvature_matrix(self.check_x(x)) @ data.qpos[self._hinge_qpos]
+
+    def curvature_operator(self, x):
+        """The curvature is linear in the hinge angles: one precomputed matrix product."""
+        W, adr = self._curvature_matrix(self.check_x(x)), self._hinge_qpos
+        return lambda data: W @ data.qpos[adr]
+
+    def _curvature_matrix(self, x: np.ndarray) -> np.ndarray:
+        """W with w''(x) = W q (q: hinge angles)."""
         l = self.element_length
-        mean = data.qpos[self._hinge_qpos] / l
+        mean = np.eye(self.elements) / l
         j = np.clip((x // l).astype(int), 0, self.elements - 1)
-        return mean[j] + np.gradient(mean, l)[j] * (x - self._hinge_x[j])
+        return mean[j] + np.gradient(mean, l, axis=0)[j] * (x - self._hinge_x[j])[:, None]
 
     def moment_pair_qfrc(self, data, x1, x2, moment):
         l = self.element_length
