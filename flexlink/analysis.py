@@ -13,7 +13,9 @@ def analytic_modes(rig: Rig, name: str, n: int | None = None) -> analytic.Modes:
 
 def mode_table(rig: Rig, name: str, n: int | None = None) -> dict:
     """First n in-plane bending modes of a link: model vs analytic frequency, % error, and the
-    realised modal damping ratio of the model."""
+    realised modal damping ratio of the model. The analytic case is the one the link declares
+    (``analytic_case``): exact on the bench, the closest classical case in an arm (e.g. the
+    LSM's outer link with the shoulder free)."""
     spec = rig.scenario.links[name]
     n = n or spec.modes
     modes, bending = rig.bending_modes(name)
@@ -22,6 +24,7 @@ def mode_table(rig: Rig, name: str, n: int | None = None) -> dict:
     model_hz = modes.hz[idx]
     return {
         "discretization": spec.discretization,
+        "analytic_case": f"{spec.root.kind} root, {spec.tip.kind} tip",
         "elements": rig.links[name].elements,
         "model_hz": model_hz.tolist(),
         "analytic_hz": exact[: len(idx)].tolist(),

@@ -5,6 +5,10 @@ The dynamics are differentiated numerically around ``qpos0`` at rest: qacc(q, v)
 that K = -M dqacc/dq and C = -M dqacc/dv. Modes solve K phi = omega^2 M phi with phi
 mass-normalised; realised modal damping ratios are zeta_i = phi_i^T C phi_i / (2 omega_i).
 A free-vibration decay (``free_decay``) cross-checks both in the time domain.
+
+Loop-closure constraints (a link pinned to a platform) enter as their Jacobian G on the dofs:
+the modes are then those of the constrained system G dq = 0, independent of how soft MuJoCo
+makes the constraint.
 """
 
 from __future__ import annotations
@@ -23,10 +27,13 @@ class Linearisation:
     M: np.ndarray
     K: np.ndarray
     C: np.ndarray
+    G: np.ndarray | None = None  # loop-closure constraint Jacobian on the dofs (G dq = 0)
 
 
 def linearise(model: mujoco.MjModel, dofs: np.ndarray, eps: float = 1e-7) -> Linearisation:
-    """Mass, stiffness and damping matrices restricted to ``dofs`` (hinge and slide joints)."""
+    """Mass, stiffness and damping matrices restricted to ``dofs`` (hinge and slide joints), the
+    other dofs held: K = -d(M qacc)/dq on the dofs, i.e. -dF/dq of the generalised forces F,
+    which stays right where held dofs couple through M (a link on a slider)."""
     dofs = np.asarray(dofs)
     data = mujoco.MjData(model)
     qadr = _qpos_addresses(model, dofs)
@@ -37,7 +44,7 @@ def linearise(model: mujoco.MjModel, dofs: np.ndarray, eps: float = 1e-7) -> Lin
     M = full[np.ix_(dofs, dofs)]
 
     def qacc_derivative(kind: str) -> np.ndarray:
-        D = np.zeros((len(dofs), len(dofs)))
+        D = np.zeros((model.nv, len(dofs)))
         for k in range(len(dofs)):
             acc = []
             for sign in (1.0, -1.0):
@@ -48,12 +55,13 @@ def linearise(model: mujoco.MjModel, dofs: np.ndarray, eps: float = 1e-7) -> Lin
                 else:
                     data.qvel[dofs[k]] += sign * eps
                 mujoco.mj_forward(model, data)
-                acc.append(data.qacc[dofs].copy())
+                acc.append(data.qacc.copy())
             D[:, k] = (acc[0] - acc[1]) / (2 * eps)
         return D
 
-    K = -M @ qacc_derivative("q")
-    C = -M @ qacc_derivative("v")
+    rows = full[dofs]
+    K = -rows @ qacc_derivative("q")
+    C = -rows @ qacc_derivative("v")
     return Linearisation(dofs, M, 0.5 * (K + K.T), 0.5 * (C + C.T))
 
 
@@ -92,8 +100,13 @@ class ModelModes:
 
 
 def model_modes(lin: Linearisation) -> ModelModes:
-    w2, shapes = scipy.linalg.eigh(lin.K, lin.M)
+    """With constraints G, the problem is solved on the null space N of G (q = N z) and the
+    shapes mapped back, phi = N phi_z: M-orthonormal, G phi = 0. A soft constraint's stiffness
+    and damping act only along G's rows, N^T K N = N^T K_free N, so they drop out."""
+    N = np.eye(len(lin.dofs)) if lin.G is None else scipy.linalg.null_space(lin.G)
+    w2, z = scipy.linalg.eigh(N.T @ lin.K @ N, N.T @ lin.M @ N)
     omega = np.sqrt(np.clip(w2, 0.0, None))
+    shapes = N @ z
     shapes = shapes / np.sqrt(np.einsum("ij,ik,kj->j", shapes, lin.M, shapes))
     with np.errstate(divide="ignore", invalid="ignore"):
         zeta = np.einsum("ij,ik,kj->j", shapes, lin.C, shapes) / (2 * omega)

@@ -1,8 +1,8 @@
-"""Kind-name registries for sensors, actuators and controllers.
+"""Kind-name registries for arms, sensors, actuators and controllers.
 
 Built-in kinds register with a decorator; third-party packages add kinds through Python entry
-points in the groups ``flexlink.sensors``, ``flexlink.actuators`` and ``flexlink.controllers``
-(``[project.entry-points."flexlink.sensors"] my_gauge = "pkg.module:MyGauge"``).
+points in the groups ``flexlink.arms``, ``flexlink.sensors``, ``flexlink.actuators`` and
+``flexlink.controllers`` (``[project.entry-points."flexlink.sensors"] my_gauge = "pkg.module:MyGauge"``).
 Scenarios only ever name kinds: no code is evaluated from a scenario.
 """
 
@@ -51,6 +51,7 @@ class Registry:
             raise KeyError(f"unknown {self.what} kind {kind!r} (known: {', '.join(self.kinds())})") from None
 
 
+ARMS = Registry("arm", "flexlink.arms")
 SENSORS = Registry("sensor", "flexlink.sensors")
 ACTUATORS = Registry("actuator", "flexlink.actuators")
 CONTROLLERS = Registry("controller", "flexlink.controllers")

@@ -1,11 +1,17 @@
-"""Layer 3: build a rig — the compiled MuJoCo model of a scenario with its links bound.
+"""Layer 3: build a rig — the compiled MuJoCo model of a scenario: its arm (``flexlink.arms``,
+the bench by default) with the links placed on their mounts and bound.
 
-For now the arm is a *bench*: each link sits on its own mount (clamped, pinned, or on a hub
-rotor) with an optional tip body, the benches side by side along y. The plane of bending is
-horizontal (x–y) and gravity points along -z, so gravity does not load the bending modes.
+The plane of bending is horizontal (x–y) and gravity points along -z, so gravity does not
+load the bending modes (the LSM floats on air pads, the parallel robot lies on its base).
 
-Building takes three compiles: (1) the structure; (2) with modal-damping tendons designed
-from the linearisation of (1); (3) with the timestep chosen from the fastest mode.
+Building compiles (1) the structure, pinned tips' constraints included; (2) with modal-damping
+tendons designed per link from the linearisation of (1); (3) with the timestep chosen from the
+fastest mode. A link's dampers are designed on its own system at the reference configuration
+qpos0: its dofs and mount joints, every other dof held, pinned tips as exact constraints — in
+the coupled arms the LSM's outer link with shoulder and elbow, a 3-PRR link with its revolute
+and its tip on the platform, which the other (held) links fix. The tendons are fixed tendons
+over those joints, so the damping matrix is constant in joint space: modal at qpos0, and only
+approximately so in other configurations or where the other links move too.
 """
 
 from __future__ import annotations
@@ -17,13 +23,12 @@ import mujoco
 import numpy as np
 
 from flexlink import modal
+from flexlink.arms import ARMS, Arm
 from flexlink.links import DISCRETIZATIONS, Link
-from flexlink.scenario import LinkSpec, Scenario
+from flexlink.scenario import Scenario
 
-BENCH_SPACING = 0.3  # m between neighbouring benches along y
 DT_SAFETY = 0.5  # dt = DT_SAFETY * 2 / omega_max (semi-implicit Euler is stable for omega dt < 2)
 DT_MAX = 1e-3
-TINY_INERTIA = 1e-9
 INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
     "RK4": mujoco.mjtIntegrator.mjINT_RK4,
@@ -36,6 +41,7 @@ INTEGRATORS = {
 @dataclass
 class Rig:
     scenario: Scenario
+    arm: Arm
     spec: mujoco.MjSpec
     model: mujoco.MjModel
     data: mujoco.MjData
@@ -43,7 +49,7 @@ class Rig:
     mount_joints: dict[str, list[str]] = field(default_factory=dict)
 
     def system_dofs(self, name: str) -> np.ndarray:
-        """The dofs of a link together with its mount joints (a free hub)."""
+        """The dofs of a link together with its mount joints (a free hub, the LSM's shoulder)."""
         extra = [self.model.joint(j).dofadr[0] for j in self.mount_joints[name]]
         return np.concatenate([np.array(extra, dtype=int), self.links[name].dofs])
 
@@ -52,10 +58,16 @@ class Rig:
         return np.concatenate([np.ones(len(self.mount_joints[name]), bool), link.inplane_mask()])
 
     def linearise(self, name: str) -> modal.Linearisation:
-        return modal.linearise(self.model, self.system_dofs(name))
+        """The link's system, every other dof held; soft pin constraints included as MuJoCo
+        realises them, their Jacobian in ``G``."""
+        dofs = self.system_dofs(name)
+        lin = modal.linearise(self.model, dofs)
+        lin.G = self.arm.pin_jacobian(self.model, dofs)
+        return lin
 
     def bending_modes(self, name: str) -> tuple[modal.ModelModes, np.ndarray]:
-        """Model modes of a link's bench and the indices of its in-plane elastic modes."""
+        """Model modes of a link's system (pinned tips held exactly) and the indices of its
+        in-plane elastic modes."""
         modes = modal.model_modes(self.linearise(name))
         return modes, modes.elastic(self.inplane_mask(name))
 
@@ -72,25 +84,6 @@ class Rig:
         return self.spec.to_xml()
 
 
-def _mount(world: ET.Element, name: str, spec: LinkSpec, link: Link, y: float) -> list[str]:
-    """Place the link's root body on its mount; return the names of the mount's joints."""
-    root = spec.root
-    if root.kind == "clamped":
-        world.append(link.mjcf(pos=(0.0, y, 0.0)))
-        return []
-    inertia = root.inertia if root.kind == "hub" else 0.0
-    offset = root.offset if root.kind == "hub" else 0.0
-    hub = ET.SubElement(world, "body", name=f"{name}_hub", pos=f"0 {y:.12g} 0")
-    izz = max(inertia, TINY_INERTIA)
-    ET.SubElement(hub, "inertial", pos="0 0 0", mass="1e-6", diaginertia=f"{izz:.12g} {izz:.12g} {izz:.12g}")
-    joints = []
-    if not (root.kind == "hub" and root.locked):
-        ET.SubElement(hub, "joint", name=f"{name}_hub_joint", type="hinge", axis="0 0 1")
-        joints.append(f"{name}_hub_joint")
-    hub.append(link.mjcf(pos=(offset, 0.0, 0.0)))
-    return joints
-
-
 def _compile(spec: mujoco.MjSpec, links: dict[str, Link]) -> mujoco.MjModel:
     model = spec.compile()
     for link in links.values():
@@ -99,24 +92,21 @@ def _compile(spec: mujoco.MjSpec, links: dict[str, Link]) -> mujoco.MjModel:
 
 
 def build(scenario: Scenario) -> Rig:
-    mj = ET.Element("mujoco", model=scenario.name)
-    ET.SubElement(mj, "compiler", angle="radian", autolimits="true")
-    ET.SubElement(mj, "option", gravity="0 0 -9.81")
-    world = ET.SubElement(mj, "worldbody")
+    config = scenario.arm or ARMS.get("bench").Config()
+    arm = ARMS.get(config.kind)(config, scenario)
+    mj = arm.document()
     links: dict[str, Link] = {}
-    mount_joints: dict[str, list[str]] = {}
-    for i, (name, ls) in enumerate(scenario.links.items()):
-        link = DISCRETIZATIONS[ls.discretization](name, ls.beam(), ls.elements)
-        mount_joints[name] = _mount(world, name, ls, link, i * BENCH_SPACING)
-        if ls.tip.kind == "body":
-            link.attach_tip_body(world.find(f".//body[@name='{link.root_body}']"),
-                                 ls.tip.mass, ls.tip.offset, ls.tip.inertia)
-        links[name] = link
+    for name, ls in scenario.links.items():
+        links[name] = DISCRETIZATIONS[ls.discretization](name, ls.beam(), ls.elements)
+        arm.place(mj, name, ls, links[name])
     spec = mujoco.MjSpec.from_string(ET.tostring(mj, encoding="unicode"))
     for link in links.values():
         link.finalize(spec)
     model = _compile(spec, links)
-    rig = Rig(scenario, spec, model, mujoco.MjData(model), links, mount_joints)
+    arm.pin_tips(spec, model, links)
+    model = _compile(spec, links)
+    mount_joints = {name: arm.mount_joints(model, link) for name, link in links.items()}
+    rig = Rig(scenario, arm, spec, model, mujoco.MjData(model), links, mount_joints)
 
     for name, ls in scenario.links.items():
         if ls.damping_ratios:
@@ -148,8 +138,14 @@ def _choose_integration(rig: Rig) -> None:
     integrator = "Euler" if sim.integrator == "auto" else sim.integrator
     rig.spec.option.integrator = INTEGRATORS[integrator]
     if sim.dt == "auto":
-        omega_max = max(modal.model_modes(rig.linearise(n)).omega.max() for n in rig.links)
-        dt = modal.nice_timestep(min(DT_MAX, DT_SAFETY * 2.0 / omega_max))
+        # unconstrained modes: the soft pins' own dynamics count here
+        omega_max = max(modal.model_modes(modal.linearise(rig.model, rig.system_dofs(n))).omega.max()
+                        for n in rig.links)
+        limits = [DT_MAX, DT_SAFETY * 2.0 / omega_max, rig.arm.timestep_limit or DT_MAX]
+        dt = modal.nice_timestep(min(limits))
     else:
         dt = sim.dt
+        if rig.arm.timestep_limit and dt > rig.arm.timestep_limit * (1 + 1e-9):
+            raise rig.arm.error("simulation.dt", f"{dt:g} s softens the pinned tips: at most "
+                                f"arm.constraint_timeconst / 2 = {rig.arm.timestep_limit:g} s")
     rig.spec.option.timestep = dt

@@ -112,9 +112,19 @@ class BodyTip(Strict):
         return analytic.TipBody(self.mass, self.offset, self.inertia)
 
 
+class PinnedTip(Strict):
+    """Tip held in place and free to turn (a revolute joint to the ground or to an arm's part,
+    e.g. the moving platform of a parallel robot): a loop-closure constraint."""
+
+    kind: Literal["pinned"]
+
+    def end(self):
+        return analytic.Pinned()
+
+
 Section = Annotated[Union[RectangleSpec, TubeSpec], Field(discriminator="kind")]
 Root = Annotated[Union[ClampedRoot, PinnedRoot, HubRoot], Field(discriminator="kind")]
-Tip = Annotated[Union[FreeTip, BodyTip], Field(discriminator="kind")]
+Tip = Annotated[Union[FreeTip, BodyTip, PinnedTip], Field(discriminator="kind")]
 
 
 class LinkSpec(Strict):
@@ -128,6 +138,8 @@ class LinkSpec(Strict):
     root: Root = ClampedRoot(kind="clamped")
     tip: Tip = FreeTip(kind="free")
     modes: Annotated[int, Field(ge=1, le=20)] = 3
+    # the arm's mount body the root is placed on (``flexlink.arms``); the bench takes none
+    mount: str | None = None
 
     def beam(self) -> Beam:
         return Beam(self.length, self.material.build(), self.section.build(), self.plate,
@@ -140,6 +152,22 @@ class SimulationSpec(Strict):
     duration: Positive = 1.0
     seed: Annotated[int, Field(ge=0)] = 0
     record_rate: Positive = 1000.0  # Hz, for sensors that no controller reads
+    # m/s^2 in world axes; the arms move in the horizontal x-y plane. An air-bearing rig (the
+    # LSM's air pads) carries the weight: gravity = [0, 0, 0] there.
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+
+
+class RecordingSpec(Strict):
+    """What ``flexlink run`` records besides the full-rate series: 3D and modal frames at
+    ``rate`` [Hz] (the first sample instant at or after each multiple of 1 / rate), link
+    deflections drawn ``magnification`` times larger, and the spectra of the link sensors."""
+
+    rate: Positive = 100.0
+    magnification: Positive = 20.0
+    spectrum: bool = True
+
+
+PaperValue = float | list[float] | str
 
 
 INSTRUMENT_SECTIONS = ("sensors", "actuators", "controllers")
@@ -150,10 +178,15 @@ class Scenario(Strict):
     description: str = ""
     links: Annotated[dict[str, LinkSpec], Field(min_length=1)]
     simulation: SimulationSpec = SimulationSpec()
-    # tables validated against their kind's Config in ``load`` (see ``flexlink.registry``)
+    # tables validated against their kind's Config in ``load`` (see ``flexlink.registry``);
+    # no [arm] table: the bench (``flexlink.arms.bench``)
+    arm: Any = None
     sensors: dict[str, Any] = {}
     actuators: dict[str, Any] = {}
     controllers: dict[str, Any] = {}
+    recording: RecordingSpec = RecordingSpec()
+    # figures the paper reports, keyed by metric name (``flexlink.metrics``), shown beside ours
+    paper: dict[str, PaperValue] = {}
     _source: str = PrivateAttr(default="<scenario>")
 
     @property
@@ -188,18 +221,24 @@ def _parse_value(text: str) -> Any:
 
 
 def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
-    """Apply ``key.path=value`` overrides; the path must already exist, except a last key that
-    the schema may accept (it is then validated like any other key)."""
+    """Apply ``key.path=value`` overrides. Every table on the path must exist in the file, or
+    be an optional table of the schema (``simulation``, ``recording``, ...), which is then
+    created; the last key is validated like any other."""
     for item in overrides:
         if "=" not in item:
             raise ScenarioError(f"{source}: --set {item!r}: expected key.path=value")
         path, text = item.split("=", 1)
         keys = path.strip().split(".")
-        node = data
+        node, schema = data, Scenario
         for depth, key in enumerate(keys[:-1]):
+            field = schema.model_fields.get(key) if schema is not None else None
+            table = field.annotation if field is not None and isinstance(field.annotation, type) else None
+            if isinstance(node, dict) and key not in node and table is not None and issubclass(table, BaseModel):
+                node[key] = {}
             if not isinstance(node, dict) or key not in node:
                 raise ScenarioError(f"{source}: --set {path}: no key {'.'.join(keys[: depth + 1])!r}")
             node = node[key]
+            schema = table if table is not None and issubclass(table, BaseModel) else None
         if not isinstance(node, dict):
             raise ScenarioError(f"{source}: --set {path}: {'.'.join(keys[:-1])!r} is not a table")
         node[keys[-1]] = _parse_value(text.strip())
@@ -219,6 +258,7 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     try:
         scenario = Scenario.model_validate(data)
         configs = {section: _instrument_configs(data, section, source) for section in INSTRUMENT_SECTIONS}
+        configs["arm"] = _arm_config(data, source)
     except ValidationError as exc:
         raise ScenarioError(_validation_message(source, data, exc)) from None
     scenario = scenario.model_copy(update=configs)
@@ -239,16 +279,27 @@ def _instrument_configs(data: dict, section: str, source: str) -> dict:
     from flexlink.registry import ACTUATORS, CONTROLLERS, SENSORS
 
     registry = {"sensors": SENSORS, "actuators": ACTUATORS, "controllers": CONTROLLERS}[section]
-    out = {}
-    for name, table in data.get(section, {}).items():
-        if not isinstance(table, dict) or "kind" not in table:
-            raise ScenarioError(f"{source}: {section}.{name}.kind: a kind is required")
-        try:
-            cls = registry.get(table["kind"])
-        except KeyError as exc:
-            raise ScenarioError(f"{source}: {section}.{name}.kind: {exc.args[0]}") from None
-        try:
-            out[name] = cls.Config.model_validate(table)
-        except ValidationError as exc:
-            raise ScenarioError(_validation_message(source, data, exc, (section, name))) from None
-    return out
+    return {name: _kind_config(registry, table, (section, name), data, source)
+            for name, table in data.get(section, {}).items()}
+
+
+def _arm_config(data: dict, source: str):
+    """The ``[arm]`` table validated against the Config of its ``kind`` (default: the bench)."""
+    from flexlink.arms import ARMS
+
+    return _kind_config(ARMS, data.get("arm", {"kind": "bench"}), ("arm",), data, source)
+
+
+def _kind_config(registry, table: Any, key: tuple, data: dict, source: str):
+    """A table validated against the Config of the kind it names; errors name the key."""
+    path = ".".join(key)
+    if not isinstance(table, dict) or "kind" not in table:
+        raise ScenarioError(f"{source}: {path}.kind: a kind is required")
+    try:
+        cls = registry.get(table["kind"])
+    except KeyError as exc:
+        raise ScenarioError(f"{source}: {path}.kind: {exc.args[0]}") from None
+    try:
+        return cls.Config.model_validate(table)
+    except ValidationError as exc:
+        raise ScenarioError(_validation_message(source, data, exc, key)) from None

@@ -104,6 +104,23 @@ def test_exciter_point_force_gives_the_cantilever_deflection(tmp_path, x, gain, 
     assert w == pytest.approx(force * x**2 * (3 * L - x) / (6 * EI), rel=2e-3)
 
 
+def test_exciter_on_the_flex_rod_gives_the_lumped_rod_deflection(tmp_path):
+    """Tip force on the clamped flex rod: its vertex hinges integrate the bending moment by the
+    trapezoid rule (half region at the clamp), so w(L) = F L^3 / (3 EI) (1 + l^2 / (2 L^2)); at
+    x = L/2 + l/2 the force is split between the two neighbouring vertices, and the deflection at
+    the tip lies between those of the force at either vertex."""
+    force, n = 0.01, 24
+    l = L / n
+    exp = experiment(tmp_path, "seed004_clamped_flex", table("actuators", "shaker", kind="exciter", link="beam", x=L))
+    w, _ = static_tip(exp, "shaker", force)
+    assert w == pytest.approx(force * L**3 / (3 * EI) * (1 + l**2 / (2 * L**2)), rel=1e-4)
+    exp = experiment(tmp_path, "seed004_clamped_flex", table("actuators", "shaker", kind="exciter", link="beam",
+                                                              x=L / 2 + l / 2))
+    w, _ = static_tip(exp, "shaker", force)
+    tip = [force * a**2 * (3 * L - a) / (6 * EI) for a in (L / 2, L / 2 + l)]
+    assert tip[0] < w < tip[1]
+
+
 # ---- hub motor --------------------------------------------------------------------------------
 
 HUB_INERTIA = 0.01  # kg m^2

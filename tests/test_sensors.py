@@ -27,9 +27,11 @@ MFC_D31, MFC_E, MFC_T = -210e-12, 30.336e9, 0.3e-3
 CLAMPED_FREE_BETA_L = (1.875104, 4.694091, 7.854757)
 
 
-def beam(elements: int = 20, root: str = '{ kind = "clamped" }', extra: str = "") -> str:
+def beam(elements: int = 20, root: str = '{ kind = "clamped" }', extra: str = "", discretization: str = "chain",
+         gravity: str = "[0, 0, -9.81]") -> str:
     return f"""name = "sensors"
 [links.beam]
+discretization = "{discretization}"
 length = {L}
 material = {{ young = {E}, density = {RHO} }}
 section = {{ kind = "rectangle", thickness = {T}, width = {W} }}
@@ -38,6 +40,7 @@ root = {root}
 {extra}
 [simulation]
 seed = 0
+gravity = {gravity}
 """
 
 
@@ -180,6 +183,35 @@ def test_static_tip_load(tmp_path):
     assert read["film"] == pytest.approx(film, rel=0.01)
 
 
+@pytest.mark.parametrize("discretization, tolerance", [("chain", 0.01), ("flex", 0.03)])
+def test_strain_gauges_under_a_static_tip_load(tmp_path, discretization, tolerance):
+    """Tip force P from an exciter, static equilibrium K q = Q of the linearised link: each gauge
+    reads V = K_s P (L - x) / EI (seed 004 eq. 1), on both discretizations."""
+    P, K_s = 0.01, 3.0
+    gauges = "".join(f"""
+[sensors.sg{k}]
+kind = "strain_gauge"
+link = "beam"
+x = {x}
+K_s = {K_s}
+""" for k, x in enumerate((0.045, 0.18, 0.32)))
+    exp = experiment(tmp_path / "gauges.toml", beam(discretization=discretization, extra=gauges + """
+[actuators.shaker]
+kind = "exciter"
+link = "beam"
+x = 0.5
+"""))
+    m, d = exp.rig.model, exp.rig.data
+    dofs = exp.rig.links["beam"].dofs
+    mujoco.mj_forward(m, d)
+    qfrc = np.zeros(m.nv)
+    exp.actuators["shaker"].apply(d, P, qfrc)
+    d.qpos[m.jnt_qposadr[m.dof_jntid[dofs]]] += np.linalg.solve(modal.linearise(m, dofs).K, qfrc[dofs])
+    mujoco.mj_forward(m, d)
+    for k, x in enumerate((0.045, 0.18, 0.32)):
+        assert exp.sensors[f"sg{k}"].measure(d) == pytest.approx(K_s * P * (L - x) / EI, rel=tolerance)
+
+
 # ---- shaped PVDF modal sensors ------------------------------------------------------------
 MODAL = beam(extra=f"""
 [sensors.mode1]
@@ -266,14 +298,18 @@ x = 0.2
 HUB_TOTAL_INERTIA = HUB_INERTIA + MU * ((HUB_OFFSET + L) ** 3 - HUB_OFFSET**3) / 3
 
 
-def test_accelerometer_reads_hub_angular_acceleration(tmp_path):
-    """Constant hub torque tau, all four elastic modes of a 4-element chain damped out: the link
+@pytest.mark.parametrize("discretization", ["chain", "flex"])
+def test_accelerometer_reads_hub_angular_acceleration(tmp_path, discretization):
+    """Constant hub torque tau, all four in-plane modes of a 4-element link damped out: the link
     turns rigidly with theta_tt = tau / (I_h + mu ((r + L)^3 - r^3) / 3), and the accelerometer at
     x reads K_a theta_tt (r + x) (seed 004 eq. 2 with w_tt = 0). The quasi-static bend under the
     inertial load tilts the sensor by w' ~ 4e-4 rad, which mixes in omega^2 (r + x) w', ~ 4e-5 of
     the reading after 1 s."""
     tau = 0.002
-    exp = experiment(tmp_path / "torque.toml", beam(elements=4, root=HUB, extra=f"""
+    # gravity off: it would sag the 3D flex rod out of its plane, and the sag couples the hub's
+    # rotation into twist (lateral-torsional coupling), which planar rigid rotation leaves out
+    exp = experiment(tmp_path / "torque.toml", beam(elements=4, root=HUB, discretization=discretization,
+                                                    gravity="[0, 0, 0]", extra=f"""
 damping_ratios = [0.7, 0.7, 0.7, 0.7]
 {ACCELEROMETERS}
 [actuators.hub]
@@ -286,7 +322,11 @@ outputs = ["hub"]
 signal = {{ kind = "constant", value = {tau} }}
 """))
     result = exp.run(1.0)
-    theta_tt = tau / HUB_TOTAL_INERTIA
+    # the chain's rigid pieces carry the exact rotary inertia; the flex rod lumps mu l/2, mu l,
+    # ..., mu l/2 at its vertices x_i = i l (flexlink.links.flex)
+    x = np.linspace(0.0, L, 5)
+    lumped = HUB_INERTIA + np.sum(MU * L / 4 * np.array([0.5, 1, 1, 1, 0.5]) * (HUB_OFFSET + x) ** 2)
+    theta_tt = tau / (HUB_TOTAL_INERTIA if discretization == "chain" else lumped)
     assert result["sensors/tip.y"][-1] == pytest.approx(2.0 * theta_tt * (HUB_OFFSET + L), rel=1e-3)
     assert result["sensors/inner.y"][-1] == pytest.approx(theta_tt * (HUB_OFFSET + 0.2), rel=1e-3)
 

@@ -196,7 +196,7 @@ class ExciterConfig(InstrumentConfig):
 @ACTUATORS.register("exciter")
 class Exciter(Actuator):
     """The force acts along the root frame's y axis (transverse to the undeformed link, in its
-    bending plane) at a site that rides with the material point, through ``mj_applyFT``. Point
+    bending plane) at the probe sites of the material point, through ``mj_applyFT``. Point
     and direction are those of the sample instant and are held with the force."""
 
     Config = ExciterConfig
@@ -206,23 +206,20 @@ class Exciter(Actuator):
         link = self.link_of(rig, c.link)
         self.check_on_link(link, "x", c.x)
         try:
-            link.attach_site(rig.spec, c.x, self._site_name)
+            self._probes = link.attach_probe(rig.spec, c.x, f"{self.name}_exciter")
         except NotImplementedError as exc:
             raise InstrumentError("link", str(exc)) from None
-
-    @property
-    def _site_name(self) -> str:
-        return f"{self.name}_exciter"
 
     def bind(self, rig):
         self._model = rig.model
         self._root = self.link_of(rig, self.config.link).root_id
-        self._site = rig.model.site(self._site_name).id
-        self._body = int(rig.model.site_bodyid[self._site])
+        self._sites = [(rig.model.site(p.site).id, p.weight) for p in self._probes]
+        self._bodies = [int(rig.model.site_bodyid[site]) for site, _ in self._sites]
         self._torque = np.zeros(3)
 
     def apply(self, data, command, qfrc):
         force = saturate(self.config.gain * command, self.config.force_limit)
         direction = data.xmat[self._root].reshape(3, 3)[:, 1]
-        mujoco.mj_applyFT(self._model, data, force * direction, self._torque, data.site_xpos[self._site],
-                          self._body, qfrc)
+        for (site, weight), body in zip(self._sites, self._bodies):
+            mujoco.mj_applyFT(self._model, data, weight * force * direction, self._torque, data.site_xpos[site],
+                              body, qfrc)

@@ -2,7 +2,7 @@
 (``electrical = {...}`` in the scenario) turns it into what the ADC delivers.
 
 Joint kinds read named joints. Link kinds read the structure only through the link interface
-(deflection, slope and curvature in the root frame, sites placed by ``Link.attach_site``);
+(deflection, slope and curvature in the root frame, probe sites placed by ``Link.attach_probe``);
 their positions x are material coordinates along the link, 0 <= x <= L. The links bend in the
 horizontal x-y plane with gravity along -z (``flexlink.rig``), so no in-plane reading sees
 gravity.
@@ -334,9 +334,10 @@ class AccelerometerConfig(LinkSensorConfig):
 class Accelerometer(LinkSensor):
     """Acceleration of the material point at x in the link's local frame there, hub and
     rigid-body motion included: transversally V = K_a (theta_tt (r + x) + w_tt) (seed 004
-    eq. 2), axially the centripetal part too. MuJoCo's native accelerometer on a site that the
-    link places at x; MuJoCo evaluates it in the forward pass of the last step, one timestep
-    behind qpos. The site's z axis stays vertical, so gravity shows on neither axis."""
+    eq. 2), axially the centripetal part too. MuJoCo's native accelerometers on the link's
+    probe sites at x, weighted; a site frame that stays parallel to the root frame (flex
+    vertices) is turned by the local slope w'(x). The z axes stay vertical, so gravity shows on
+    neither axis."""
 
     Config = AccelerometerConfig
     positions = ("x",)
@@ -345,27 +346,34 @@ class Accelerometer(LinkSensor):
         super().__init__(name, config)
         self.channels = tuple(config.axes)
 
-    @property
-    def site(self) -> str:
-        return f"{self.name}_accelerometer"
-
     def attach(self, rig):
         self._resolve(rig)
-        x = self.link.beam.length if self.config.x is None else self.config.x
+        self._x = self.link.beam.length if self.config.x is None else self.config.x
         try:
-            self.link.attach_site(rig.spec, x, self.site)
+            self._probes = self.link.attach_probe(rig.spec, self._x, f"{self.name}_accelerometer")
         except NotImplementedError as exc:
             raise InstrumentError("link", str(exc)) from None
-        rig.spec.add_sensor(name=self.site, type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
-                            objtype=mujoco.mjtObj.mjOBJ_SITE, objname=self.site)
+        for probe in self._probes:
+            rig.spec.add_sensor(name=probe.site, type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+                                objtype=mujoco.mjtObj.mjOBJ_SITE, objname=probe.site)
 
     def bind(self, rig):
         super().bind(rig)
-        adr = rig.model.sensor(self.site).adr[0]
-        self._adr = adr + np.array(["xy".index(a) for a in self.config.axes])
+        self._adr = [rig.model.sensor(p.site).adr[0] for p in self._probes]
+        self._axes = np.array(["xy".index(a) for a in self.config.axes])
 
     def measure(self, data):
-        return self.config.K_a * data.sensordata[self._adr]
+        acc = np.zeros(2)
+        slope = None
+        for probe, adr in zip(self._probes, self._adr):
+            a = data.sensordata[adr : adr + 2]
+            if not probe.turns:
+                if slope is None:
+                    slope = float(self.link.slope(data, self._x)[0])
+                c, s = math.cos(slope), math.sin(slope)
+                a = np.array([c * a[0] + s * a[1], -s * a[0] + c * a[1]])
+            acc += probe.weight * a
+        return self.config.K_a * acc[self._axes]
 
 
 class TipPositionConfig(LinkSensorConfig):

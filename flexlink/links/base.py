@@ -12,11 +12,22 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from flexlink.beam import Beam
+
+
+@dataclass(frozen=True)
+class Probe:
+    """A site that carries ``weight`` of a material point. ``turns``: its frame turns with the
+    link's local frame at the point (else it stays parallel to the root frame)."""
+
+    site: str
+    weight: float
+    turns: bool
 
 
 class Link(ABC):
@@ -51,10 +62,10 @@ class Link(ABC):
         """Rigidly attach a payload at x = L: mass m_t, centre offset a_t, inertia I_t about the tip."""
         raise NotImplementedError(f"{self.discretization} links do not support tip bodies")
 
-    def attach_site(self, spec: mujoco.MjSpec, x: float, name: str) -> None:
-        """Add a site ``name`` (to the spec of the bound link) that moves with the link's local
-        frame at material x: x axis along the centre line, bending in its x–y plane."""
-        raise NotImplementedError(f"{self.discretization} links do not support sites")
+    def attach_probe(self, spec: mujoco.MjSpec, x: float, name: str) -> list[Probe]:
+        """Add sites (named ``<name>_<k>``) that follow the material point at x; its motion is
+        the weighted sum of theirs (accelerometers, point forces)."""
+        raise NotImplementedError(f"{self.discretization} links do not support probes")
 
     def finalize(self, spec: mujoco.MjSpec) -> None:
         """Edit the parsed spec before compiling (e.g. correct vertex masses)."""

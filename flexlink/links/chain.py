@@ -12,7 +12,7 @@ import xml.etree.ElementTree as ET
 import mujoco
 import numpy as np
 
-from flexlink.links.base import Link, fmt
+from flexlink.links.base import Link, Probe, fmt
 
 
 class ChainLink(Link):
@@ -55,12 +55,14 @@ class ChainLink(Link):
         icm = max(inertia - mass * offset**2, 1e-12)
         ET.SubElement(body, "inertial", pos=fmt([offset, 0, 0]), mass=f"{mass:.12g}", diaginertia=fmt([icm] * 3))
 
-    def attach_site(self, spec, x, name):
-        """The site rides on the rigid piece that carries x."""
+    def attach_probe(self, spec, x, name):
+        """One site on the rigid piece that carries x."""
         x = self.check_x(x)
         j = int(self._piece(x)[0])
         body = spec.body(self.root_body if j == 0 else f"{self.name}_seg{j}")
-        body.add_site(name=name, pos=[float(x[0] - self._piece_start[j]), 0.0, 0.0])
+        site = f"{name}_0"
+        body.add_site(name=site, pos=[float(x[0] - self._piece_start[j]), 0.0, 0.0])
+        return [Probe(site, 1.0, True)]
 
     def bind(self, model: mujoco.MjModel) -> None:
         super().bind(model)

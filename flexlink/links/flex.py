@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 
 from flexlink.beam import Beam, Rectangle
-from flexlink.links.base import Link, fmt, linear_weights
+from flexlink.links.base import Link, Probe, fmt, linear_weights
 
 GHOST = 1e-3  # ghost edge length / element length
 # Edge equality time constant, below any usable step: MuJoCo's refsafe raises it to 2 dt, the
@@ -160,6 +160,29 @@ class FlexLink(Link):
             bodies[-2:] = [self._payload_body] * 2
             vert[-2:, 0] -= self.beam.length
             flex.vertbody, flex.vert = bodies, vert.ravel().tolist()
+
+    def attach_probe(self, spec, x, name):
+        """Sites on the (at most two) vertices around x with linear weights, as the rod's
+        deflection is interpolated; vertex bodies only translate (frames parallel to the root
+        frame), the payload turns with the tip."""
+        x = float(self.check_x(x)[0])
+        l, n = self.element_length, self.elements
+        i = min(int(x // l), n - 1)
+        t = x / l - i
+        probes = []
+        for k, (vertex, weight) in enumerate(((i, 1.0 - t), (i + 1, t))):
+            if weight <= 1e-12:
+                continue
+            if vertex == 0:
+                body, turns = self.root_body, False
+            elif vertex == n and self.has_payload:
+                body, turns = self._payload_body, True
+            else:
+                body, turns = f"{self.rod}_{vertex + 1}", False
+            site = f"{name}_{k}"
+            spec.body(body).add_site(name=site, pos=[0.0, 0.0, 0.0])
+            probes.append(Probe(site, weight, turns))
+        return probes
 
     def bind(self, model: mujoco.MjModel) -> None:
         super().bind(model)

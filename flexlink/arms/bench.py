@@ -1,0 +1,38 @@
+"""The bench: each link on a mount of its own, built from its root, the benches side by side.
+
+A ``clamped`` root is fixed to the ground; a ``hub`` or ``pinned`` root sits on a rotor
+``<link>_hub`` turning on the hinge ``<link>_hub_joint`` about the vertical. It is the arm of a
+scenario without an ``[arm]`` table, and takes no ``mount`` keys.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from typing import Literal
+
+from flexlink.arms.base import Arm, ArmConfig
+from flexlink.links.base import fmt
+from flexlink.registry import ARMS
+from flexlink.scenario import LinkSpec
+
+BENCH_SPACING = 0.3  # m between neighbouring benches along y
+
+
+class BenchConfig(ArmConfig):
+    kind: Literal["bench"] = "bench"
+
+
+@ARMS.register("bench")
+class Bench(Arm):
+    Config = BenchConfig
+
+    def mount(self, mj: ET.Element, name: str, spec: LinkSpec):
+        if spec.mount is not None:
+            raise self.error(f"links.{name}.mount", "the bench has no mounts (give an [arm] table)")
+        y = list(self.scenario.links).index(name) * BENCH_SPACING
+        world = mj.find("worldbody")
+        if spec.root.kind == "clamped":
+            return world, (0.0, y, 0.0)
+        hub = ET.SubElement(world, "body", name=f"{name}_hub", pos=fmt([0.0, y, 0.0]))
+        ET.SubElement(hub, "joint", name=f"{name}_hub_joint", type="hinge", axis="0 0 1")
+        return hub, (0.0, 0.0, 0.0)

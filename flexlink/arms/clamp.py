@@ -1,0 +1,20 @@
+"""Clamped cantilever stand (seed 003's tube): one link with a ``clamped`` root on the fixed
+mount ``clamp`` of ``models/clamp.xml``."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from flexlink.arms.base import Arm, ArmConfig
+from flexlink.registry import ARMS
+
+
+class ClampConfig(ArmConfig):
+    kind: Literal["clamp"] = "clamp"
+
+
+@ARMS.register("clamp")
+class Clamp(Arm):
+    Config = ClampConfig
+    model = "clamp.xml"
+    mounts = ("clamp",)
