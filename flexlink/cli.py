@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import sys
 import tempfile
+import time
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -29,16 +32,26 @@ def fail(message: str) -> None:
     raise typer.Exit(2)
 
 
-def _build(path: Path, overrides: list[str] | None):
-    from flexlink import rig
-
+def _checked(path: Path, make):
+    """``make()``, with a bad scenario turned into a one-line error."""
     try:
-        scenario = scenario_mod.load(path, overrides)
-        return rig.build(scenario)
+        return make()
     except ScenarioError as exc:
         fail(str(exc))
     except ValueError as exc:
         fail(f"{path}: {exc}")
+
+
+def _build(path: Path, overrides: list[str] | None):
+    from flexlink import rig
+
+    return _checked(path, lambda: rig.build(scenario_mod.load(path, overrides)))
+
+
+def _experiment(path: Path, overrides: list[str] | None):
+    from flexlink.loop import Experiment
+
+    return _checked(path, lambda: Experiment.from_file(path, overrides))
 
 
 @app.command()
@@ -75,22 +88,181 @@ def export(path: ScenarioArg,
     print(f"wrote {output}")
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write through a temporary file in the same folder so a failure leaves no partial file."""
-    folder = path.parent if str(path.parent) else Path(".")
+@contextmanager
+def atomic_output(path: Path):
+    """Yield a temporary file in ``path``'s folder that becomes ``path`` when the block succeeds
+    and is removed otherwise, so a failure never leaves a partial file under the name."""
+    folder = path.parent
     if not folder.is_dir():
         fail(f"{path}: output folder does not exist")
     try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
+        fd, name = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
     except OSError as exc:
         fail(f"{path}: cannot write: {exc.strerror}")
+    os.close(fd)
+    tmp = Path(name)
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o666 & ~umask)  # mkstemp makes it private; the result gets the usual mode
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
+        yield tmp
+        _replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _replace(tmp: Path, path: Path) -> None:
+    try:
         os.replace(tmp, path)
     except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
         fail(f"{path}: cannot write: {exc.strerror}")
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through ``atomic_output``."""
+    with atomic_output(path) as tmp:
+        try:
+            tmp.write_text(text)
+        except OSError as exc:
+            fail(f"{path}: cannot write: {exc.strerror}")
+
+
+# ---- experiments --------------------------------------------------------------------------
+@contextmanager
+def _progress(duration: float):
+    """An ``on_sample`` callback driving a rich progress bar on a terminal, redrawn at most ten
+    times a second (None off a terminal)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    console = Console(stderr=True)
+    if not console.is_terminal:
+        yield None
+        return
+    with Progress(TextColumn("sim t = {task.completed:.3f} / {task.total:g} s"), BarColumn(), TimeRemainingColumn(),
+                  console=console, transient=True) as bar:
+        task = bar.add_task("run", total=duration)
+        shown = 0.0
+
+        def tick(t, data):
+            nonlocal shown
+            now = time.monotonic()
+            if now - shown > 0.1:
+                shown = now
+                bar.update(task, completed=t)
+
+        yield tick
+
+
+@contextmanager
+def _failing_on(error: type[Exception]):
+    """Turn ``error`` raised in the block into a one-line error."""
+    try:
+        yield
+    except error as exc:
+        fail(str(exc))
+
+
+def _print_metrics(rows) -> None:
+    console = Console()
+    if not console.is_terminal:
+        console.width = 160  # piped: no terminal to fit
+    table = Table(title="metrics")
+    for col in ("metric", "simulated", "paper", "error %"):
+        table.add_column(col, justify="left" if col == "metric" else "right", overflow="fold")
+    for row in rows:
+        table.add_row(*row)
+    console.print(table)
+
+
+@app.command()
+def run(path: ScenarioArg,
+        save: Annotated[Optional[Path], typer.Option("--save", help="Write the rerun recording to PATH.rrd.")] = None,
+        spawn: Annotated[bool, typer.Option("--spawn", help="Stream to a new rerun viewer.")] = False,
+        connect: Annotated[Optional[str], typer.Option(
+            "--connect", help="Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")] = None,
+        duration: Annotated[Optional[float], typer.Option("--duration", help="Seconds (default: the scenario's).")] = None,
+        metrics_out: Annotated[Optional[Path], typer.Option(
+            "--metrics", help="Metrics JSON (default: metrics.json beside the recording, or here).")] = None,
+        set_: SetOpt = None) -> None:
+    """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON."""
+    from flexlink import metrics, recording
+
+    sinks = [flag for flag, given in (("--save", save), ("--spawn", spawn), ("--connect", connect)) if given]
+    if len(sinks) > 1:
+        fail(f"{' and '.join(sinks)}: give one of --save, --spawn, --connect")
+    if save is not None and save.suffix != ".rrd":
+        fail(f"--save {save}: a recording is a .rrd file")
+    if duration is not None and not duration > 0:
+        fail(f"--duration {duration:g}: must be > 0")
+    metrics_out = metrics_out or (save.parent if save else Path(".")) / "metrics.json"
+    exp = _experiment(path, set_)
+    duration = exp.scenario.simulation.duration if duration is None else duration
+    with ExitStack() as stack:
+        rrd_tmp = stack.enter_context(atomic_output(save)) if save else None
+        json_tmp = stack.enter_context(atomic_output(metrics_out))
+        recorder = None
+        if sinks:
+            stack.enter_context(_failing_on(recording.RecordingError))
+            recorder = stack.enter_context(recording.record(exp, save=rrd_tmp, spawn=spawn, connect=connect))
+        progress = stack.enter_context(_progress(duration))
+        callbacks = [cb for cb in (recorder and recorder.on_sample, progress) if cb]
+
+        def on_sample(t, data):
+            for cb in callbacks:
+                cb(t, data)
+
+        result = exp.run(duration, on_sample if callbacks else None)
+        values = metrics.evaluate(exp, result)
+        if recorder:
+            recorder.finish(result, values)
+        report = {"scenario": exp.scenario.name, "source": str(path), "duration": duration,
+                  "metrics": values, "paper": exp.scenario.paper}
+        json_tmp.write_text(json.dumps(report, indent=2) + "\n")
+    rows = metrics.comparison(values, exp.scenario.paper)
+    if rows:
+        _print_metrics(rows)
+    else:
+        print("no metrics: the scenario has no link sensors, actuators, step references or [paper] figures")
+    print(f"wrote {metrics_out}" + (f" and {save} ({save.stat().st_size / 1e3:.0f} kB)" if save else ""))
+
+
+def _scenario_folder(folder: Path | None) -> Path:
+    """``--dir``, else ./scenarios, else the scenarios/ folder of the repository holding the package."""
+    if folder is not None:
+        if not folder.is_dir():
+            fail(f"--dir {folder}: no such folder")
+        return folder
+    for candidate in (Path("scenarios"), Path(__file__).resolve().parents[1] / "scenarios"):
+        if candidate.is_dir():
+            return candidate
+    fail("no scenarios folder here (./scenarios); give --dir")
+
+
+@app.command("list")
+def list_(folder: Annotated[Optional[Path], typer.Option("--dir", help="Folder of scenario files.")] = None) -> None:
+    """The scenarios in a folder with their one-line descriptions."""
+    folder = _scenario_folder(folder)
+    files = sorted(folder.glob("*.toml"))
+    width = max((len(f.name) for f in files), default=0)
+    for f in files:
+        try:
+            description = scenario_mod.load(f).description
+        except ScenarioError as exc:
+            description = f"(invalid: {exc})"
+        print(f"{f.name:<{width}}  {description}")
+
+
+@app.command()
+def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]) -> None:
+    """Open a recording in the rerun viewer."""
+    from flexlink.recording import viewer_executable
+
+    if not path.is_file():
+        fail(f"{path}: no such recording")
+    exe = viewer_executable()
+    if exe is None:
+        fail("no rerun viewer found (install rerun-sdk)")
+    raise typer.Exit(subprocess.call([exe, str(path)]))
 
 
 def main() -> None:

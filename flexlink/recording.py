@@ -1,0 +1,236 @@
+"""Layer 7: stream an experiment to a rerun recording, with a blueprint.
+
+Entity paths, all on the ``sim_time`` timeline [s]:
+
+* ``/sensors/<channel>``, ``/actuators/<name>`` — every series of the ``Result`` at its clock's
+  full rate (sent when the run ends); ``/controllers/<name>/reference`` and ``.../error``
+  (reference minus first input) for controllers with a reference signal;
+* ``/world/links/<name>`` — each link's centre line (line strip) with its deflection from the
+  undeformed line magnified ``recording.magnification`` times in the root frame;
+  ``/world/bodies/<body>`` — the world pose of each body with rigid geoms (box, capsule,
+  cylinder, sphere, ellipsoid, mesh; visible groups 0-2) drawn under ``/world/bodies/<body>/<geom>``;
+  the links' own geoms are left out (the centre line draws them);
+* ``/links/<name>/modal/q<i>`` — modal coordinates q_i = <phi_i, w> of the link's deflection on
+  its first ``modes`` analytic modes (mass-normalised, sqrt(kg) m), see ``modal_filter``;
+* ``/spectrum/<channel>`` — amplitude spectrum (bar chart over frequency [Hz]) of every link
+  sensor channel, at the end (``recording.spectrum``); ``/metrics`` — metrics (markdown table).
+
+The 3D and modal frames stream during the run at ``recording.rate``: the first sample instant at
+or after each multiple of 1 / rate.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from flexlink import metrics
+from flexlink.analysis import analytic_modes
+
+TIMELINE = "sim_time"
+GAUSS_ORDER = 4  # Gauss–Legendre points per element for the modal filter
+VISIBLE_GROUPS = 3  # MuJoCo's viewer shows geom groups 0, 1, 2 by default
+LINE_RADIUS = rr.Radius.ui_points(3.0)
+LINK_COLOR = (191, 153, 77)  # the chain's geom colour
+G = mujoco.mjtGeom
+
+
+class RecordingError(Exception):
+    """A sink that cannot be opened; one line naming it."""
+
+
+def viewer_executable() -> str | None:
+    """The ``rerun`` viewer of this environment (next to the interpreter), else on PATH."""
+    beside = Path(sys.executable).with_name("rerun")
+    return str(beside) if beside.is_file() else shutil.which("rerun")
+
+
+def _part(name: str) -> str:
+    return rr.escape_entity_path_part(name)
+
+
+def _geom_shape(model: mujoco.MjModel, g: int):
+    """The rerun archetype of geom g in its own frame, or None for unsupported types."""
+    kind, size = model.geom_type[g], model.geom_size[g]
+    color = (255 * model.geom_rgba[g]).astype(np.uint8)
+    solid = rr.components.FillMode.Solid
+    if kind == G.mjGEOM_BOX:
+        return rr.Boxes3D(half_sizes=[size], colors=[color], fill_mode=solid)
+    if kind == G.mjGEOM_CAPSULE:  # MuJoCo: centred, along z; rerun: from the origin along +z
+        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]], colors=[color])
+    if kind == G.mjGEOM_CYLINDER:
+        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[color], fill_mode=solid)
+    if kind in (G.mjGEOM_SPHERE, G.mjGEOM_ELLIPSOID):
+        half = [size[0]] * 3 if kind == G.mjGEOM_SPHERE else size
+        return rr.Ellipsoids3D(half_sizes=[half], colors=[color], fill_mode=solid)
+    if kind == G.mjGEOM_MESH:
+        m = model.geom_dataid[g]
+        v0, nv = model.mesh_vertadr[m], model.mesh_vertnum[m]
+        f0, nf = model.mesh_faceadr[m], model.mesh_facenum[m]
+        return rr.Mesh3D(vertex_positions=model.mesh_vert[v0 : v0 + nv], triangle_indices=model.mesh_face[f0 : f0 + nf],
+                         albedo_factor=color)
+    return None
+
+
+def modal_filter(link, modes) -> tuple[np.ndarray, np.ndarray]:
+    """Points x and matrix P with modal coordinates q = P kappa(x) from the link's curvature.
+
+    The stiffness form of q_i = <phi_i, w>: the modes satisfy int EI phi_i'' v'' dx =
+    omega_i^2 <phi_i, v> for every admissible v, so q_i = int EI phi_i'' w'' dx / omega_i^2
+    (Gauss–Legendre on each element). It needs no slope at the root and ignores rigid motion, so
+    it holds on a hub and for the chain's kinked centre line, where the mass form
+    (``Modes.project``) would need w'(0).
+    """
+    edges = np.linspace(0.0, link.beam.length, link.elements + 1)
+    t, w = np.polynomial.legendre.leggauss(GAUSS_ORDER)
+    half = np.diff(edges)[:, None] / 2.0
+    x = (edges[:-1, None] + half * (t + 1.0)).ravel()
+    weights = (half * w).ravel()
+    return x, link.beam.EI * modes.ddphi(x) * weights / modes.omega[:, None] ** 2
+
+
+def _link_bodies(model: mujoco.MjModel, links) -> set[int]:
+    """Bodies a link builds: in the subtree of its root and named ``<link>_...``."""
+    out = set()
+    for name, link in links.items():
+        for b in range(model.nbody):
+            a = b
+            while a > 0 and a != link.root_id:
+                a = model.body_parentid[a]
+            if a == link.root_id and model.body(b).name.startswith(f"{name}_"):
+                out.add(b)
+    return out
+
+
+class Recorder:
+    """Streams an ``Experiment`` to a ``rr.RecordingStream``: ``on_sample`` during the run
+    (3D and modal frames at the recording rate), ``finish`` with its ``Result`` and metrics."""
+
+    def __init__(self, exp, stream: rr.RecordingStream):
+        self.exp, self.stream = exp, stream
+        spec = exp.scenario.recording
+        self.period, self.magnification = 1.0 / spec.rate, spec.magnification
+        self.next_frame = 0.0
+        self.filters = {name: modal_filter(link, analytic_modes(exp.rig, name)) for name, link in exp.rig.links.items()}
+        self.bodies = self._log_geoms()
+        stream.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+
+    def _log_geoms(self) -> dict[int, str]:
+        """Log the rigid geoms once in their bodies' frames; return the moving bodies' paths."""
+        model = self.exp.rig.model
+        skip = _link_bodies(model, self.exp.rig.links)
+        bodies = {}
+        for g in range(model.ngeom):
+            b = model.geom_bodyid[g]
+            shape = _geom_shape(model, g)
+            if b in skip or shape is None or model.geom_group[g] >= VISIBLE_GROUPS or model.geom_rgba[g, 3] == 0:
+                continue
+            body = f"/world/bodies/{_part(model.body(b).name or f'body{b}')}"
+            path = f"{body}/{_part(model.geom(g).name or f'geom{g}')}"
+            q = model.geom_quat[g]
+            self.stream.log(path, rr.Transform3D(translation=model.geom_pos[g], quaternion=rr.Quaternion(xyzw=[*q[1:], q[0]])),
+                            shape, static=True)
+            if b != 0:
+                bodies[b] = body
+        return bodies
+
+    def on_sample(self, t: float, data: mujoco.MjData) -> None:
+        """Log a frame if t has reached the next multiple of the recording period."""
+        if t < self.next_frame - 1e-9 * self.period:
+            return
+        self.next_frame = (math.floor(t / self.period + 1e-9) + 1) * self.period
+        s = self.stream
+        s.set_time(TIMELINE, duration=t)
+        for b, path in self.bodies.items():
+            s.log(path, rr.Transform3D(translation=data.xpos[b], mat3x3=data.xmat[b].reshape(3, 3)))
+        for name, link in self.exp.rig.links.items():
+            x, points = link.centerline(data)
+            straight = np.zeros_like(points)
+            straight[:, 0] = x
+            drawn = straight + self.magnification * (points - straight)
+            world = data.xpos[link.root_id] + drawn @ data.xmat[link.root_id].reshape(3, 3).T
+            s.log(f"/world/links/{_part(name)}", rr.LineStrips3D([world], radii=LINE_RADIUS, colors=[LINK_COLOR]))
+            xg, P = self.filters[name]
+            for i, q in enumerate(P @ link.curvature(data, xg)):
+                s.log(f"/links/{_part(name)}/modal/q{i + 1}", rr.Scalars(q))
+
+    def finish(self, result, values: dict) -> None:
+        """Send the full-rate series, the controllers' references and errors, the spectra of the
+        link sensors and the metrics beside the paper's figures."""
+        s = self.stream
+        for key in result.keys():
+            self._series(f"/{key}", result.t(key), result[key])
+        for name, track in metrics.tracking(self.exp, result).items():
+            self._series(f"/controllers/{_part(name)}/reference", track.t, track.reference)
+            self._series(f"/controllers/{_part(name)}/error", track.t, track.error)
+        if self.exp.scenario.recording.spectrum:
+            for channel in metrics.vibration_channels(self.exp):
+                t = result.t(f"sensors/{channel}")
+                if len(t) > 1:
+                    f, a = metrics.amplitude_spectrum(t, result[f"sensors/{channel}"])
+                    s.log(f"/spectrum/{_part(channel)}", rr.BarChart(a.astype(np.float32), abscissa=f.astype(np.float32)),
+                          static=True)
+        rows = metrics.comparison(values, self.exp.scenario.paper)
+        table = ["| metric | simulated | paper | error % |", "|---|---|---|---|"]
+        table += ["| " + " | ".join(row) + " |" for row in rows]
+        s.log("/metrics", rr.TextDocument("\n".join(table), media_type=rr.MediaType.MARKDOWN), static=True)
+
+    def _series(self, path: str, t: np.ndarray, y: np.ndarray) -> None:
+        self.stream.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
+                                 columns=rr.Scalars.columns(scalars=y))
+
+
+def blueprint(exp) -> rrb.Blueprint:
+    """The arm in 3D beside the time series (sensors; actuators and controllers; modal
+    coordinates) and tabs with the spectra and the metrics."""
+    spectra = [rrb.BarChartView(origin=f"/spectrum/{_part(ch)}", name=f"spectrum {ch}")
+               for ch in metrics.vibration_channels(exp)] if exp.scenario.recording.spectrum else []
+    return rrb.Blueprint(rrb.Horizontal(
+        rrb.Spatial3DView(origin="/world", name="arm"),
+        rrb.Vertical(
+            rrb.TimeSeriesView(origin="/sensors", name="sensors"),
+            rrb.TimeSeriesView(origin="/", contents=["/actuators/**", "/controllers/**"], name="actuators and controllers"),
+            rrb.TimeSeriesView(origin="/links", name="modal coordinates"),
+            rrb.Tabs(*spectra, rrb.TextDocumentView(origin="/metrics", name="metrics")),
+        ),
+    ), collapse_panels=True)
+
+
+@contextmanager
+def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str | None = None):
+    """A ``Recorder`` on a new stream with one sink: the file ``save``, a spawned viewer, or a
+    running viewer at the gRPC URL ``connect``. Flushed and closed on exit, also on error."""
+    stream = rr.RecordingStream("flexlink")
+    stream.set_log_time_enabled(False)
+    sink = str(save) if save is not None else "--spawn" if spawn else connect
+    bp = blueprint(exp)
+    try:
+        if save is not None:
+            stream.save(save, default_blueprint=bp)
+        elif spawn:
+            exe = viewer_executable()
+            if exe is None:
+                raise RecordingError("--spawn: no rerun viewer found (install rerun-sdk)")
+            rr.spawn(executable_path=exe, recording=stream, default_blueprint=bp)
+        else:
+            stream.connect_grpc(connect, default_blueprint=bp)
+    except (RuntimeError, ValueError, OSError) as exc:
+        stream.disconnect()
+        raise RecordingError(f"{sink}: cannot open the recording: {exc}") from None
+    stream.send_recording_name(exp.scenario.name)
+    try:
+        yield Recorder(exp, stream)
+        try:
+            stream.flush()
+        except RuntimeError as exc:  # e.g. no viewer at the gRPC address
+            raise RecordingError(f"{sink}: cannot send the recording: {exc}") from None
+    finally:
+        stream.disconnect()
