@@ -6,9 +6,22 @@ from flexlink import analytic
 from flexlink.rig import Rig
 
 
+def analytic_root(rig: Rig, name: str) -> tuple[analytic.End, str]:
+    """The root end the analytic solution uses, and its label: the declared one, with a drive's
+    reflected inertia added to a hub and a root that friction holds locked (``Rig.mount_state``)."""
+    root = rig.scenario.links[name].root
+    end = root.end()
+    held, armature = rig.mount_state(name)
+    if isinstance(end, analytic.Hub):
+        end = analytic.Hub(end.inertia + armature, end.offset, end.locked or held)
+    elif isinstance(end, analytic.Pinned) and held:
+        end = analytic.Clamped()
+    return end, f"{root.kind} root{' (held by friction)' if held else ''}"
+
+
 def analytic_modes(rig: Rig, name: str, n: int | None = None) -> analytic.Modes:
     spec = rig.scenario.links[name]
-    return analytic.modes(spec.beam(), spec.root.end(), spec.tip.end(), n or spec.modes)
+    return analytic.modes(spec.beam(), analytic_root(rig, name)[0], spec.tip.end(), n or spec.modes)
 
 
 def mode_table(rig: Rig, name: str, n: int | None = None) -> dict:
@@ -24,7 +37,7 @@ def mode_table(rig: Rig, name: str, n: int | None = None) -> dict:
     model_hz = modes.hz[idx]
     return {
         "discretization": spec.discretization,
-        "analytic_case": f"{spec.root.kind} root, {spec.tip.kind} tip",
+        "analytic_case": f"{analytic_root(rig, name)[1]}, {spec.tip.kind} tip",
         "elements": rig.links[name].elements,
         "model_hz": model_hz.tolist(),
         "analytic_hz": exact[: len(idx)].tolist(),

@@ -42,12 +42,6 @@ def _checked(path: Path, make):
         fail(f"{path}: {exc}")
 
 
-def _build(path: Path, overrides: list[str] | None):
-    from flexlink import rig
-
-    return _checked(path, lambda: rig.build(scenario_mod.load(path, overrides)))
-
-
 def _experiment(path: Path, overrides: list[str] | None):
     from flexlink.loop import Experiment
 
@@ -61,7 +55,7 @@ def modes(path: ScenarioArg, json_out: Annotated[bool, typer.Option("--json", he
     """Model vs analytic bending frequencies and realised damping of every link."""
     from flexlink.analysis import modes_report
 
-    report = modes_report(_build(path, set_), n)
+    report = modes_report(_experiment(path, set_).rig, n)
     if json_out:
         print(json.dumps(report, indent=2))
         return
@@ -83,7 +77,7 @@ def export(path: ScenarioArg,
            output: Annotated[Path, typer.Option("--output", "-o", help="MJCF file to write.")],
            set_: SetOpt = None) -> None:
     """Write the complete MJCF of a scenario; it loads in stock MuJoCo."""
-    xml = _build(path, set_).to_xml()
+    xml = _experiment(path, set_).rig.to_xml()
     write_atomic(output, xml)
     print(f"wrote {output}")
 

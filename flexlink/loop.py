@@ -65,17 +65,12 @@ class Result:
 class Experiment:
     """A rig with its instruments and controllers, ready to run."""
 
-    def __init__(self, scenario: Scenario, rig: rig_mod.Rig | None = None):
+    def __init__(self, scenario: Scenario):
         self.scenario = scenario
-        self.rig = rig or rig_mod.build(scenario)
         self.sensors = self._make(SENSORS, "sensors")
         self.actuators = self._make(ACTUATORS, "actuators")
         self.controllers = self._make(CONTROLLERS, "controllers")
-        for section in ("sensors", "actuators"):
-            for name, inst in getattr(self, section).items():
-                with self._keyed(section, name):
-                    inst.attach(self.rig)
-        self.rig.recompile()
+        self.rig = rig_mod.build(scenario, attach=self._attach)
         for section in ("sensors", "actuators"):
             for name, inst in getattr(self, section).items():
                 with self._keyed(section, name):
@@ -84,6 +79,12 @@ class Experiment:
             with self._keyed("controllers", name):
                 ctrl.bind(self.rig)
         self._wire()
+
+    def _attach(self, rig: rig_mod.Rig) -> None:
+        for section in ("sensors", "actuators"):
+            for name, inst in getattr(self, section).items():
+                with self._keyed(section, name):
+                    inst.attach(rig)
 
     @classmethod
     def from_file(cls, path: str | Path, overrides: list[str] | None = None) -> Experiment:

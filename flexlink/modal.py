@@ -33,8 +33,19 @@ class Linearisation:
 def linearise(model: mujoco.MjModel, dofs: np.ndarray, eps: float = 1e-7) -> Linearisation:
     """Mass, stiffness and damping matrices restricted to ``dofs`` (hinge and slide joints), the
     other dofs held: K = -d(M qacc)/dq on the dofs, i.e. -dF/dq of the generalised forces F,
-    which stays right where held dofs couple through M (a link on a slider)."""
+    which stays right where held dofs couple through M (a link on a slider). Coulomb friction
+    (joint frictionloss) has no linearisation and is switched off here: the caller holds the
+    joints it sticks (``Rig.system_dofs``)."""
     dofs = np.asarray(dofs)
+    flags = model.opt.disableflags
+    model.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
+    try:
+        return _linearise(model, dofs, eps)
+    finally:
+        model.opt.disableflags = flags
+
+
+def _linearise(model: mujoco.MjModel, dofs: np.ndarray, eps: float) -> Linearisation:
     data = mujoco.MjData(model)
     qadr = _qpos_addresses(model, dofs)
     data.qpos[:] = model.qpos0

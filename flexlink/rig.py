@@ -4,7 +4,8 @@ the bench by default) with the links placed on their mounts and bound.
 The plane of bending is horizontal (x–y) and gravity points along -z, so gravity does not
 load the bending modes (the LSM floats on air pads, the parallel robot lies on its base).
 
-Building compiles (1) the structure, pinned tips' constraints included; (2) with modal-damping
+Building compiles (1) the structure, pinned tips' constraints included, and what the
+instruments attach (motors, sites); (2) with modal-damping
 tendons designed per link from the linearisation of (1); (3) with the timestep chosen from the
 fastest mode. A link's dampers are designed on its own system at the reference configuration
 qpos0: its dofs and mount joints, every other dof held, pinned tips as exact constraints — in
@@ -17,6 +18,7 @@ approximately so in other configurations or where the other links move too.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -48,14 +50,27 @@ class Rig:
     links: dict[str, Link]
     mount_joints: dict[str, list[str]] = field(default_factory=dict)
 
+    def _free_mount_dofs(self, name: str) -> list[int]:
+        """Dofs of the link's mount joints that are free to vibrate: a joint with Coulomb
+        friction is held, since vibration torques below the breakaway torque do not turn it
+        (seed 004: the harmonic drive's hub does not rotate in free vibration)."""
+        dofs = [self.model.joint(j).dofadr[0] for j in self.mount_joints[name]]
+        return [d for d in dofs if self.model.dof_frictionloss[d] == 0.0]
+
+    def mount_state(self, name: str) -> tuple[bool, float]:
+        """(held, armature): whether friction holds the link's mount joints, and the reflected
+        inertia that drives add to them (N^2 J_r)."""
+        dofs = [self.model.joint(j).dofadr[0] for j in self.mount_joints[name]]
+        held = bool(dofs) and len(self._free_mount_dofs(name)) < len(dofs)
+        return held, float(sum(self.model.dof_armature[d] for d in dofs))
+
     def system_dofs(self, name: str) -> np.ndarray:
-        """The dofs of a link together with its mount joints (a free hub, the LSM's shoulder)."""
-        extra = [self.model.joint(j).dofadr[0] for j in self.mount_joints[name]]
-        return np.concatenate([np.array(extra, dtype=int), self.links[name].dofs])
+        """The dofs of a link together with its free mount joints (a hub, the LSM's shoulder)."""
+        return np.concatenate([np.array(self._free_mount_dofs(name), dtype=int), self.links[name].dofs])
 
     def inplane_mask(self, name: str) -> np.ndarray:
         link = self.links[name]
-        return np.concatenate([np.ones(len(self.mount_joints[name]), bool), link.inplane_mask()])
+        return np.concatenate([np.ones(len(self._free_mount_dofs(name)), bool), link.inplane_mask()])
 
     def linearise(self, name: str) -> modal.Linearisation:
         """The link's system, every other dof held; soft pin constraints included as MuJoCo
@@ -91,7 +106,10 @@ def _compile(spec: mujoco.MjSpec, links: dict[str, Link]) -> mujoco.MjModel:
     return model
 
 
-def build(scenario: Scenario) -> Rig:
+def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Rig:
+    """Compile the scenario's arm and links. ``attach(rig)`` may edit ``rig.spec`` once the
+    structure stands (instruments: motors' reflected inertia and friction, probe sites), so that
+    the dampers and the timestep are designed for the rig as it will run."""
     config = scenario.arm or ARMS.get("bench").Config()
     arm = ARMS.get(config.kind)(config, scenario)
     mj = arm.document()
@@ -107,6 +125,9 @@ def build(scenario: Scenario) -> Rig:
     model = _compile(spec, links)
     mount_joints = {name: arm.mount_joints(model, link) for name, link in links.items()}
     rig = Rig(scenario, arm, spec, model, mujoco.MjData(model), links, mount_joints)
+    if attach is not None:
+        attach(rig)
+        rig.model = _compile(spec, links)
 
     for name, ls in scenario.links.items():
         if ls.damping_ratios:

@@ -75,7 +75,9 @@ class Motor(Actuator):
         joint.damping[0] += c.viscous_friction
         if c.coulomb_friction:
             joint.frictionloss += c.coulomb_friction
-            joint.solref_friction = [2.0 * rig.model.opt.timestep, 1.0]
+            # a time constant below any timestep: MuJoCo's refsafe raises it to 2 dt, the
+            # stiffest stable value, whatever dt the rig then chooses
+            joint.solref_friction = [1e-9, 1.0]
             joint.solimp_friction = STICK_IMPEDANCE
         per_unit = c.torque_constant if c.command == "current" else 1.0  # motor torque per command unit
         act = rig.spec.add_actuator(name=f"{self.name}_motor", target=c.joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
