@@ -1,4 +1,5 @@
-# Quick start: `make demo` (set up, run the default scenario) and `make test` (set up, run the tests).
+# Quick start: `make demo` (set up, run the default scenario into a recording) and `make test`
+# (set up, run the tests).
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -13,8 +14,8 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 demo: setup
-	$(BIN)/flexlink modes scenarios/seed004_clamped_chain.toml
-	$(BIN)/flexlink export scenarios/seed004_clamped_chain.toml -o seed004_clamped_chain.xml
+	mkdir -p out
+	$(BIN)/flexlink run scenarios/seed004_single_link_pd_chain.toml --save out/seed004_single_link_pd.rrd
 
 test: setup
 	$(BIN)/python -m pytest -q

@@ -7,7 +7,7 @@ Python API::
     import flexlink
     exp = flexlink.Experiment.from_file("scenarios/seed004_single_link_pd_chain.toml")
     result = exp.run(duration=2.0)
-    t, hub = result.t("sensors/encoder"), result["sensors/encoder"]
+    t, hub = result.t("sensors/hub_angle"), result["sensors/hub_angle"]
 """
 
 __version__ = "0.1.0"

@@ -62,7 +62,7 @@ def modes(path: ScenarioArg, json_out: Annotated[bool, typer.Option("--json", he
     console = Console()
     console.print(f"[bold]{report['scenario']}[/]  dt = {report['timestep']:g} s, integrator {report['integrator']}")
     for name, row in report["links"].items():
-        table = Table(title=f"link {name}: {row['discretization']}, {row['elements']} elements")
+        table = Table(title=f"link {name}: {row['discretization']}, {row['elements']} elements; analytic: {row['analytic_case']}")
         for col in ("mode", "model Hz", "analytic Hz", "error %", "zeta model", "zeta requested"):
             table.add_column(col, justify="right")
         req = row["requested_damping_ratio"]

@@ -188,6 +188,9 @@ class Experiment:
         actuators = list(self.actuators.values())
         logs = {id(c): _ClockLog(c, total, slots, len(self.actuators)) for c in self.clocks}
 
+        readers = {id(c): [(slots[s.name], s.sample) for s in c.sensors] for c in self.clocks}
+        periods = [c.period for c in self.clocks]
+
         step = 0
         while True:
             t = step * self.dt
@@ -196,8 +199,8 @@ class Experiment:
             # the last substep's start)
             mujoco.mj_forward(m, d)
             for clock in due:
-                for sensor in clock.sensors:
-                    latest[slots[sensor.name]] = sensor.sample(d)
+                for slot, sample in readers[id(clock)]:
+                    latest[slot] = sample(d)
             for clock in due:
                 for ctrl in clock.controllers:
                     u = ctrl.step(t, latest[ctrl.input_index])
@@ -216,7 +219,7 @@ class Experiment:
                 on_sample(t, d)
             if step >= total:
                 break
-            nxt = min(min((step // c.period + 1) * c.period for c in self.clocks), total)
+            nxt = min(min((step // p + 1) * p for p in periods), total)
             mujoco.mj_step(m, d, nstep=nxt - step)
             step = nxt
         series: dict[str, Series] = {}

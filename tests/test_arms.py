@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS, build, load
 
-from flexlink import rig
+from flexlink import modal, rig
 from flexlink.analysis import mode_table
 from flexlink.loop import Experiment
 from flexlink.scenario import ScenarioError
@@ -228,3 +228,16 @@ def test_bad_arm_input_is_one_line_naming_file_and_key(scenario, overrides, key)
         rig.build(load(scenario, *overrides))
     message = str(err.value)
     assert "\n" not in message and message.startswith(f"{SCENARIOS / scenario}.toml: {key}: "), message
+
+
+def test_seed004_rotary_arm_realises_the_requested_damping_with_its_drive_attached():
+    """The dampers are designed for the rig as it runs (drive attached, friction holding the
+    hub): each requested ratio of seed 004 (0.005, 0.0036, 0.003) is realised within 5 % in a
+    free decay of the model mode."""
+    arm = Experiment.from_file(SCENARIOS / "seed004_single_link_free_chain.toml").rig
+    modes, bending = arm.bending_modes("beam")
+    requested = arm.scenario.links["beam"].damping_ratios
+    for i, zeta in zip(bending, requested):
+        period = 1.0 / modes.hz[i]
+        decay = modal.free_decay(arm.model, arm.system_dofs("beam"), modes.shapes[:, i], 1e-4, 12 * period, period / 100)
+        assert decay.damping_ratio == pytest.approx(zeta, rel=0.05)
