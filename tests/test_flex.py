@@ -1,13 +1,11 @@
-"""Flexcomp discrete elastic rod: modes against analytic Euler–Bernoulli, convergence, damping,
-and statics of a tip load and a moment pair against beam theory."""
+"""Flexcomp discrete elastic rod: the payload's inertia, and statics of a tip load and a moment
+pair against beam theory (modes and damping: tests/test_modes.py)."""
 
 import mujoco
 import numpy as np
 import pytest
 from conftest import build
 
-from flexlink import modal
-from flexlink.analysis import mode_table
 
 
 @pytest.fixture(scope="module")
@@ -18,29 +16,6 @@ def seed004():
 @pytest.fixture(scope="module")
 def lsm():
     return build("seed002_lsm_outer_flex")
-
-
-@pytest.mark.parametrize("scenario", ["seed004_clamped_flex", "seed003_tube_flex"])
-def test_clamped_modes_within_two_percent(scenario):
-    r = build(scenario)
-    (name,) = r.links
-    table = mode_table(r, name, 3)
-    assert np.all(np.abs(table["error_pct"]) < 2.0), table["error_pct"]
-
-
-@pytest.mark.parametrize("link", ["free_hub", "locked_hub"])
-def test_lsm_outer_link_with_hub_and_payload_within_one_percent(lsm, link):
-    table = mode_table(lsm, link, 3)
-    assert np.all(np.abs(table["error_pct"]) < 1.0), table["error_pct"]
-
-
-def test_convergence_is_second_order():
-    """Doubling the element count cuts every mode's error at least 3x (4x for second order)."""
-    errors = []
-    for n in (10, 20, 40):
-        r = build("seed004_clamped_flex", f"links.beam.elements={n}")
-        errors.append(np.abs(mode_table(r, "beam", 3)["error_pct"]))
-    assert np.all(errors[0] / errors[1] >= 3.0) and np.all(errors[1] / errors[2] >= 3.0), errors
 
 
 def test_payload_rotary_inertia_about_the_hub_axis(lsm):
@@ -57,39 +32,6 @@ def test_payload_rotary_inertia_about_the_hub_axis(lsm):
     full = np.zeros((lsm.model.nv, lsm.model.nv))
     mujoco.mj_fullM(lsm.model, d, full)
     assert full[hub, hub] == pytest.approx(expected, rel=1e-3)
-
-
-def _in_plane_decays(r, name, count):
-    """Free decays of the first in-plane modes without gravity: the rod is 3D, and its weight
-    couples in-plane bending to torsion (lateral-torsional coupling), which planar theory and
-    the damping design leave out."""
-    r.model.opt.gravity[:] = 0.0
-    modes, bending = r.bending_modes(name)
-    dofs = r.system_dofs(name)
-    out = []
-    for i in bending[:count]:
-        period = 1.0 / modes.hz[i]
-        out.append(modal.free_decay(r.model, dofs, modes.shapes[:, i], 1e-4, 12 * period, period / 100))
-    return modes.hz[bending[:count]], out
-
-
-def test_requested_damping_realised_by_free_decay():
-    """Ten elements keep the run short; the tendon design does not depend on the count."""
-    r = build("seed004_clamped_flex", "links.beam.elements=10")
-    requested = r.scenario.links["beam"].damping_ratios
-    hz, decays = _in_plane_decays(r, "beam", len(requested))
-    for f, zeta, d in zip(hz, requested, decays):
-        assert abs(d.damping_ratio / zeta - 1) < 0.05, (f, zeta, d)
-        assert abs(d.frequency_hz / f - 1) < 1e-3, (f, d)
-
-
-def test_numerical_damping_below_five_percent_of_smallest_request():
-    """Same beam and timestep rule, damping off: what decays is numerical damping."""
-    r = build("seed004_clamped_flex", "links.beam.elements=10", "links.beam.damping_ratios=[]")
-    smallest = 0.003
-    _, decays = _in_plane_decays(r, "beam", 3)
-    for d in decays:
-        assert abs(d.damping_ratio) < 0.05 * smallest, d
 
 
 def _static(r, name, qfrc):
