@@ -205,7 +205,7 @@ def run(path: ScenarioArg,
             for cb in callbacks:
                 cb(t, data)
 
-        result = exp.run(duration, on_sample if callbacks else None)
+        result = exp.run(duration, on_sample if callbacks else None, recorder and recorder.on_series)
         values = metrics.evaluate(exp, result)
         if recorder:
             recorder.finish(result, values)

@@ -162,10 +162,12 @@ class Experiment:
         return period
 
     # ---- running --------------------------------------------------------------------------
-    def run(self, duration: float | None = None, on_sample=None) -> Result:
+    def run(self, duration: float | None = None, on_sample=None, on_series=None,
+            series_every: float = 1.0) -> Result:
         """Run from qpos0 at rest for ``duration`` (default: the scenario's) and return the
         recorded series. ``on_sample(t, data)`` is called at every sample instant (viewers,
-        recorders, progress bars)."""
+        recorders, progress bars); ``on_series(chunk)`` about every ``series_every`` simulated
+        seconds, and at the end, with the rows recorded since its last call (streaming)."""
         m, d = self.rig.model, self.rig.data
         mujoco.mj_resetData(m, d)
         mujoco.mj_forward(m, d)
@@ -190,6 +192,8 @@ class Experiment:
 
         readers = {id(c): [(slots[s.name], s.sample) for s in c.sensors] for c in self.clocks}
         periods = [c.period for c in self.clocks]
+        flush_every = max(1, int(round(series_every / self.dt)))
+        next_flush = flush_every
 
         step = 0
         while True:
@@ -217,6 +221,9 @@ class Experiment:
                 logs[id(clock)].write(t, latest, commands)
             if on_sample is not None:
                 on_sample(t, d)
+            if on_series is not None and (step >= next_flush or step >= total):
+                next_flush += flush_every
+                on_series({k: v for log in logs.values() for k, v in log.fresh(self).items()})
             if step >= total:
                 break
             nxt = min(min((step // p + 1) * p for p in periods), total)
@@ -240,6 +247,7 @@ class _ClockLog:
         self.y = np.empty((n, len(self.cols)))
         self.u = np.empty((n, len(self.outs)))
         self.k = 0
+        self.sent = 0
 
     def write(self, t, latest, commands) -> None:
         k = self.k
@@ -249,10 +257,18 @@ class _ClockLog:
             self.u[k] = commands[self.outs]
             self.k = k + 1
 
-    def series(self, exp: Experiment) -> dict[str, Series]:
-        t = self.t[: self.k]
+    def series(self, exp: Experiment, start: int = 0) -> dict[str, Series]:
+        """The rows from ``start`` on, keyed by channel."""
+        rows = slice(start, self.k)
+        t = self.t[rows]
         names = list(exp.channels)
-        out = {f"sensors/{names[i]}": Series(t, self.y[: self.k, j]) for j, i in enumerate(self.cols)}
+        out = {f"sensors/{names[i]}": Series(t, self.y[rows, j]) for j, i in enumerate(self.cols)}
         actuators = list(exp.actuators)
-        out.update({f"actuators/{actuators[i]}": Series(t, self.u[: self.k, j]) for j, i in enumerate(self.outs)})
+        out.update({f"actuators/{actuators[i]}": Series(t, self.u[rows, j]) for j, i in enumerate(self.outs)})
+        return out
+
+    def fresh(self, exp: Experiment) -> dict[str, Series]:
+        """The rows written since the last call."""
+        out = self.series(exp, self.sent)
+        self.sent = self.k
         return out

@@ -3,7 +3,7 @@
 Entity paths, all on the ``sim_time`` timeline [s]:
 
 * ``/sensors/<channel>``, ``/actuators/<name>`` — every series of the ``Result`` at its clock's
-  full rate (sent when the run ends); ``/controllers/<name>/reference`` and ``.../error``
+  full rate, sent in chunks of about one simulated second as the run goes; ``/controllers/<name>/reference`` and ``.../error``
   (reference minus first input) for controllers with a reference signal;
 * ``/world/links/<name>`` — each link's centre line (line strip) with its deflection from the
   undeformed line magnified ``recording.magnification`` times in the root frame;
@@ -162,12 +162,16 @@ class Recorder:
             for i, q in enumerate(P @ link.curvature(data, xg)):
                 s.log(f"/links/{_part(name)}/modal/q{i + 1}", rr.Scalars(q))
 
+    def on_series(self, chunk: dict) -> None:
+        """Send the newest rows of the full-rate series (``Experiment.run(on_series=...)``)."""
+        for key, series in chunk.items():
+            if len(series.t):
+                self._series(f"/{key}", series.t, series.values)
+
     def finish(self, result, values: dict) -> None:
-        """Send the full-rate series, the controllers' references and errors, the spectra of the
-        link sensors and the metrics beside the paper's figures."""
+        """Send the controllers' references and errors, the spectra of the link sensors and the
+        metrics beside the paper's figures (the series went out during the run)."""
         s = self.stream
-        for key in result.keys():
-            self._series(f"/{key}", result.t(key), result[key])
         for name, track in metrics.tracking(self.exp, result).items():
             self._series(f"/controllers/{_part(name)}/reference", track.t, track.reference)
             self._series(f"/controllers/{_part(name)}/error", track.t, track.error)

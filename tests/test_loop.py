@@ -171,3 +171,22 @@ def test_same_seed_gives_identical_series_and_the_api_returns_arrays(tmp_path):
         np.testing.assert_array_equal(same.qpos, first.qpos)
         np.testing.assert_array_equal(same.qvel, first.qvel)
     assert not np.array_equal(other.qpos, first.qpos)
+
+
+def test_series_stream_in_chunks_that_add_up_to_the_result(tmp_path):
+    """``on_series`` receives every recorded row exactly once, in time order, about every
+    ``series_every`` simulated seconds and at the end."""
+    exp = experiment(tmp_path, "seed004_clamped_chain", """
+[sensors.gauge]
+kind = "strain_gauge"
+link = "beam"
+x = 0.045
+K_s = 1.0
+[simulation]
+record_rate = 100
+""")
+    chunks = []
+    result = exp.run(0.55, on_series=lambda chunk: chunks.append(chunk), series_every=0.2)
+    assert len(chunks) == 3  # at 0.2, 0.4 and the end 0.55 s
+    t = np.concatenate([c["sensors/gauge"].t for c in chunks])
+    np.testing.assert_array_equal(t, result.t("sensors/gauge"))

@@ -177,7 +177,7 @@ def test_rigid_geoms_ride_on_their_bodies_and_link_geoms_are_left_out(tmp_path):
     exp.rig.recompile()
     path = tmp_path / "geoms.rrd"
     with recording.record(exp, save=path) as rec:
-        result = exp.run(DURATION, rec.on_sample)
+        result = exp.run(DURATION, rec.on_sample, rec.on_series)
         rec.finish(result, metrics.evaluate(exp, result))
     rrd = read(path)
     bodies = sorted(p for p in rrd if p.startswith("/world/bodies/"))
