@@ -134,12 +134,20 @@ class LinkSpec(Strict):
     plate: bool = False
     damping_ratios: list[Annotated[float, Field(ge=0, lt=1)]] = []
     discretization: Literal["chain", "flex"] = "chain"
+    # flex only: the rod's vertices move in the bending plane (MuJoCo dof="2d")
+    planar: bool = False
     elements: Annotated[int, Field(ge=2, le=400)] | None = None
     root: Root = ClampedRoot(kind="clamped")
     tip: Tip = FreeTip(kind="free")
     modes: Annotated[int, Field(ge=1, le=20)] = 3
     # the arm's mount body the root is placed on (``flexlink.arms``); the bench takes none
     mount: str | None = None
+
+    @model_validator(mode="after")
+    def _planar_flex(self):
+        if self.planar and self.discretization != "flex":
+            raise ValueError("planar applies to the flex discretization (the chain is planar)")
+        return self
 
     def beam(self) -> Beam:
         return Beam(self.length, self.material.build(), self.section.build(), self.plate,

@@ -58,6 +58,7 @@ BAD = {
     "negative length": ("[links.beam]\nlength = -0.5", "links.beam.length"),
     "unknown discretization": ("[links.beam]\ndiscretization = 'fem'", "links.beam.discretization"),
     "bad section": ("[links.beam.section]\nthickness = -1", "links.beam.section.thickness"),
+    "planar chain": ("[links.beam]\nplanar = true", "links.beam"),
 }
 
 

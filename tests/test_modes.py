@@ -86,3 +86,19 @@ def test_undamped_tube_numerical_damping_below_1e_4(discretization):
     _, found = decays(build(f"seed003_tube_{discretization}", *overrides), "tube", 2)
     for d in found:
         assert abs(d.damping_ratio) < 1e-4, d
+
+
+def test_planar_flex_rod_keeps_the_modes_at_a_far_larger_timestep():
+    """``planar = true``: the rod's vertices move in the bending plane only, so out-of-plane
+    bending (the fastest mode of the 3D rod, across the 20 mm width) leaves the model. The
+    in-plane modes are those of the 3D rod (within 2 % of analytic), the requested damping is
+    realised, and the automatic timestep is at least 10x larger."""
+    rod = build("seed004_clamped_flex")
+    planar = build("seed004_clamped_flex", "links.beam.planar=true")
+    assert planar.model.opt.timestep >= 10 * rod.model.opt.timestep
+    table = mode_table(planar, "beam", 3)
+    assert np.allclose(table["model_hz"], mode_table(rod, "beam", 3)["model_hz"], rtol=1e-4)
+    assert np.all(np.abs(table["error_pct"]) < TOLERANCE_PCT["flex"])
+    hz, found = decays(planar, "beam", 3)
+    for zeta, d in zip(planar.scenario.links["beam"].damping_ratios, found):
+        assert abs(d.damping_ratio / zeta - 1) < 0.05, (zeta, d)

@@ -45,6 +45,11 @@ class Link(ABC):
         self.model: mujoco.MjModel | None = None
         self.root_id = -1
 
+    @classmethod
+    def from_spec(cls, name: str, spec) -> Link:
+        """The link a scenario's ``LinkSpec`` describes."""
+        return cls(name, spec.beam(), spec.elements)
+
     @property
     def element_length(self) -> float:
         return self.beam.length / self.elements

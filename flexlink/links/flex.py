@@ -23,7 +23,9 @@ exactly. A plate strip's rigidity D = EI / (1 - nu^2) enters the same way.
 The rod is three-dimensional: it also bends out of plane (which sets the stable timestep)
 and twists, and its weight sags it out of plane, which couples in-plane bending with
 torsion (lateral-torsional coupling). Planar beam theory, and a linearisation at qpos0,
-leave that coupling out.
+leave that coupling out. ``planar`` keeps the vertices in the bending plane (MuJoCo's
+``dof="2d"``, which has no twist joints and needs the circle section): the in-plane modes
+stay, and the timestep grows 10-25x.
 """
 
 from __future__ import annotations
@@ -48,9 +50,21 @@ class FlexLink(Link):
     discretization = "flex"
     default_elements = 24
 
-    def __init__(self, name: str, beam: Beam, elements: int | None = None):
+    def __init__(self, name: str, beam: Beam, elements: int | None = None, planar: bool = False):
         super().__init__(name, beam, elements)
         self.has_payload = False
+        self.planar = planar
+
+    @classmethod
+    def from_spec(cls, name, spec):
+        return cls(name, spec.beam(), spec.elements, spec.planar)
+
+    @property
+    def _axes(self) -> str:
+        """The vertices' slide axes: x, y, z, or only the bending plane's x, y (``planar``:
+        MuJoCo's ``dof="2d"``, no out-of-plane bending, so no gravity sag and a timestep set by
+        twist, not by the stiff out-of-plane bending)."""
+        return "xy" if self.planar else "xyz"
 
     @property
     def rod(self) -> str:
@@ -73,9 +87,12 @@ class FlexLink(Link):
     # ---- building -------------------------------------------------------------------------
     def _elasticity(self) -> tuple[dict, dict]:
         """(flexcomp, elasticity) attributes; moduli scaled so that MuJoCo's section has the
-        beam's EI (plate rigidity included) and GJ."""
+        beam's EI (plate rigidity included) and GJ. A planar rod must be a circle (MuJoCo's box
+        section needs three vertex dofs): a rectangle is then a circle of its half depth with
+        E scaled to the in-plane EI; its torsion (G J = 2 G I) is only approximate, and does not
+        couple to in-plane bending at linear order."""
         section, material = self.beam.section, self.beam.material
-        if isinstance(section, Rectangle):
+        if isinstance(section, Rectangle) and not self.planar:
             # box half-sizes: the first lies along local y, the bending direction
             shape = {"section": "box", "sectionsize": fmt([section.thickness / 2, section.width / 2])}
             comp, i_model = {}, section.second_moment
@@ -99,7 +116,8 @@ class FlexLink(Link):
         ET.SubElement(root, "inertial", pos="0 0 0", mass=f"{self.beam.mu * self.element_length / 2:.12g}",
                       diaginertia="0 0 0")
         comp_attrs, elastic_attrs = self._elasticity()
-        flexcomp = ET.SubElement(root, "flexcomp", name=self.rod, type="direct", dim="1", dof="full",
+        flexcomp = ET.SubElement(root, "flexcomp", name=self.rod, type="direct", dim="1",
+                                 dof="2d" if self.planar else "full",
                                  mass=f"{self.beam.mass:.12g}", rgba="0.75 0.6 0.3 1", **comp_attrs)
         ET.SubElement(flexcomp, "elasticity", **elastic_attrs)
         ET.SubElement(flexcomp, "edge", equality="true", solref=EDGE_SOLREF)
@@ -110,7 +128,8 @@ class FlexLink(Link):
 
     def attach_tip_body(self, root: ET.Element, mass: float, offset: float, inertia: float) -> None:
         """The payload body carries the tip vertex (mass mu l / 2) and the tip ghost edge; it
-        moves on three slides and three hinges at the tip point."""
+        moves on three slides and three hinges at the tip point (slides x, y and hinge z when
+        planar)."""
         self.has_payload = True
         self._write_rod(root.find(f"flexcomp[@name='{self.rod}']"))
         half = self.beam.mu * self.element_length / 2
@@ -120,23 +139,31 @@ class FlexLink(Link):
         # the half element it carries, about the tip
         icm = max(inertia, half * self.element_length**2 / 12) - m * c**2
         body = ET.SubElement(root, "body", name=self._payload_body, pos=fmt([self.beam.length, 0, 0]))
-        for k, name in enumerate(self._payload_joints()):
-            ET.SubElement(body, "joint", name=name, type="slide" if k < 3 else "hinge", axis=fmt(np.eye(3)[k % 3]))
+        for name, (kind, axis) in zip(self._payload_joints(), self._payload_axes()):
+            ET.SubElement(body, "joint", name=name, type=kind, axis=fmt(np.eye(3)[axis]))
         ET.SubElement(body, "inertial", pos=fmt([c, 0, 0]), mass=f"{m:.12g}", diaginertia=fmt([icm] * 3))
 
     @property
     def _payload_body(self) -> str:
         return f"{self.name}_payload"
 
+    def _payload_axes(self) -> list[tuple[str, int]]:
+        """(joint type, axis) of the payload's joints: slides, then hinges about the tip point."""
+        slides = [("slide", k) for k in range(len(self._axes))]
+        return slides + ([("hinge", 2)] if self.planar else [("hinge", k) for k in range(3)])
+
     def _payload_joints(self) -> list[str]:
-        """Three slides, then three hinges about the tip point."""
-        return [f"{self._payload_body}_{s}" for s in ("x", "y", "z", "rx", "ry", "rz")]
+        return [f"{self._payload_body}_{'' if kind == 'slide' else 'r'}{'xyz'[axis]}"
+                for kind, axis in self._payload_axes()]
 
     def _vertex_joints(self, i: int) -> list[str]:
-        return [f"{self.name}_v{i}_{a}" for a in "xyz"]
+        return [f"{self.name}_v{i}_{a}" for a in self._axes]
 
     def _twist_joints(self) -> list[str]:
-        """MuJoCo's twist hinges of the free edges (the clamped ghost edges have none)."""
+        """MuJoCo's twist hinges of the free edges (the clamped ghost edges have none; a planar
+        rod has none at all)."""
+        if self.planar:
+            return []
         n = self.elements
         last = f"{self.rod}_twist_{n}" if self.has_payload else f"{self.rod}_twist"
         return [f"{self.rod}_twist_{e}" for e in range(1, n)] + [last]
@@ -186,10 +213,11 @@ class FlexLink(Link):
 
     def bind(self, model: mujoco.MjModel) -> None:
         super().bind(model)
-        joints = [(j, a == "y") for i in self._free_vertices() for j, a in zip(self._vertex_joints(i), "xyz")]
+        joints = [(j, a == "y") for i in self._free_vertices() for j, a in zip(self._vertex_joints(i), self._axes)]
         joints += [(j, False) for j in self._twist_joints()]
         if self.has_payload:  # in plane: slide y and hinge z
-            joints += list(zip(self._payload_joints(), (False, True, False, False, False, True)))
+            joints += [(j, (kind, axis) in (("slide", 1), ("hinge", 2)))
+                       for j, (kind, axis) in zip(self._payload_joints(), self._payload_axes())]
         self._dofs = np.array([model.joint(j).dofadr[0] for j, _ in joints])
         self._inplane = np.array([inplane for _, inplane in joints])
         flex = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, self.rod)
