@@ -1,8 +1,9 @@
 """Layer 3: build a rig — the compiled MuJoCo model of a scenario: its arm (``flexlink.arms``,
 the bench by default) with the links placed on their mounts and bound.
 
-The plane of bending is horizontal (x–y) and gravity points along -z, so gravity does not
-load the bending modes (the LSM floats on air pads, the parallel robot lies on its base).
+The plane of bending is horizontal (x–y) and gravity (``simulation.gravity``) points along -z,
+so it does not load the chain's bending modes; the 3D flex rod sags out of plane under it, which
+is why the air-supported LSM scenarios set it to zero.
 
 Building compiles (1) the structure, pinned tips' constraints included, and what the
 instruments attach (motors, sites); (2) with modal-damping
