@@ -259,6 +259,92 @@ def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]
     raise typer.Exit(subprocess.call([exe, str(path)]))
 
 
+# ---- design-time tools: robust synthesis (seed 001) and ARX identification (seed 003) --------
+@app.command()
+def synthesize(path: ScenarioArg,
+               method: Annotated[str, typer.Option("--method", help="hinf | lsdp | mu.")],
+               output: Annotated[Path, typer.Option("--output", "-o", help="Controller .npz to write.")],
+               input_: Annotated[str, typer.Option("--input", help="Actuator the controller drives.")] = "pzt",
+               sensor: Annotated[str, typer.Option("--output-channel", help="Sensor channel it reads.")] = "tip",
+               perturb: Annotated[Optional[list[str]], typer.Option(
+                   "--perturb", help="key.path=value of the perturbed model the uncertainty box spans.")] = None,
+               rate: Annotated[float, typer.Option("--rate", help="Controller rate [Hz].")] = 10000.0,
+               scale: Annotated[float, typer.Option("--scale", help="Design units per sensor unit (seed 001: mm/m).")] = 1e3,
+               json_out: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
+               set_: SetOpt = None) -> None:
+    """Seed 001: an H-inf, loop-shaping or mu controller from the 2-mode uncertain model (eq. 8-21)
+    of the scenario (and of --perturb, default links.beam.tip.mass=0.4), for the statespace kind."""
+    import warnings
+
+    import numpy as np
+
+    from flexlink import synthesis
+
+    if method not in ("hinf", "lsdp", "mu"):
+        fail(f"--method {method}: must be one of hinf, lsdp, mu")
+    if output.suffix != ".npz":
+        fail(f"-o {output}: a controller is an .npz file")
+    if not rate > 0:
+        fail(f"--rate {rate:g}: must be > 0")
+    nominal = _experiment(path, set_)
+    perturbed = _experiment(path, [*(set_ or []), *(perturb or ["links.beam.tip.mass=0.4"])])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        report, arrays = _checked(path, lambda: synthesis.synthesize(nominal, [perturbed], method, rate, input_,
+                                                                     sensor, scale))
+    with atomic_output(output) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+    report["file"] = str(output)
+    if json_out:
+        print(json.dumps(report, indent=2))
+        return
+    figures = {k: report[k] for k in ("gamma", "epsilon_max", "epsilon", "mu") if k in report}
+    print(f"{method}: order {report['order']}, " + ", ".join(f"{k} = {v:.4g}" for k, v in figures.items()))
+    for step in report["iterations"]:
+        print(f"  D-K iteration {step['iteration']}: gamma = {step['gamma']:.4g}, mu = {step['mu_peak']:.4g} "
+              f"at {step['mu_peak_hz']:.3g} Hz")
+    checks = report["checks"]
+    print(f"  closed loop: {checks['vertices'] - checks['unstable_vertices']}/{checks['vertices']} vertices stable; "
+          f"full models {checks['stable_full_models']} (continuous), {checks['stable_full_models_discrete']} "
+          f"(discrete at {rate:g} Hz)")
+    print(f"wrote {output}")
+
+
+@app.command()
+def identify(path: ScenarioArg,
+             input_: Annotated[str, typer.Option("--input", help="Actuator whose command is the input.")],
+             output: Annotated[str, typer.Option("--output", help="Sensor channel that is the output.")],
+             na: Annotated[int, typer.Option("--na", min=1, help="Order of A.")],
+             nb: Annotated[int, typer.Option("--nb", min=1, help="Order of B.")],
+             nk: Annotated[int, typer.Option("--nk", min=0, help="Input delay [samples].")] = 1,
+             band: Annotated[float, typer.Option("--band", help="Report resonances up to this frequency [Hz].")] = 1000.0,
+             duration: Annotated[Optional[float], typer.Option("--duration", help="Seconds (default: the scenario's).")] = None,
+             json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+             plot: Annotated[Optional[Path], typer.Option("--plot", help="Write measured vs ARX spectra to PNG.")] = None,
+             set_: SetOpt = None) -> None:
+    """Seed 003: run the scenario, fit an ARX model (eq. 1) from --input to --output, report the
+    held-out fit, resonances and damping."""
+    from flexlink import identification
+
+    if duration is not None and not duration > 0:
+        fail(f"--duration {duration:g}: must be > 0")
+    exp = _experiment(path, set_)
+    result = exp.run(duration)
+    u, y, dt = _checked(path, lambda: identification.from_result(result, input_, output))
+    found = _checked(path, lambda: identification.identify(u, y, dt, na, nb, nk, band_hz=band))
+    report = {"scenario": exp.scenario.name, "input": input_, "output": output, **found.report()}
+    if plot is not None:
+        with atomic_output(plot) as tmp:
+            identification.plot(found, u, y, tmp)
+    if json_out:
+        print(json.dumps(report, indent=2))
+        return
+    print(f"ARX({na}, {nb}, nk={nk}) {input_} -> {output} at {1 / dt:g} S/s: fit {found.fit_pct:.2f} % on the held-out half")
+    for f, z in zip(found.resonances_hz, found.damping):
+        print(f"  resonance {f:9.3f} Hz  damping {z:.5f}")
+
+
 def main() -> None:
     app()
 

@@ -1,0 +1,263 @@
+"""Design-time tool beside the loop: ARX identification from a run (seed 003, section 3, eq. 1)
+and a pole-placement design on the identified model.
+
+ARX (eq. 1): y(t) + a_1 y(t-1) + ... + a_na y(t-na) = b_1 u(t-nk) + ... + b_nb u(t-nk-nb+1)
++ e(t), fitted by linear least squares on the estimation data (``arx``). The data are the
+input and output series of a run at one sample rate, each with its mean removed (the paper's
+pre-processing). Because a chirp sweeps the band in time, the two halves of a record are
+interleaved blocks (even blocks estimate, odd blocks validate), so both halves cover the whole
+band; the fit on the held-out half is Ljung's ``compare`` figure 100 (1 - |y - y_sim| /
+|y - mean y|) with y_sim the model simulated over each held-out block from the measured
+initial conditions. Resonances and damping ratios are those of the poles of A(z),
+s = ln(z) / T_s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.signal
+
+
+@dataclass(frozen=True)
+class ARX:
+    """A(z^-1) y = B(z^-1) u at sample period ``dt``: a = [1, a_1..a_na], b the coefficients of
+    z^-nk .. z^-(nk+nb-1)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    nk: int
+    dt: float
+
+    @property
+    def numerator(self) -> np.ndarray:
+        """B as a polynomial in z^-1 from z^0 (nk leading zeros)."""
+        return np.concatenate([np.zeros(self.nk), self.b])
+
+    def simulate(self, u: np.ndarray, y_past: np.ndarray | None = None, u_past: np.ndarray | None = None) -> np.ndarray:
+        """Output of the model for input u, from the initial conditions of the past outputs and
+        inputs (most recent first; zero if not given)."""
+        num = self.numerator
+        zi = scipy.signal.lfiltic(num, self.a, y_past if y_past is not None else [],
+                                  u_past if u_past is not None else [])
+        return scipy.signal.lfilter(num, self.a, u, zi=zi)[0]
+
+    def resonances(self, band_hz: float | None = None) -> tuple[list[float], list[float]]:
+        """Natural frequencies [Hz] and damping ratios of the complex pole pairs of A(z),
+        ascending (up to ``band_hz`` if given)."""
+        z = np.roots(self.a)
+        z = z[z.imag > 1e-12]
+        s = np.log(z) / self.dt
+        wn = np.abs(s)
+        order = np.argsort(wn)
+        hz = wn[order] / (2 * math.pi)
+        zeta = -s.real[order] / wn[order]
+        keep = hz <= band_hz if band_hz is not None else np.ones(len(hz), bool)
+        return hz[keep].tolist(), zeta[keep].tolist()
+
+    def system(self) -> control.TransferFunction:
+        """B(z) / A(z) as a discrete transfer function (in powers of z)."""
+        n = max(len(self.a), len(self.numerator))
+        den = np.concatenate([self.a, np.zeros(n - len(self.a))])
+        num = np.concatenate([self.numerator, np.zeros(n - len(self.numerator))])
+        return control.tf(num, den, self.dt)
+
+
+def _regressors(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int, start: int, stop: int):
+    """Rows t in [start, stop) of Phi = [-y(t-1) .. -y(t-na), u(t-nk) .. u(t-nk-nb+1)] and y(t)."""
+    t = np.arange(start, stop)
+    cols = [-y[t - i] for i in range(1, na + 1)] + [u[t - nk - j] for j in range(nb)]
+    return np.column_stack(cols), y[t]
+
+
+def lag(na: int, nb: int, nk: int) -> int:
+    return max(na, nk + nb - 1)
+
+
+def arx(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int = 1, dt: float = 1.0,
+        segments: list[tuple[int, int]] | None = None) -> ARX:
+    """Least-squares ARX fit (eq. 1) of y on u over the sample ranges ``segments`` (each
+    [start, stop); default the whole record), the regressors of each range from its own
+    samples."""
+    if na < 0 or nb < 1 or nk < 0:
+        raise ValueError(f"need na >= 0, nb >= 1, nk >= 0 (got {na}, {nb}, {nk})")
+    p = lag(na, nb, nk)
+    segments = segments or [(0, len(y))]
+    rows = [_regressors(u, y, na, nb, nk, max(s, 0) + p, e) for s, e in segments if e - s > p]
+    if not rows:
+        raise ValueError("too few samples for the model orders")
+    Phi = np.vstack([r[0] for r in rows])
+    target = np.concatenate([r[1] for r in rows])
+    theta, *_ = np.linalg.lstsq(Phi, target, rcond=None)
+    return ARX(np.concatenate([[1.0], theta[:na]]), theta[na:], nk, dt)
+
+
+def fit_pct(model: ARX, u: np.ndarray, y: np.ndarray, segments: list[tuple[int, int]]) -> float:
+    """Ljung's fit 100 (1 - |y - y_sim| / |y - mean y|) over ``segments``, the model simulated
+    over each from the measured past outputs and inputs."""
+    p = lag(len(model.a) - 1, len(model.b), model.nk)
+    err, ref, ys = [], [], []
+    for s, e in segments:
+        s0 = s + p
+        if e - s0 < 1:
+            continue
+        y_past = y[s0 - 1 :: -1][: len(model.a) - 1] if s0 > 0 else None
+        u_past = u[s0 - 1 :: -1][: len(model.numerator) - 1] if s0 > 0 else None
+        sim = model.simulate(u[s0:e], y_past, u_past)
+        err.append(y[s0:e] - sim)
+        ys.append(y[s0:e])
+    y_all = np.concatenate(ys)
+    return float(100.0 * (1.0 - np.linalg.norm(np.concatenate(err)) / np.linalg.norm(y_all - y_all.mean())))
+
+
+def interleaved_halves(n: int, block: int) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """Blocks of ``block`` samples, the even ones for estimation, the odd ones held out."""
+    edges = list(range(0, n, block)) + [n]
+    blocks = list(zip(edges[:-1], edges[1:]))
+    return blocks[0::2], blocks[1::2]
+
+
+@dataclass
+class Identification:
+    model: ARX
+    fit_pct: float
+    resonances_hz: list[float]
+    damping: list[float]
+
+    def report(self) -> dict:
+        return {"na": len(self.model.a) - 1, "nb": len(self.model.b), "nk": self.model.nk, "dt": self.model.dt,
+                "a": self.model.a.tolist(), "b": self.model.b.tolist(), "fit_pct": self.fit_pct,
+                "resonances_hz": self.resonances_hz, "damping": self.damping}
+
+
+def identify(u: np.ndarray, y: np.ndarray, dt: float, na: int, nb: int, nk: int = 1,
+             block_s: float = 1.0, band_hz: float | None = None) -> Identification:
+    """Means removed, ARX on the even ``block_s`` blocks, fit on the odd ones, resonances up to
+    ``band_hz`` (default: Nyquist)."""
+    u = np.asarray(u, dtype=float) - np.mean(u)
+    y = np.asarray(y, dtype=float) - np.mean(y)
+    est, val = interleaved_halves(len(y), max(1, int(round(block_s / dt))))
+    model = arx(u, y, na, nb, nk, dt, est)
+    hz, zeta = model.resonances(band_hz if band_hz is not None else 0.5 / dt)
+    return Identification(model, fit_pct(model, u, y, val), hz, zeta)
+
+
+def from_result(result, input_key: str, output_key: str) -> tuple[np.ndarray, np.ndarray, float]:
+    """(u, y, dt) of a run: ``input_key`` an actuator (its command), ``output_key`` a sensor
+    channel, both on the same clock."""
+    keys = {f"actuators/{input_key}": "input", f"sensors/{output_key}": "output"}
+    for key, what in keys.items():
+        if key not in result.keys():
+            names = sorted(k.split("/", 1)[1] for k in result.keys() if k.startswith(key.split("/")[0]))
+            raise ValueError(f"--{what}: the run has no {key} (has: {', '.join(names)})")
+    ku, ky = keys
+    tu, ty = result.t(ku), result.t(ky)
+    if len(tu) != len(ty) or not np.allclose(tu, ty):
+        fu, fy = 1 / (tu[1] - tu[0]), 1 / (ty[1] - ty[0])
+        raise ValueError(f"--output: {output_key} is sampled at {fy:g} Hz and {input_key} at {fu:g} Hz: set "
+                         f"simulation.record_rate = {fu:g} (or read the sensor from a controller at that rate)")
+    return result[ku], result[ky], float(tu[1] - tu[0])
+
+
+# ---- design on the identified model ------------------------------------------------------
+def state_space(model: ARX) -> control.StateSpace:
+    """Non-minimal realisation whose state is the past of the data,
+    x(t) = [y(t-1) .. y(t-na), u(t-1) .. u(t-nk-nb+1)], so x is measured and a state feedback
+    u(t) = -F x(t) needs no observer (an RST controller): x(t+1) = A x(t) + B u(t), y(t) = C x(t)
+    + D u(t), with y(t) = -sum a_i y(t-i) + sum b_j u(t-nk-j+1) (D = b_1 when nk = 0)."""
+    na, nb, nk = len(model.a) - 1, len(model.b), model.nk
+    nu = nk + nb - 1  # past inputs kept
+    n = na + nu
+    num = model.numerator  # coefficients of u(t - k), k = 0..nk+nb-1
+    C = np.zeros(n)
+    C[:na] = -model.a[1:]
+    C[na:] = num[1 : nu + 1]
+    D = num[0]
+    A = np.zeros((n, n))
+    B = np.zeros(n)
+    A[0] = C  # y(t) becomes y(t-1) of the next step
+    B[0] = D
+    for i in range(1, na):
+        A[i, i - 1] = 1.0
+    if nu:
+        B[na] = 1.0  # u(t) becomes u(t-1)
+        for j in range(1, nu):
+            A[na + j, na + j - 1] = 1.0
+    return control.ss(A, B[:, None], C[None, :], [[D]], model.dt)
+
+
+def damping_poles(model: ARX, zeta: float, band_hz: float) -> np.ndarray:
+    """Target closed-loop poles: each identified mode up to ``band_hz`` at its natural frequency
+    with damping ratio ``zeta`` (unless it already has more), every other pole of the
+    realisation moved to the origin (deadbeat)."""
+    sys = state_space(model)
+    n = sys.nstates
+    z = np.roots(model.a)
+    poles = []
+    for p in z[z.imag > 1e-12]:
+        s = np.log(p) / model.dt
+        wn = abs(s)
+        if wn / (2 * math.pi) <= band_hz:
+            zt = max(zeta, -s.real / wn)
+            s_new = complex(-zt * wn, wn * math.sqrt(1 - zt**2))
+            q = np.exp(s_new * model.dt)
+            poles += [q, np.conj(q)]
+    poles += [0.0] * (n - len(poles))
+    # distinct poles for control.place (a tiny spread at the origin)
+    poles = np.array(poles, dtype=complex)
+    zeros = np.flatnonzero(poles == 0)
+    poles[zeros] = np.linspace(-0.05, 0.05, len(zeros)) if len(zeros) > 1 else 0.0
+    return poles
+
+
+def place_controller(model: ARX, zeta: float, band_hz: float) -> control.StateSpace:
+    """The state feedback u = -F x (``control.place``) of the realisation ``state_space(model)``
+    as a controller from the measured y to u: its state is the data's past, updated from y(t)
+    and u(t) as they come (u = K y for the ``statespace`` controller kind)."""
+    sys = state_space(model)
+    F = np.atleast_2d(control.place(sys.A, sys.B, damping_poles(model, zeta, band_hz)))
+    na = len(model.a) - 1
+    n = sys.nstates
+    # with x(t) known, u(t) = -F x(t); the controller's state is x(t), its input y(t):
+    # x(t+1) = shift(x(t)) with y(t) entering slot 0 and u(t) slot na
+    shift = np.zeros((n, n))
+    for i in range(1, na):
+        shift[i, i - 1] = 1.0
+    for j in range(na + 1, n):
+        shift[j, j - 1] = 1.0
+    e_y = np.zeros(n)
+    e_y[0] = 1.0
+    e_u = np.zeros(n)
+    if n > na:
+        e_u[na] = 1.0
+    Ak = shift - np.outer(e_u, F[0])
+    Bk = e_y[:, None]
+    return control.ss(Ak, Bk, -F, [[0.0]], model.dt)
+
+
+def plot(found: Identification, u: np.ndarray, y: np.ndarray, path) -> None:
+    """Amplitude spectra of the measured output and of the ARX model's simulated output."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    u = u - u.mean()
+    y = y - y.mean()
+    sim = found.model.simulate(u)
+    f = np.fft.rfftfreq(len(y), found.model.dt)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.semilogy(f, np.abs(np.fft.rfft(y)), lw=0.6, label="measured")
+    ax.semilogy(f, np.abs(np.fft.rfft(sim)), lw=0.6, label=f"ARX, fit {found.fit_pct:.1f} % (held out)")
+    for r in found.resonances_hz:
+        ax.axvline(r, color="k", lw=0.4, ls=":")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("|Y(f)|")
+    ax.set_xlim(0, min(f[-1], 1.5 * max(found.resonances_hz, default=f[-1])))
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, format="png", dpi=120)
+    plt.close(fig)
