@@ -13,7 +13,7 @@ Python API::
 __version__ = "0.1.0"
 
 _API = {"Experiment": "flexlink.loop", "Result": "flexlink.loop", "load": "flexlink.scenario",
-        "build": "flexlink.rig"}
+        "build": "flexlink.rig", "run_one": "flexlink.runner"}
 
 
 def __getattr__(name: str):

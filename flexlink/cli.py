@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
-import tempfile
 import time
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
@@ -16,8 +14,10 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from flexlink import files
 from flexlink import scenario as scenario_mod
-from flexlink.scenario import ScenarioError
+from flexlink.errors import ScenarioError
+from flexlink.runner import Watcher
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="flexlink: flexible-link manipulator testbed on MuJoCo.")
@@ -82,50 +82,31 @@ def export(path: ScenarioArg,
     print(f"wrote {output}")
 
 
-@contextmanager
-def atomic_output(path: Path):
-    """Yield a temporary file in ``path``'s folder that becomes ``path`` when the block succeeds
-    and is removed otherwise, so a failure never leaves a partial file under the name."""
-    folder = path.parent
-    if not folder.is_dir():
-        fail(f"{path}: output folder does not exist")
-    try:
-        fd, name = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as exc:
-        fail(f"{path}: cannot write: {exc.strerror}")
-    os.close(fd)
-    tmp = Path(name)
-    umask = os.umask(0)
-    os.umask(umask)
-    tmp.chmod(0o666 & ~umask)  # mkstemp makes it private; the result gets the usual mode
-    try:
-        yield tmp
-        _replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _replace(tmp: Path, path: Path) -> None:
-    try:
-        os.replace(tmp, path)
-    except OSError as exc:
-        fail(f"{path}: cannot write: {exc.strerror}")
-
-
 def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through ``atomic_output``."""
-    with atomic_output(path) as tmp:
-        try:
-            tmp.write_text(text)
-        except OSError as exc:
-            fail(f"{path}: cannot write: {exc.strerror}")
+    """``files.write_atomic``, a failure turned into a one-line error."""
+    try:
+        files.write_atomic(path, text)
+    except OSError as exc:
+        fail(str(exc))
 
 
 # ---- experiments --------------------------------------------------------------------------
+class _Progress(Watcher):
+    """A rich progress bar on a terminal, redrawn at most ten times a second."""
+
+    def __init__(self, bar, task):
+        self.bar, self.task, self.shown = bar, task, 0.0
+
+    def on_sample(self, t, data) -> None:
+        now = time.monotonic()
+        if now - self.shown > 0.1:
+            self.shown = now
+            self.bar.update(self.task, completed=t)
+
+
 @contextmanager
 def _progress(duration: float):
-    """An ``on_sample`` callback driving a rich progress bar on a terminal, redrawn at most ten
-    times a second (None off a terminal)."""
+    """A ``_Progress`` on a terminal (None off a terminal)."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
     console = Console(stderr=True)
@@ -134,17 +115,7 @@ def _progress(duration: float):
         return
     with Progress(TextColumn("sim t = {task.completed:.3f} / {task.total:g} s"), BarColumn(), TimeRemainingColumn(),
                   console=console, transient=True) as bar:
-        task = bar.add_task("run", total=duration)
-        shown = 0.0
-
-        def tick(t, data):
-            nonlocal shown
-            now = time.monotonic()
-            if now - shown > 0.1:
-                shown = now
-                bar.update(task, completed=t)
-
-        yield tick
+        yield _Progress(bar, bar.add_task("run", total=duration))
 
 
 @contextmanager
@@ -180,6 +151,7 @@ def run(path: ScenarioArg,
         set_: SetOpt = None) -> None:
     """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON."""
     from flexlink import metrics, recording
+    from flexlink.runner import Watchers, run_one
 
     sinks = [flag for flag, given in (("--save", save), ("--spawn", spawn), ("--connect", connect)) if given]
     if len(sinks) > 1:
@@ -189,30 +161,28 @@ def run(path: ScenarioArg,
     if duration is not None and not duration > 0:
         fail(f"--duration {duration:g}: must be > 0")
     metrics_out = metrics_out or (save.parent if save else Path(".")) / "metrics.json"
-    exp = _experiment(path, set_)
-    duration = exp.scenario.simulation.duration if duration is None else duration
     with ExitStack() as stack:
-        rrd_tmp = stack.enter_context(atomic_output(save)) if save else None
-        json_tmp = stack.enter_context(atomic_output(metrics_out))
-        recorder = None
-        if sinks:
-            stack.enter_context(_failing_on(recording.RecordingError))
-            recorder = stack.enter_context(recording.record(exp, save=rrd_tmp, spawn=spawn, connect=connect))
-        progress = stack.enter_context(_progress(duration))
-        callbacks = [cb for cb in (recorder and recorder.on_sample, progress) if cb]
+        try:
+            rrd_tmp = stack.enter_context(files.atomic_output(save)) if save else None
+            json_tmp = stack.enter_context(files.atomic_output(metrics_out))
+        except OSError as exc:
+            fail(str(exc))
 
-        def on_sample(t, data):
-            for cb in callbacks:
-                cb(t, data)
+        @contextmanager
+        def watch(exp):
+            with ExitStack() as inner:
+                recorder = None
+                if sinks:
+                    inner.enter_context(_failing_on(recording.RecordingError))
+                    recorder = inner.enter_context(recording.record(exp, save=rrd_tmp, spawn=spawn, connect=connect))
+                shown = exp.scenario.simulation.duration if duration is None else duration
+                yield Watchers(recorder, inner.enter_context(_progress(shown)))
 
-        result = exp.run(duration, on_sample if callbacks else None, recorder and recorder.on_series)
-        values = metrics.evaluate(exp, result)
-        if recorder:
-            recorder.finish(result, values)
-        report = {"scenario": exp.scenario.name, "source": str(path), "duration": duration,
-                  "metrics": values, "paper": exp.scenario.paper}
-        json_tmp.write_text(json.dumps(report, indent=2) + "\n")
-    rows = metrics.comparison(values, exp.scenario.paper)
+        record = run_one(path, set_ or [], duration, watch=watch)
+        if not record.ok:
+            fail(record.error)
+        json_tmp.write_text(json.dumps(record.report(), indent=2) + "\n")
+    rows = metrics.comparison(record.metrics, record.paper)
     if rows:
         _print_metrics(rows)
     else:

@@ -1,29 +1,45 @@
-"""Layer 6: the experiment loop.
+"""Layer 6: the experiment loop, a run state you can step.
 
 Physics runs at the rig's timestep dt inside MuJoCo (``mj_step`` with ``nstep`` substeps
 between sample instants); Python runs once per sample instant. Every controller has a clock
 (its rate, a whole number of physics steps); the sensors it reads are sampled at its instants
-through their electrical chains; its outputs drive actuators through a zero-order hold,
-optionally one sample late (computation delay). Sensors that no controller reads are sampled
-at ``simulation.record_rate``. Everything is deterministic given ``simulation.seed``.
+through their electrical chains. Sensors that no controller reads are sampled at
+``simulation.record_rate``. Everything is deterministic given the seed.
+
+The **signal bus** is one table of named slots: every sensor channel (``hub_angle``,
+``tip_accel.y``) and every controller output (``<controller>.<port>``: its commands, named after
+their actuators, then the kind's signals). Controllers read slots as inputs. Within a sample
+instant the due controllers run in dependency order (a controller after those whose signals
+it reads); in a cycle the scenario order decides, and a signal read against that order is the
+one of the previous sample instant (a one-sample delay). Each actuator's command is the sum of
+the held contributions of the controllers driving it (zeroed and added anew at every instant),
+plus any external command (``inject``), then passes the actuator's own limits and dynamics.
+
+The run state (dm_control ``rl/control.py``'s shape): ``start``/``reset`` put the rig back at
+qpos0 at rest and re-initialise the instruments' filters and generators, ``advance`` steps,
+``observe`` reads the bus, ``result`` returns the series so far; ``run`` is start + advance.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from math import lcm
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from flexlink import controllers as _controllers  # noqa: F401  (registers kinds)
-from flexlink import instruments as _instruments  # noqa: F401  (registers kinds)
 from flexlink import rig as rig_mod
 from flexlink import scenario as scenario_mod
+from flexlink.errors import ScenarioError, keyed
 from flexlink.instruments.base import InstrumentError
 from flexlink.registry import ACTUATORS, CONTROLLERS, SENSORS
-from flexlink.scenario import Scenario, ScenarioError
+from flexlink.scenario import Scenario
+
+SampleCallback = Callable[[float, mujoco.MjData], None]
+SeriesCallback = Callable[[dict], None]
 
 
 @dataclass
@@ -44,8 +60,8 @@ class Series:
 
 @dataclass
 class Result:
-    """Time series keyed by channel (``sensors/<channel>``, ``actuators/<name>``,
-    ``controllers/<name>/<signal>``) and the final state."""
+    """Time series keyed by ``sensors/<channel>``, ``actuators/<name>`` (the summed command)
+    and ``controllers/<name>/<port>``, and the final state."""
 
     series: dict[str, Series]
     time: float
@@ -63,7 +79,7 @@ class Result:
 
 
 class Experiment:
-    """A rig with its instruments and controllers, ready to run."""
+    """A rig with its instruments and controllers wired to one signal bus, ready to run."""
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
@@ -78,7 +94,9 @@ class Experiment:
         for name, ctrl in self.controllers.items():
             with self._keyed("controllers", name):
                 ctrl.bind(self.rig)
+        self.dt = self.rig.model.opt.timestep
         self._wire()
+        self._step: int | None = None
 
     def _attach(self, rig: rig_mod.Rig) -> None:
         for section in ("sensors", "actuators"):
@@ -92,7 +110,7 @@ class Experiment:
 
     # ---- construction ---------------------------------------------------------------------
     def _error(self, key: str, message: str) -> ScenarioError:
-        return ScenarioError(f"{self.scenario.source}: {key}: {message}")
+        return keyed(self.scenario.source, key, message)
 
     @contextmanager
     def _keyed(self, section: str, name: str):
@@ -114,46 +132,87 @@ class Experiment:
         return out
 
     def _wire(self) -> None:
-        dt = self.rig.model.opt.timestep
-        self.dt = dt
-        self.channels: dict[str, tuple] = {}
+        """The bus slots, the controllers' order, the clocks and the command routing."""
+        slots: dict[str, int] = {}
+        key: list[str] = []  # Result key of each slot
+        self.sensor_slots: dict[str, slice] = {}
         for sensor in self.sensors.values():
-            for k, channel in enumerate(sensor.channel_names()):
-                self.channels[channel] = (sensor, k)
-        self.actuator_index = {name: i for i, name in enumerate(self.actuators)}
-        driven: dict[str, str] = {}
-        clocks: dict[int, Clock] = {}
+            first = len(slots)
+            for channel in sensor.channel_names():
+                slots[channel] = len(slots)
+                key.append(f"sensors/{channel}")
+            self.sensor_slots[sensor.name] = slice(first, len(slots))
+        self.channels = list(slots)
         for name, ctrl in self.controllers.items():
-            c = ctrl.config
-            for k, channel in enumerate(c.inputs):
-                if channel not in self.channels:
-                    raise self._error(f"controllers.{name}.inputs[{k}]", f"no sensor channel {channel!r}")
-            for k, act in enumerate(c.outputs):
+            for k, act in enumerate(ctrl.config.outputs):
                 if act not in self.actuators:
                     raise self._error(f"controllers.{name}.outputs[{k}]", f"no actuator {act!r}")
-                if act in driven:
-                    raise self._error(f"controllers.{name}.outputs[{k}]", f"actuator {act!r} is already driven by {driven[act]!r}")
-                driven[act] = name
-            period = self._period(c.rate, f"controllers.{name}.rate")
-            clock = clocks.setdefault(period, Clock(c.rate, period))
-            clock.controllers.append(ctrl)
-            ctrl.input_index = np.array([self._channel_slot(ch) for ch in c.inputs], dtype=int)
-            ctrl.output_index = np.array([self.actuator_index[a] for a in c.outputs], dtype=int)
+            first = len(slots)
+            for port in ctrl.output_names():
+                slot = f"{name}.{port}"
+                if slot in slots:
+                    raise self._error(f"controllers.{name}", f"bus slot {slot!r} is already a sensor channel")
+                slots[slot] = len(slots)
+                key.append(f"controllers/{name}/{port}")
+            ctrl.output_slots = np.arange(first, len(slots))
+        self.slots, self.slot_keys = slots, key
+        for name, ctrl in self.controllers.items():
+            for k, slot in enumerate(ctrl.inputs):
+                if slot not in slots:
+                    raise self._error(f"controllers.{name}.inputs[{k}]", f"no sensor channel or controller signal {slot!r}")
+            ctrl.input_index = np.array([slots[s] for s in ctrl.inputs], dtype=int)
+        self.order = self._dependency_order()
+
+        # commands: actuator i receives the bus slots in route_slot[route_actuator == i]
+        self.actuator_index = {name: i for i, name in enumerate(self.actuators)}
+        routes = [(self.actuator_index[act], ctrl.output_slots[k])
+                  for ctrl in self.controllers.values() for k, act in enumerate(ctrl.config.outputs)]
+        self._route_actuator = np.array([a for a, _ in routes], dtype=int)
+        self._route_slot = np.array([s for _, s in routes], dtype=int)
+        # one driver or none per actuator (the common case): a gather instead of a sum, from
+        # slot ``zero`` (an extra bus slot that stays 0) for undriven actuators
+        single = len(set(self._route_actuator.tolist())) == len(routes)
+        self._gather = None
+        if single:
+            self._gather = np.full(len(self.actuators), len(slots), dtype=int)
+            self._gather[self._route_actuator] = self._route_slot
+
+        clocks: dict[int, Clock] = {}
+        for name, ctrl in self.controllers.items():
+            period = self._period(ctrl.config.rate, f"controllers.{name}.rate")
+            clocks.setdefault(period, Clock(ctrl.config.rate, period)).controllers.append(ctrl)
         # each sensor is sampled by the fastest clock that reads it, or the record clock
         record = self._period(self.scenario.simulation.record_rate, "simulation.record_rate")
         for sensor in self.sensors.values():
             own = set(sensor.channel_names())
-            readers = [p for p, clk in clocks.items()
-                       if any(own & set(ctrl.config.inputs) for ctrl in clk.controllers)]
+            readers = [p for p, clk in clocks.items() if any(own & set(ctrl.inputs) for ctrl in clk.controllers)]
             period = min(readers) if readers else record
-            clock = clocks.setdefault(period, Clock(1.0 / (period * dt), period))
-            clock.sensors.append(sensor)
+            clocks.setdefault(period, Clock(1.0 / (period * self.dt), period)).sensors.append(sensor)
         # the record clock always ticks, so recorders see sample instants without any sensors
         clocks.setdefault(record, Clock(self.scenario.simulation.record_rate, record))
         self.clocks = sorted(clocks.values(), key=lambda c: c.period)
+        # each actuator's command is logged at its fastest driver's clock
+        drivers = {act: min((c for c in self.clocks for ctrl in c.controllers if act in ctrl.config.outputs),
+                            key=lambda c: c.period, default=None) for act in self.actuators}
+        self._logged_actuators = {id(c): [self.actuator_index[a] for a, clk in drivers.items() if clk is c]
+                                  for c in self.clocks}
+        self._periods = [c.period for c in self.clocks]
+        self._hyperperiod = lcm(*self._periods)
+        self._schedule: dict[int, tuple] = {}
 
-    def _channel_slot(self, channel: str) -> int:
-        return list(self.channels).index(channel)
+    def _dependency_order(self) -> list:
+        """Controllers in an order where each follows those whose signals it reads; within
+        that, and to break a cycle, the scenario order."""
+        names = list(self.controllers)
+        owner = {f"{name}.{port}": name for name, c in self.controllers.items() for port in c.output_names()}
+        after = {n: {owner[s] for s in self.controllers[n].inputs if s in owner and owner[s] != n} for n in names}
+        order, done = [], set()
+        while len(order) < len(names):
+            ready = [n for n in names if n not in done and after[n] <= done]
+            nxt = ready[0] if ready else next(n for n in names if n not in done)  # a cycle: scenario order
+            order.append(nxt)
+            done.add(nxt)
+        return [self.controllers[n] for n in order]
 
     def _period(self, rate: float, key: str) -> int:
         period = round(1.0 / (rate * self.dt))
@@ -161,114 +220,218 @@ class Experiment:
             raise self._error(key, f"1/rate = {1 / rate:g} s must be a whole multiple of the timestep dt = {self.dt:g} s")
         return period
 
-    # ---- running --------------------------------------------------------------------------
-    def run(self, duration: float | None = None, on_sample=None, on_series=None,
-            series_every: float = 1.0) -> Result:
-        """Run from qpos0 at rest for ``duration`` (default: the scenario's) and return the
-        recorded series. ``on_sample(t, data)`` is called at every sample instant (viewers,
-        recorders, progress bars); ``on_series(chunk)`` about every ``series_every`` simulated
-        seconds, and at the end, with the rows recorded since its last call (streaming)."""
+    def _due(self, step: int) -> tuple:
+        """(clocks due at physics step ``step``, their controllers in dependency order, steps
+        to the next sample instant); the pattern repeats every ``_hyperperiod`` steps."""
+        phase = step % self._hyperperiod
+        if phase not in self._schedule:
+            k = [i for i, p in enumerate(self._periods) if phase % p == 0]
+            clocks = [self.clocks[i] for i in k]
+            readers = [(self.sensor_slots[s.name], s.sample) for c in clocks for s in c.sensors]
+            members = {id(c) for clk in clocks for c in clk.controllers}
+            gap = min(p - phase % p for p in self._periods)
+            self._schedule[phase] = (readers, [c for c in self.order if id(c) in members], gap,
+                                     [log for log in self._logs if phase % log.clock.period == 0])
+        return self._schedule[phase]
+
+    # ---- the run state --------------------------------------------------------------------
+    def start(self, seed: int | None = None, *, on_sample: SampleCallback | None = None,
+              on_series: SeriesCallback | None = None, series_every: float = 1.0) -> None:
+        """Back to qpos0 at rest at t = 0 without rebuilding the rig; the instruments'
+        filters and noise generators re-initialised from ``seed`` (default
+        ``simulation.seed``), the controllers reset, and the sample instant at t = 0 run.
+        ``on_sample(t, data)`` is then called at every sample instant (viewers, recorders,
+        progress bars); ``on_series(chunk)`` about every ``series_every`` simulated seconds
+        with the rows logged since its last call (streaming; ``flush`` sends the rest)."""
         m, d = self.rig.model, self.rig.data
         mujoco.mj_resetData(m, d)
-        mujoco.mj_forward(m, d)
-        duration = self.scenario.simulation.duration if duration is None else duration
-        total = int(round(duration / self.dt))
-        seeds = np.random.SeedSequence(self.scenario.simulation.seed).spawn(len(self.sensors))
-        for seed, name in zip(seeds, sorted(self.sensors)):
+        seed = self.scenario.simulation.seed if seed is None else seed
+        for rng_seed, name in zip(np.random.SeedSequence(seed).spawn(len(self.sensors)), sorted(self.sensors)):
             sensor = self.sensors[name]
             clock = next(c for c in self.clocks if sensor in c.sensors)
-            sensor.realise(clock.rate, np.random.default_rng(seed))
+            sensor.realise(clock.rate, np.random.default_rng(rng_seed))
         for ctrl in self.controllers.values():
             ctrl.reset()
-        latest = np.zeros(len(self.channels))
-        # a sensor's channels are contiguous in ``latest``
-        slots = {s.name: slice(self._channel_slot(s.channel_names()[0]), self._channel_slot(s.channel_names()[-1]) + 1)
-                 for s in self.sensors.values()}
-        commands = np.zeros(len(self.actuators))
-        pending = {name: None for name, c in self.controllers.items() if c.config.delay}
-        qfrc = np.zeros(m.nv)
-        actuators = list(self.actuators.values())
-        logs = {id(c): _ClockLog(c, total, slots, len(self.actuators)) for c in self.clocks}
+        self._pending: dict[str, np.ndarray | None] = {}  # outputs held back by a computation delay
+        self.bus = np.zeros(len(self.slots) + 1)  # the last slot stays 0 (undriven actuators)
+        self.commands = np.zeros(len(self.actuators))
+        self._external = np.zeros(len(self.actuators))
+        self._qfrc = np.zeros(m.nv)
+        self._logs = [_ClockLog(c, self) for c in self.clocks]
+        self._schedule.clear()  # it holds the logs
+        self._on_sample, self._on_series = on_sample, on_series
+        self._flush_every = max(1, int(round(series_every / self.dt)))
+        self._next_flush = self._flush_every
+        self._step = 0
+        self._instant()
 
-        readers = {id(c): [(slots[s.name], s.sample) for s in c.sensors] for c in self.clocks}
-        periods = [c.period for c in self.clocks]
-        flush_every = max(1, int(round(series_every / self.dt)))
-        next_flush = flush_every
+    reset = start
 
-        step = 0
-        while True:
-            t = step * self.dt
-            due = [c for c in self.clocks if step % c.period == 0]
-            # positions, site frames and sensordata of the state at t (mj_step leaves those of
-            # the last substep's start)
-            mujoco.mj_forward(m, d)
-            for clock in due:
-                for slot, sample in readers[id(clock)]:
-                    latest[slot] = sample(d)
-            for clock in due:
-                for ctrl in clock.controllers:
-                    u = ctrl.step(t, latest[ctrl.input_index])
-                    if ctrl.name in pending:
-                        u, pending[ctrl.name] = pending[ctrl.name], u
-                    if u is not None:
-                        commands[ctrl.output_index] = u
-            if actuators:
-                qfrc[:] = 0.0
-                for i, act in enumerate(actuators):
-                    act.apply(d, commands[i], qfrc)
-                d.qfrc_applied[:] = qfrc
-            for clock in due:
-                logs[id(clock)].write(t, latest, commands)
-            if on_sample is not None:
-                on_sample(t, d)
-            if on_series is not None and (step >= next_flush or step >= total):
-                next_flush += flush_every
-                on_series({k: v for log in logs.values() for k, v in log.fresh(self).items()})
-            if step >= total:
-                break
-            nxt = min(min((step // p + 1) * p for p in periods), total)
-            mujoco.mj_step(m, d, nstep=nxt - step)
-            step = nxt
+    @property
+    def time(self) -> float:
+        """Simulated time [s] of the run state."""
+        self._started()
+        return self._step * self.dt
+
+    def _started(self) -> None:
+        if self._step is None:
+            raise RuntimeError("the experiment has not started: call start() first")
+
+    def advance(self, ticks: int | None = None, until: float | None = None) -> None:
+        """Step ``ticks`` physics steps, or up to the time ``until`` [s] (rounded to a step),
+        running every sample instant reached on the way, the last one included."""
+        self._started()
+        if (ticks is None) == (until is None):
+            raise ValueError("advance takes ticks or until")
+        target = self._step + ticks if ticks is not None else int(round(until / self.dt))
+        if target < self._step:
+            raise ValueError(f"cannot advance backwards to step {target} from step {self._step}")
+        for log in self._logs:
+            log.reserve(target)
+        m, d = self.rig.model, self.rig.data
+        while self._step < target:
+            gap = self._due(self._step)[2]
+            n = min(gap, target - self._step)
+            mujoco.mj_step(m, d, nstep=n)
+            self._step += n
+            if n == gap:
+                self._instant()
+
+    def _instant(self) -> None:
+        """Sample the due sensors, step the due controllers, apply the summed commands, log."""
+        step, d, bus = self._step, self.rig.data, self.bus
+        t = step * self.dt
+        readers, controllers, _, logs = self._due(step)
+        # positions, site frames and sensordata of the state at t (mj_step leaves those of
+        # the last substep's start)
+        mujoco.mj_forward(self.rig.model, d)
+        for slot, sample in readers:
+            bus[slot] = sample(d)
+        for ctrl in controllers:
+            window = ctrl.config.active
+            if window is not None and not window[0] <= t < window[1]:
+                bus[ctrl.output_slots] = 0.0
+                continue
+            y = ctrl.step(t, bus[ctrl.input_index])
+            if ctrl.config.delay:
+                y, self._pending[ctrl.name] = self._pending.get(ctrl.name), y
+            if y is not None:
+                bus[ctrl.output_slots] = y
+        self._apply()
+        for log in logs:
+            log.write(t)
+        if self._on_sample is not None:
+            self._on_sample(t, d)
+        if self._on_series is not None and step >= self._next_flush:
+            self._next_flush += self._flush_every
+            self.flush()
+
+    def _apply(self) -> None:
+        """Each actuator's command: its drivers' contributions and the external one, added."""
+        if not self.actuators:
+            return
+        if self._gather is not None:
+            self.commands = self.bus[self._gather] + self._external
+        else:
+            self.commands = np.bincount(self._route_actuator, weights=self.bus[self._route_slot],
+                                        minlength=len(self.actuators)) + self._external
+        d, qfrc = self.rig.data, self._qfrc
+        qfrc[:] = 0.0
+        for i, act in enumerate(self.actuators.values()):
+            act.apply(d, self.commands[i], qfrc)
+        d.qfrc_applied[:] = qfrc
+
+    def inject(self, commands: dict[str, float]) -> None:
+        """External command contributions by actuator name (a learning agent's action), held
+        and added to the controllers' ones; applied at once."""
+        self._started()
+        for name, value in commands.items():
+            if name not in self.actuator_index:
+                raise KeyError(f"no actuator {name!r} (actuators: {', '.join(self.actuators)})")
+            self._external[self.actuator_index[name]] = value
+        self._apply()
+
+    def observe(self) -> dict[str, float]:
+        """The latest value of every bus slot and actuator command, keyed like the Result."""
+        self._started()
+        out = dict(zip(self.slot_keys, self.bus[: len(self.slot_keys)].tolist()))
+        out.update({f"actuators/{name}": float(self.commands[i]) for name, i in self.actuator_index.items()})
+        return out
+
+    def flush(self) -> None:
+        """Send the rows logged since the last call to the ``on_series`` subscriber."""
+        if self._on_series is not None:
+            self._on_series({k: v for log in self._logs for k, v in log.fresh().items()})
+
+    def result(self) -> Result:
+        """The series of the run so far and its current state."""
+        self._started()
         series: dict[str, Series] = {}
-        for log in logs.values():
-            series.update(log.series(self))
+        for log in self._logs:
+            series.update(log.series())
+        d = self.rig.data
         return Result(series, d.time, d.qpos.copy(), d.qvel.copy())
+
+    def run(self, duration: float | None = None, on_sample: SampleCallback | None = None,
+            on_series: SeriesCallback | None = None, series_every: float = 1.0, seed: int | None = None) -> Result:
+        """Run from qpos0 at rest for ``duration`` (default: the scenario's) and return the
+        recorded series (``start`` explains the callbacks)."""
+        duration = self.scenario.simulation.duration if duration is None else duration
+        self.start(seed, on_sample=on_sample, on_series=on_series, series_every=series_every)
+        self.advance(until=duration)
+        self.flush()
+        return self.result()
 
 
 class _ClockLog:
-    """Preallocated rows of one clock's sensor channels and its controllers' outputs."""
+    """Rows of one clock's sensor channels, its controllers' outputs and the commands of the
+    actuators it drives fastest; grown as the run goes."""
 
-    def __init__(self, clock: Clock, total_steps: int, slots: dict, n_actuators: int):
-        self.clock = clock
-        n = total_steps // clock.period + 1
-        self.cols = np.array([i for s in clock.sensors for i in range(slots[s.name].start, slots[s.name].stop)], dtype=int)
-        self.outs = np.array([i for c in clock.controllers for i in c.output_index], dtype=int)
-        self.t = np.empty(n)
-        self.y = np.empty((n, len(self.cols)))
-        self.u = np.empty((n, len(self.outs)))
+    def __init__(self, clock: Clock, exp: Experiment):
+        self.clock, self.exp = clock, exp
+        slots = exp.sensor_slots
+        self.sensor_cols = [i for s in clock.sensors for i in range(slots[s.name].start, slots[s.name].stop)]
+        self.cols = np.array(self.sensor_cols + [i for c in clock.controllers for i in c.output_slots], dtype=int)
+        self.acts = np.array(exp._logged_actuators[id(clock)], dtype=int)
+        self.t = np.empty(0)
+        self.y = np.empty((0, len(self.cols)))
+        self.u = np.empty((0, len(self.acts)))
         self.k = 0
         self.sent = 0
 
-    def write(self, t, latest, commands) -> None:
-        k = self.k
-        if k < len(self.t):
-            self.t[k] = t
-            self.y[k] = latest[self.cols]
-            self.u[k] = commands[self.outs]
-            self.k = k + 1
+    def reserve(self, step: int) -> None:
+        """Room for the rows up to physics step ``step`` (at least doubling when it grows)."""
+        n = step // self.clock.period + 1
+        if n > len(self.t):
+            n = max(n, 2 * len(self.t))
+            for name in ("t", "y", "u"):
+                old = getattr(self, name)
+                new = np.empty((n, *old.shape[1:]))
+                new[: self.k] = old[: self.k]
+                setattr(self, name, new)
 
-    def series(self, exp: Experiment, start: int = 0) -> dict[str, Series]:
-        """The rows from ``start`` on, keyed by channel."""
+    def write(self, t: float) -> None:
+        if self.k == len(self.t):
+            self.reserve((self.k + 1) * self.clock.period)
+        k = self.k
+        self.t[k] = t
+        self.y[k] = self.exp.bus[self.cols]
+        self.u[k] = self.exp.commands[self.acts]
+        self.k = k + 1
+
+    def series(self, start: int = 0) -> dict[str, Series]:
+        """The rows from ``start`` on, keyed like the Result."""
         rows = slice(start, self.k)
-        t = self.t[rows]
-        names = list(exp.channels)
-        out = {f"sensors/{names[i]}": Series(t, self.y[rows, j]) for j, i in enumerate(self.cols)}
-        actuators = list(exp.actuators)
-        out.update({f"actuators/{actuators[i]}": Series(t, self.u[rows, j]) for j, i in enumerate(self.outs)})
+        t = self.t[rows].copy()
+        keys, names = self.exp.slot_keys, list(self.exp.actuators)
+        n = len(self.sensor_cols)
+        out = {keys[i]: Series(t, self.y[rows, j].copy()) for j, i in enumerate(self.cols[:n])}
+        out.update({f"actuators/{names[i]}": Series(t, self.u[rows, j].copy()) for j, i in enumerate(self.acts)})
+        out.update({keys[i]: Series(t, self.y[rows, n + j].copy()) for j, i in enumerate(self.cols[n:])})
         return out
 
-    def fresh(self, exp: Experiment) -> dict[str, Series]:
+    def fresh(self) -> dict[str, Series]:
         """The rows written since the last call."""
-        out = self.series(exp, self.sent)
+        out = self.series(self.sent)
         self.sent = self.k
         return out

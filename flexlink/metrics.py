@@ -125,12 +125,11 @@ def tracking(exp, result) -> dict[str, Tracking]:
     sensor's samples, as the controller saw it."""
     out = {}
     for name, ctrl in exp.controllers.items():
-        c = ctrl.config
-        signal = getattr(c, "reference", None)
-        if signal is None or not c.inputs:
+        signal = getattr(ctrl.config, "reference", None)
+        if signal is None or not ctrl.inputs or not ctrl.output_names():
             continue
-        t = result.t(f"actuators/{c.outputs[0]}")
-        key = f"sensors/{c.inputs[0]}"
+        t = result.t(f"controllers/{name}/{ctrl.output_names()[0]}")  # the controller's instants
+        key = exp.slot_keys[exp.slots[ctrl.inputs[0]]]
         held = np.searchsorted(result.t(key), t + 0.5 * exp.dt, side="right") - 1
         out[name] = Tracking(t, np.asarray(signal(t), float), result[key][held], signal)
     return out

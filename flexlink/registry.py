@@ -1,9 +1,11 @@
 """Kind-name registries for arms, sensors, actuators and controllers.
 
-Built-in kinds register with a decorator; third-party packages add kinds through Python entry
-points in the groups ``flexlink.arms``, ``flexlink.sensors``, ``flexlink.actuators`` and
-``flexlink.controllers`` (``[project.entry-points."flexlink.sensors"] my_gauge = "pkg.module:MyGauge"``).
-Scenarios only ever name kinds: no code is evaluated from a scenario.
+Every kind, built-in or third-party, arrives through a Python entry point in the groups
+``flexlink.arms``, ``flexlink.sensors``, ``flexlink.actuators`` and ``flexlink.controllers``
+(``[project.entry-points."flexlink.sensors"] my_gauge = "pkg.module:MyGauge"``; flexlink's own
+are listed in its ``pyproject.toml``), so the registry imports no layer above it. ``register``
+adds a kind at run time (tests, notebooks). Scenarios only ever name kinds: no code is evaluated
+from a scenario.
 """
 
 from __future__ import annotations

@@ -26,8 +26,9 @@ import mujoco
 import numpy as np
 
 from flexlink import modal
-from flexlink.arms import ARMS, Arm
+from flexlink.arms import Arm
 from flexlink.links import DISCRETIZATIONS, Link
+from flexlink.registry import ARMS
 from flexlink.scenario import Scenario
 
 DT_SAFETY = 0.5  # dt = DT_SAFETY * 2 / omega_max (semi-implicit Euler is stable for omega dt < 2)
@@ -112,7 +113,8 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
     structure stands (instruments: motors' reflected inertia and friction, probe sites), so that
     the dampers and the timestep are designed for the rig as it will run."""
     config = scenario.arm or ARMS.get("bench").Config()
-    arm = ARMS.get(config.kind)(config, scenario)
+    arm = ARMS.get(config.kind)(config, scenario.links, name=scenario.name, gravity=scenario.simulation.gravity,
+                                source=scenario.source)
     mj = arm.document()
     links: dict[str, Link] = {}
     for name, ls in scenario.links.items():

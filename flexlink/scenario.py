@@ -15,13 +15,11 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError,
 
 from flexlink import analytic
 from flexlink.beam import Beam, Material, Rectangle, Tube
+from flexlink.errors import ScenarioError, keyed
+from flexlink.registry import ARMS, ACTUATORS, CONTROLLERS, SENSORS
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
-
-
-class ScenarioError(Exception):
-    """A scenario that cannot be used; the message is one line naming file and key."""
 
 
 class Strict(BaseModel):
@@ -234,7 +232,7 @@ def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
     created; the last key is validated like any other."""
     for item in overrides:
         if "=" not in item:
-            raise ScenarioError(f"{source}: --set {item!r}: expected key.path=value")
+            raise keyed(source, f"--set {item!r}", "expected key.path=value")
         path, text = item.split("=", 1)
         keys = path.strip().split(".")
         node, schema = data, Scenario
@@ -244,11 +242,11 @@ def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
             if isinstance(node, dict) and key not in node and table is not None and issubclass(table, BaseModel):
                 node[key] = {}
             if not isinstance(node, dict) or key not in node:
-                raise ScenarioError(f"{source}: --set {path}: no key {'.'.join(keys[: depth + 1])!r}")
+                raise keyed(source, f"--set {path}", f"no key {'.'.join(keys[: depth + 1])!r}")
             node = node[key]
             schema = table if table is not None and issubclass(table, BaseModel) else None
         if not isinstance(node, dict):
-            raise ScenarioError(f"{source}: --set {path}: {'.'.join(keys[:-1])!r} is not a table")
+            raise keyed(source, f"--set {path}", f"{'.'.join(keys[:-1])!r} is not a table")
         node[keys[-1]] = _parse_value(text.strip())
     return data
 
@@ -278,14 +276,11 @@ def _validation_message(source: str, data: Any, exc: ValidationError, prefix: tu
     err = exc.errors()[0]
     more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
     msg = err["msg"].removeprefix("Value error, ")
-    return f"{source}: {_key_path(data, prefix + tuple(err['loc']))}: {msg}{more}"
+    return str(keyed(source, _key_path(data, prefix + tuple(err["loc"])), f"{msg}{more}"))
 
 
 def _instrument_configs(data: dict, section: str, source: str) -> dict:
     """Validate each ``[section.NAME]`` table against the Config of its ``kind``."""
-    from flexlink import controllers, instruments  # noqa: F401  (register the built-in kinds)
-    from flexlink.registry import ACTUATORS, CONTROLLERS, SENSORS
-
     registry = {"sensors": SENSORS, "actuators": ACTUATORS, "controllers": CONTROLLERS}[section]
     return {name: _kind_config(registry, table, (section, name), data, source)
             for name, table in data.get(section, {}).items()}
@@ -293,8 +288,6 @@ def _instrument_configs(data: dict, section: str, source: str) -> dict:
 
 def _arm_config(data: dict, source: str):
     """The ``[arm]`` table validated against the Config of its ``kind`` (default: the bench)."""
-    from flexlink.arms import ARMS
-
     return _kind_config(ARMS, data.get("arm", {"kind": "bench"}), ("arm",), data, source)
 
 
@@ -302,11 +295,11 @@ def _kind_config(registry, table: Any, key: tuple, data: dict, source: str):
     """A table validated against the Config of the kind it names; errors name the key."""
     path = ".".join(key)
     if not isinstance(table, dict) or "kind" not in table:
-        raise ScenarioError(f"{source}: {path}.kind: a kind is required")
+        raise keyed(source, f"{path}.kind", "a kind is required")
     try:
         cls = registry.get(table["kind"])
     except KeyError as exc:
-        raise ScenarioError(f"{source}: {path}.kind: {exc.args[0]}") from None
+        raise keyed(source, f"{path}.kind", exc.args[0]) from None
     try:
         return cls.Config.model_validate(table)
     except ValidationError as exc:

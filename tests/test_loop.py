@@ -158,7 +158,7 @@ def test_same_seed_gives_identical_series_and_the_api_returns_arrays(tmp_path):
     rebuilt = experiment(tmp_path, "seed004_clamped_chain", NOISY, "links.beam.elements=4").run()
     other = experiment(tmp_path, "seed004_clamped_chain", NOISY, "links.beam.elements=4",
                        "simulation.seed=8").run()
-    assert set(first.keys()) == {"sensors/hinge", "sensors/tip_hinge", "actuators/force"}
+    assert set(first.keys()) == {"sensors/hinge", "sensors/tip_hinge", "actuators/force", "controllers/servo/force"}
     samples = round(0.2 * 1000) + 1
     for key in first.keys():
         assert isinstance(first[key], np.ndarray) and first[key].shape == (samples,)

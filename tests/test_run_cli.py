@@ -89,7 +89,7 @@ def test_read_only_output_folder(flexlink, tmp_path):
 
 
 def test_failure_during_the_run_leaves_no_recording(flexlink, tmp_path, monkeypatch):
-    def broken(self, duration=None, on_sample=None, on_series=None):
+    def broken(self, duration=None, on_sample=None, on_series=None, seed=None):
         on_sample(0.0, self.rig.data)  # a frame is already written to the temporary file
         raise RuntimeError("physics diverged")
 

@@ -32,7 +32,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from flexlink.links import Link
 from flexlink.links.base import fmt
-from flexlink.scenario import LinkSpec, Scenario, ScenarioError
+from flexlink.errors import ScenarioError, keyed
+from flexlink.scenario import LinkSpec
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 TINY_INERTIA = 1e-9
@@ -71,20 +72,23 @@ class Arm:
     mounts: ClassVar[tuple[str, ...]] = ()
     held: ClassVar[tuple[str, ...]] = ()
 
-    def __init__(self, config: ArmConfig, scenario: Scenario):
+    def __init__(self, config: ArmConfig, links: dict[str, LinkSpec], *, name: str, gravity, source: str):
+        """``links``: the scenario's link specs by name; ``name`` and ``gravity`` go into the
+        MJCF; ``source`` (the scenario file) into error messages."""
         self.config = config
-        self.scenario = scenario
+        self.links = links
+        self.name, self.gravity, self.source = name, gravity, source
         self.pins: list[tuple[str, str]] = []  # (tip site, anchor site) of each pinned tip
 
     def error(self, key: str, message: str) -> ScenarioError:
-        return ScenarioError(f"{self.scenario.source}: {key}: {message}")
+        return keyed(self.source, key, message)
 
     # ---- the rigid parts ------------------------------------------------------------------
     def document(self) -> ET.Element:
         """The ``<mujoco>`` document with the arm's parts, its parameters applied."""
-        mj = ET.Element("mujoco", model=self.scenario.name)
+        mj = ET.Element("mujoco", model=self.name)
         ET.SubElement(mj, "compiler", angle="radian", autolimits="true")
-        ET.SubElement(mj, "option", gravity=fmt(self.scenario.simulation.gravity))
+        ET.SubElement(mj, "option", gravity=fmt(self.gravity))
         world = ET.SubElement(mj, "worldbody")
         if self.model is not None:
             parts = ET.parse(MODELS / self.model).getroot()
@@ -106,7 +110,7 @@ class Arm:
         """Mount -> the link on it; every link names a mount of the arm, each mount at most once."""
         out: dict[str, str] = {}
         mounts = ", ".join(self.mounts)
-        for name, spec in self.scenario.links.items():
+        for name, spec in self.links.items():
             key = f"links.{name}.mount"
             if spec.mount is None:
                 raise self.error(key, f"a {self.kind} arm needs a mount (mounts: {mounts})")
@@ -165,7 +169,7 @@ class Arm:
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)  # flex vertex positions need more than mj_kinematics
         for name, link in links.items():
-            if self.scenario.links[name].tip.kind != "pinned":
+            if self.links[name].tip.kind != "pinned":
                 continue
             anchor = f"{name}_tip_anchor"
             try:

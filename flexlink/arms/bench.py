@@ -12,7 +12,6 @@ from typing import Literal
 
 from flexlink.arms.base import Arm, ArmConfig
 from flexlink.links.base import fmt
-from flexlink.registry import ARMS
 from flexlink.scenario import LinkSpec
 
 BENCH_SPACING = 0.3  # m between neighbouring benches along y
@@ -22,14 +21,13 @@ class BenchConfig(ArmConfig):
     kind: Literal["bench"] = "bench"
 
 
-@ARMS.register("bench")
 class Bench(Arm):
     Config = BenchConfig
 
     def mount(self, mj: ET.Element, name: str, spec: LinkSpec):
         if spec.mount is not None:
             raise self.error(f"links.{name}.mount", "the bench has no mounts (give an [arm] table)")
-        y = list(self.scenario.links).index(name) * BENCH_SPACING
+        y = list(self.links).index(name) * BENCH_SPACING
         world = mj.find("worldbody")
         if spec.root.kind == "clamped":
             return world, (0.0, y, 0.0)

@@ -6,14 +6,12 @@ from __future__ import annotations
 from typing import Literal
 
 from flexlink.arms.base import Arm, ArmConfig
-from flexlink.registry import ARMS
 
 
 class ClampConfig(ArmConfig):
     kind: Literal["clamp"] = "clamp"
 
 
-@ARMS.register("clamp")
 class Clamp(Arm):
     Config = ClampConfig
     model = "clamp.xml"

@@ -17,7 +17,6 @@ from pydantic import Field
 
 from flexlink.arms.base import Arm, ArmConfig, planar_inertial, quat_z
 from flexlink.links.base import fmt
-from flexlink.registry import ARMS
 
 Positive = Annotated[float, Field(gt=0)]
 
@@ -37,7 +36,6 @@ class LSMConfig(ArmConfig):
     shoulder_locked: bool = False
 
 
-@ARMS.register("lsm")
 class LSM(Arm):
     Config = LSMConfig
     model = "lsm.xml"

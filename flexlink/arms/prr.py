@@ -31,7 +31,6 @@ from pydantic import Field
 
 from flexlink.arms.base import Arm, ArmConfig, planar_inertial, quat_z
 from flexlink.links.base import fmt
-from flexlink.registry import ARMS
 
 Positive = Annotated[float, Field(gt=0)]
 GUIDE_ANGLES = np.radians([-90.0, 30.0, 150.0])
@@ -90,7 +89,6 @@ class PRRConfig(ArmConfig):
     platform_inertia: Positive
 
 
-@ARMS.register("3prr")
 class PRR(Arm):
     Config = PRRConfig
     model = "prr.xml"
@@ -104,7 +102,7 @@ class PRR(Arm):
             raise self.error("links", f"a 3prr arm needs a link on each of {', '.join(self.mounts)} "
                              f"(none on {', '.join(missing)})")
         for name in on.values():
-            if self.scenario.links[name].tip.kind != "pinned":
+            if self.links[name].tip.kind != "pinned":
                 raise self.error(f"links.{name}.tip", "a 3prr link's tip is pinned to the platform")
         return [on[m] for m in self.mounts]
 
@@ -112,7 +110,7 @@ class PRR(Arm):
         c = self.config
         lengths = []
         for name in self._links_on_mounts():
-            spec = self.scenario.links[name]
+            spec = self.links[name]
             lengths.append(spec.length + (spec.root.offset if spec.root.kind == "hub" else 0.0))
         radial = np.stack([np.cos(GUIDE_ANGLES), np.sin(GUIDE_ANGLES)], axis=1)
         self.geometry = PRRGeometry(c.guide_distance * radial, _perp(radial), c.platform_radius * radial,

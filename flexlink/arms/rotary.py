@@ -11,14 +11,12 @@ from __future__ import annotations
 from typing import Literal
 
 from flexlink.arms.base import Arm, ArmConfig
-from flexlink.registry import ARMS
 
 
 class RotaryConfig(ArmConfig):
     kind: Literal["rotary"] = "rotary"
 
 
-@ARMS.register("rotary")
 class Rotary(Arm):
     Config = RotaryConfig
     model = "rotary.xml"

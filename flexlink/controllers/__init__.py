@@ -1,7 +1,6 @@
 """Layer 5: controllers, one protocol (``reset``, ``step(t, inputs) -> outputs``, a rate),
-organised by family. Importing this package registers the built-in kinds."""
+organised by family; the kinds are entry points of the group ``flexlink.controllers``."""
 
-from flexlink.controllers import pid, trajectory  # noqa: F401  (registers kinds)
 from flexlink.controllers.base import Controller, ControllerConfig
 
 __all__ = ["Controller", "ControllerConfig"]

@@ -1,39 +1,91 @@
-"""The controller protocol shared by every family."""
+"""The controller protocol shared by every family: named ports on the experiment's signal bus.
+
+A controller reads slots of the bus (sensor channels, other controllers' signals
+``<controller>.<signal>``) at its sample instants and returns one vector: a command for each
+actuator in ``outputs`` (held between samples, zero-order hold; several controllers' commands
+on one actuator add), followed by the kind's extra signals (``signal_names``). Every output is
+published on the bus, commands as ``<controller>.<actuator>``, so other controllers and the
+recording can read them (python-control's named ports, ``iosys.py``, and ``summing_junction``).
+"""
 
 from __future__ import annotations
 
 from typing import Annotated, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 
 class ControllerConfig(BaseModel):
-    """``rate`` [Hz] is the controller's sample rate; ``inputs`` name sensor channels (read at
-    its sample instants), ``outputs`` name actuators (held between samples: zero-order hold).
-    ``delay`` adds a one-sample computation delay: outputs computed at t_k apply at t_k+1."""
+    """``rate`` [Hz] is the controller's sample rate. ``inputs`` name bus slots read at its
+    sample instants: a list in the order of the kind's ``input_ports``, or a table
+    ``{port = slot}``. ``outputs`` name the actuators its commands drive (none: a controller
+    that only publishes signals). ``delay`` adds a one-sample computation delay: outputs
+    computed at t_k apply at t_k+1. ``active = [t_on, t_off]`` [s]: outside it the controller
+    is not stepped and its outputs are 0."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     kind: str
     rate: Annotated[float, Field(gt=0)]
-    inputs: list[str] = []
-    outputs: Annotated[list[str], Field(min_length=1)]
+    inputs: list[str] | dict[str, str] = []
+    outputs: list[str] = []
     delay: bool = False
+    active: tuple[float, float] | None = None
+
+    @field_validator("active")
+    @classmethod
+    def _window(cls, active):
+        if active is not None and not active[0] < active[1]:
+            raise ValueError(f"[t_on, t_off] needs t_on < t_off, got {list(active)}")
+        return active
 
 
 class Controller:
     Config: ClassVar[type[ControllerConfig]] = ControllerConfig
     kind: ClassVar[str] = ""
-    #: number of inputs the law needs (None: any)
-    n_inputs: ClassVar[tuple[int, ...] | None] = None
+    #: names of the input ports in order (None: any number of unnamed inputs)
+    input_ports: ClassVar[tuple[str, ...] | None] = None
+    #: how many of ``input_ports`` must be connected (the rest are optional); None: all
+    required_ports: ClassVar[int | None] = None
 
     def __init__(self, name: str, config: ControllerConfig):
         self.name = name
         self.config = config
         self.dt = 1.0 / config.rate
-        if self.n_inputs is not None and len(config.inputs) not in self.n_inputs:
-            raise ValueError(f"inputs: {self.kind} takes {' or '.join(map(str, self.n_inputs))} inputs")
+        self.inputs = self._connect(config.inputs)
         self.reset()
+
+    def _connect(self, inputs: list[str] | dict[str, str]) -> list[str]:
+        """The bus slots of the connected ports, in port order."""
+        ports = self.input_ports
+        if isinstance(inputs, dict):
+            if ports is None:
+                raise ValueError(f"inputs: a {self.kind} controller takes a list of inputs, not a table")
+            unknown = sorted(set(inputs) - set(ports))
+            if unknown:
+                raise ValueError(f"inputs: {self.kind} has no port {unknown[0]!r} (ports: {', '.join(ports)})")
+            given = [p for p in ports if p in inputs]
+            if given != list(ports[: len(given)]):
+                raise ValueError(f"inputs: connect the ports of {self.kind} in order: {', '.join(ports)}")
+            inputs = [inputs[p] for p in given]
+        if ports is not None:
+            least = len(ports) if self.required_ports is None else self.required_ports
+            if not least <= len(inputs) <= len(ports):
+                count = str(len(ports)) if least == len(ports) else f"{least} to {len(ports)}"
+                raise ValueError(f"inputs: {self.kind} takes {count} inputs ({', '.join(ports)})")
+        return list(inputs)
+
+    def connected(self, port: str) -> bool:
+        """Whether the named input port is connected."""
+        return self.input_ports is not None and self.input_ports.index(port) < len(self.inputs)
+
+    def signal_names(self) -> list[str]:
+        """The kind's published signals after the commands (default: none)."""
+        return []
+
+    def output_names(self) -> list[str]:
+        """Every output port: the commands (named after their actuators), then the signals."""
+        return list(self.config.outputs) + self.signal_names()
 
     def bind(self, rig) -> None:
         """Take what the law needs from the built rig, e.g. an arm's kinematics (default: nothing)."""
@@ -42,5 +94,5 @@ class Controller:
         """Clear internal state before a run."""
 
     def step(self, t: float, inputs: np.ndarray) -> np.ndarray:
-        """Outputs (one per actuator in ``config.outputs``) from the inputs sampled at t."""
+        """The outputs (``output_names``) from the inputs sampled at t, in port order."""
         raise NotImplementedError

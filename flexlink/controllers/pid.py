@@ -1,9 +1,9 @@
 """PID/PD joint control and open-loop drive.
 
 ``pid``: u = K_p e + K_i integral(e) dt - K_d dy/dt with e = r(t) - y (derivative on the
-measurement, so a reference step gives no derivative kick). With two inputs the second is the
-measured rate (a tachometer: seed 004's collocated PD tau = K_p (theta_r - theta) - K_v
-theta_dot); with one, dy/dt is the backward difference of y. Output limited to
+measurement, so a reference step gives no derivative kick). Input ports: ``measured`` y and,
+optionally, ``rate``, the measured dy/dt (a tachometer: seed 004's collocated PD
+tau = K_p (theta_r - theta) - K_v theta_dot); without it, dy/dt is the backward difference of y. Output limited to
 ``output_limit`` with conditional integration (no wind-up).
 ``open_loop``: u = signal(t), e.g. an exciter voltage or a chirp.
 """
@@ -16,7 +16,6 @@ import numpy as np
 from pydantic import Field
 
 from flexlink.controllers.base import Controller, ControllerConfig
-from flexlink.registry import CONTROLLERS
 from flexlink.signals import Constant, Signal
 
 
@@ -30,10 +29,10 @@ class PIDConfig(ControllerConfig):
     outputs: Annotated[list[str], Field(min_length=1, max_length=1)]
 
 
-@CONTROLLERS.register("pid")
 class PID(Controller):
     Config = PIDConfig
-    n_inputs = (1, 2)
+    input_ports = ("measured", "rate")
+    required_ports = 1
 
     def reset(self) -> None:
         self.integral = 0.0
@@ -42,7 +41,7 @@ class PID(Controller):
     def step(self, t, inputs):
         c = self.config
         y = inputs[0]
-        if len(inputs) == 2:
+        if len(inputs) == 2:  # the rate port is connected
             rate = inputs[1]
         else:
             rate = 0.0 if self.previous is None else (y - self.previous) / self.dt
@@ -60,12 +59,12 @@ class PID(Controller):
 class OpenLoopConfig(ControllerConfig):
     kind: Literal["open_loop"] = "open_loop"
     signal: Signal
+    outputs: Annotated[list[str], Field(min_length=1)]
 
 
-@CONTROLLERS.register("open_loop")
 class OpenLoop(Controller):
     Config = OpenLoopConfig
-    n_inputs = (0,)
+    input_ports = ()
 
     def step(self, t, inputs):
         return np.full(len(self.config.outputs), float(self.config.signal(t)))

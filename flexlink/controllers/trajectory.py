@@ -8,8 +8,8 @@ kinematics (``flexlink.arms.prr``) so that no slider exceeds ``max_speed`` or
 omega = v_max / max|s'| and alpha = (a_max - max|s''| omega^2) / max|s'|, since
 s_i_tt = s_i' alpha + s_i'' theta_t^2. Each slider has a PD servo on its displacement from
 home, u_i = K_p (s_i_ref - s_i) + K_d (s_i_ref_t - s_i_t), limited to +-``output_limit``.
-Inputs: the three slider displacements, then the three slider rates; outputs: the three
-slider force actuators.
+Input ports: the three slider displacements ``s1``-``s3``, then the three slider rates
+``v1``-``v3``; outputs: the three slider force actuators.
 """
 
 from __future__ import annotations
@@ -21,7 +21,6 @@ from pydantic import Field
 
 from flexlink.arms.prr import PRR
 from flexlink.controllers.base import Controller, ControllerConfig
-from flexlink.registry import CONTROLLERS
 
 Positive = Annotated[float, Field(gt=0)]
 SAMPLES = 720  # points around the circle for the slider speed and acceleration bounds
@@ -38,10 +37,9 @@ class PRRCircleConfig(ControllerConfig):
     outputs: Annotated[list[str], Field(min_length=3, max_length=3)]
 
 
-@CONTROLLERS.register("prr_circle")
 class PRRCircle(Controller):
     Config = PRRCircleConfig
-    n_inputs = (6,)
+    input_ports = ("s1", "s2", "s3", "v1", "v2", "v3")
 
     def bind(self, rig):
         if not isinstance(rig.arm, PRR):

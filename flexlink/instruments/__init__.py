@@ -1,6 +1,6 @@
-"""Layer 4: sensors and actuators. Importing this package registers the built-in kinds."""
+"""Layer 4: sensors and actuators; the kinds are entry points of the groups
+``flexlink.sensors`` and ``flexlink.actuators``."""
 
-from flexlink.instruments import actuators, sensors  # noqa: F401  (register kinds)
 from flexlink.instruments.base import Actuator, InstrumentError, Sensor
 
 __all__ = ["Actuator", "InstrumentError", "Sensor"]

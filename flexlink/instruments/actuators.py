@@ -12,7 +12,6 @@ from pydantic import Field, field_validator
 from flexlink.beam import Rectangle
 from flexlink.instruments import piezo
 from flexlink.instruments.base import Actuator, InstrumentConfig, InstrumentError, PiezoLayerConfig
-from flexlink.registry import ACTUATORS
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
@@ -58,7 +57,6 @@ class MotorConfig(InstrumentConfig):
         return value
 
 
-@ACTUATORS.register("motor")
 class Motor(Actuator):
     """A native MuJoCo joint actuator (gear N, or N K_t for a current command; ctrlrange from
     the limits; exact first-order filter dynamics for the current loop) plus joint armature,
@@ -106,7 +104,6 @@ class JointForceConfig(InstrumentConfig):
     limit: Positive | None = None
 
 
-@ACTUATORS.register("joint_force")
 class JointForce(Actuator):
     Config = JointForceConfig
 
@@ -150,7 +147,6 @@ class PZTActuatorConfig(PiezoLayerConfig):
         return pair
 
 
-@ACTUATORS.register("pzt_actuator")
 class PZTActuator(Actuator):
     """Bending moment M = (M/V) V_patch on [x1, x2], applied as the link's moment pair.
 
@@ -195,7 +191,6 @@ class ExciterConfig(InstrumentConfig):
     force_limit: Positive | None = None
 
 
-@ACTUATORS.register("exciter")
 class Exciter(Actuator):
     """The force acts along the root frame's y axis (transverse to the undeformed link, in its
     bending plane) at the probe sites of the material point, through ``mj_applyFT``. Point

@@ -21,7 +21,6 @@ from flexlink import analytic
 from flexlink.beam import Rectangle
 from flexlink.instruments import piezo
 from flexlink.instruments.base import InstrumentError, PiezoLayerConfig, PiezoPreset, Sensor, SensorConfig
-from flexlink.registry import SENSORS
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
@@ -33,7 +32,6 @@ class JointConfig(SensorConfig):
     quantity: Literal["position", "velocity"] = "position"
 
 
-@SENSORS.register("joint")
 class JointSensor(Sensor):
     """Position [rad or m] or velocity of any hinge or slide joint (hub, slider)."""
 
@@ -54,7 +52,6 @@ class EncoderConfig(SensorConfig):
     resolution_deg: Positive = 0.072  # least count; seed 001: 5000 counts/rev
 
 
-@SENSORS.register("encoder")
 class Encoder(Sensor):
     """Incremental encoder: the joint angle truncated to whole counts (rad)."""
 
@@ -74,7 +71,6 @@ class TachometerConfig(SensorConfig):
     gain: float = 1.0  # V per rad/s
 
 
-@SENSORS.register("tachometer")
 class Tachometer(Sensor):
     """Tachogenerator: V = gain * joint rate."""
 
@@ -132,7 +128,6 @@ class StrainGaugeConfig(LinkSensorConfig):
         return self
 
 
-@SENSORS.register("strain_gauge")
 class StrainGauge(LinkSensor):
     """V = K_s w''(x) (seed 004 eq. 1); K_s from the bridge by ``piezo.strain_gauge_gain`` with
     the gauges on the section's surfaces (half depth)."""
@@ -251,7 +246,6 @@ class PztPatchConfig(PiezoSensorConfig):
         return self
 
 
-@SENSORS.register("pzt_patch")
 class PztPatch(PiezoSensor):
     """PZT or MFC patch used as a sensor: constant electrode width."""
 
@@ -287,7 +281,6 @@ class PvdfModalConfig(PiezoSensorConfig):
         return self
 
 
-@SENSORS.register("pvdf_modal")
 class PvdfModal(PiezoSensor):
     """Shaped PVDF modal sensor (seed 002 eqs. 1-3): with b proportional to phi_i'', the
     secondary orthogonality int phi_i'' phi_j'' dx = 0 (i != j) makes V proportional to the
@@ -330,7 +323,6 @@ class AccelerometerConfig(LinkSensorConfig):
         return self
 
 
-@SENSORS.register("accelerometer")
 class Accelerometer(LinkSensor):
     """Acceleration of the material point at x in the link's local frame there, hub and
     rigid-body motion included: transversally V = K_a (theta_tt (r + x) + w_tt) (seed 004
@@ -381,7 +373,6 @@ class TipPositionConfig(LinkSensorConfig):
     gain: float = 1.0  # V per m
 
 
-@SENSORS.register("tip_position")
 class TipPosition(LinkSensor):
     """Optical tip sensor (seed 001 section II: an LED on the hub and a position-sensitive
     detector): V = gain w(L), the tip's deflection from the hub line (the root frame's x axis)."""

@@ -1,0 +1,118 @@
+"""One run of a scenario as a record: what ``flexlink run``, ``compare`` and ``sweep`` share.
+
+``run_one`` builds the experiment, runs it and evaluates its metrics; it never prints, writes
+or exits. A bad scenario is a record with ``status = "invalid"`` and its one-line error, not an
+exception, so a sweep keeps going; the front ends format and write the record.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager, nullcontext
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from flexlink.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from flexlink.loop import Experiment, Result
+
+
+@dataclass
+class RunRecord:
+    """The outcome of one run: ``status`` is "ok" or "invalid" (``error`` then holds the
+    one-line message); ``wall_s`` covers building and running."""
+
+    source: str
+    overrides: list[str]
+    status: str
+    error: str | None = None
+    scenario: str | None = None
+    duration: float | None = None
+    seed: int | None = None
+    metrics: dict[str, Any] = field(default_factory=dict)
+    paper: dict[str, Any] = field(default_factory=dict)
+    result: Result | None = None
+    wall_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def report(self) -> dict:
+        """The content of ``metrics.json``."""
+        return {"scenario": self.scenario, "source": self.source, "duration": self.duration,
+                "metrics": self.metrics, "paper": self.paper}
+
+
+class Watcher:
+    """What a front end attaches to a run: called at every sample instant, with each chunk of
+    streamed series, and once with the result and its metrics (e.g. ``recording.Recorder``).
+    Each hook does nothing unless overridden."""
+
+    def on_sample(self, t, data) -> None:
+        pass
+
+    def on_series(self, chunk: dict) -> None:
+        pass
+
+    def finish(self, result: Result, values: dict) -> None:
+        pass
+
+
+class Watchers(Watcher):
+    """Several watchers as one, called in order (None entries skipped)."""
+
+    def __init__(self, *watchers: Watcher | None):
+        self.watchers = [w for w in watchers if w is not None]
+
+    def on_sample(self, t, data) -> None:
+        for w in self.watchers:
+            w.on_sample(t, data)
+
+    def on_series(self, chunk: dict) -> None:
+        for w in self.watchers:
+            w.on_series(chunk)
+
+    def finish(self, result: Result, values: dict) -> None:
+        for w in self.watchers:
+            w.finish(result, values)
+
+
+def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | None = None,
+            seed: int | None = None, *,
+            watch: Callable[[Experiment], AbstractContextManager[Watcher | None]] | None = None) -> RunRecord:
+    """Build and run the scenario at ``path`` with ``--set`` style ``overrides`` for
+    ``duration`` [s] (default: the scenario's) with ``seed`` (default: ``simulation.seed``).
+    ``watch(experiment)`` may open a context that yields a ``Watcher`` for the run."""
+    from flexlink import metrics  # the run's layers load with the first run, not with the CLI
+    from flexlink.loop import Experiment
+
+    start = time.perf_counter()
+    record = RunRecord(source=str(path), overrides=list(overrides), status="ok")
+    try:
+        exp = Experiment.from_file(path, list(overrides))
+    except ScenarioError as exc:
+        return _invalid(record, str(exc), start)
+    except ValueError as exc:
+        return _invalid(record, f"{path}: {exc}", start)
+    sim = exp.scenario.simulation
+    record.scenario, record.paper = exp.scenario.name, exp.scenario.paper
+    record.duration = sim.duration if duration is None else duration
+    record.seed = sim.seed if seed is None else seed
+    with (watch(exp) if watch is not None else nullcontext()) as watcher:
+        hooks = {} if watcher is None else {"on_sample": watcher.on_sample, "on_series": watcher.on_series}
+        record.result = exp.run(record.duration, seed=record.seed, **hooks)
+        record.metrics = metrics.evaluate(exp, record.result)
+        if watcher is not None:
+            watcher.finish(record.result, record.metrics)
+    record.wall_s = time.perf_counter() - start
+    return record
+
+
+def _invalid(record: RunRecord, message: str, start: float) -> RunRecord:
+    record.status, record.error = "invalid", message
+    record.wall_s = time.perf_counter() - start
+    return record
