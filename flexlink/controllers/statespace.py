@@ -13,7 +13,6 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from flexlink.controllers.base import Controller, ControllerConfig
-from flexlink.registry import CONTROLLERS
 
 Matrix = list[list[float]]
 
@@ -35,7 +34,6 @@ class StateSpaceConfig(ControllerConfig):
         return self
 
 
-@CONTROLLERS.register("statespace")
 class StateSpace(Controller):
     Config = StateSpaceConfig
 
@@ -61,8 +59,9 @@ class StateSpace(Controller):
         n = A.shape[0]
         if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n or D.shape != (C.shape[0], B.shape[1]):
             raise ValueError(f"matrices do not fit: A {A.shape}, B {B.shape}, C {C.shape}, D {D.shape}")
-        if B.shape[1] != len(c.inputs) or C.shape[0] != len(c.outputs):
-            raise ValueError(f"a {C.shape[0]}x{B.shape[1]} controller for {len(c.outputs)} outputs and {len(c.inputs)} inputs")
+        if B.shape[1] != len(self.inputs) or C.shape[0] != len(c.outputs):
+            raise ValueError(f"a {C.shape[0]}x{B.shape[1]} controller for {len(c.outputs)} outputs and "
+                             f"{len(self.inputs)} inputs")
         self.A, self.B, self.C, self.D = A, B, C, D
         self.reset()
 
