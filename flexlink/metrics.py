@@ -23,7 +23,7 @@ import numpy as np
 import scipy.signal
 
 from flexlink.instruments.sensors import LinkSensorConfig
-from flexlink.signals import Step
+from flexlink.signals import StepCommand
 
 RISE_BAND = (0.1, 0.9)
 SETTLING_BAND = 0.02
@@ -126,7 +126,7 @@ def tracking(exp, result) -> dict[str, Tracking]:
     out = {}
     for name, ctrl in exp.controllers.items():
         c = ctrl.config
-        signal = getattr(c, "reference", None)
+        signal = getattr(ctrl, "reference", None)  # as bound to the rig
         if signal is None or not c.inputs:
             continue
         t = result.t(f"actuators/{c.outputs[0]}")
@@ -146,7 +146,7 @@ def evaluate(exp, result) -> dict[str, Value]:
     out: dict[str, Value] = {}
     settled = []
     for name, track in tracking(exp, result).items():
-        if isinstance(track.signal, Step):
+        if isinstance(track.signal, StepCommand):
             step = step_response(track.t, track.measured, track.signal.amplitude, track.signal.t0)
             out.update({f"step.{name}.{k}": v for k, v in step.items()})
             if step["settling_time"] is not None:

@@ -3,16 +3,21 @@
 Each signal is a frozen pydantic model tagged by ``kind``; calling it with a time ``t`` [s]
 (a float or a numpy array) returns the value(s). A scenario writes one as a TOML table, e.g.
 ``{kind = "chirp", f0_hz = 1, f1_hz = 1000, duration = 30}`` (the MFC excitation of seed 003).
+A signal whose design comes from the model or the sample grid (a shaped or low-pass filtered
+step) is ``bind``-ed by the controller that uses it to the built rig and its rate.
 """
 
 from __future__ import annotations
 
 import math
+from functools import cached_property
 from typing import Annotated, Literal, Union
 
 import numpy as np
 import scipy.signal
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
+
+from flexlink import shaping
 
 Positive = Annotated[float, Field(gt=0)]
 Frequency = Annotated[float, Field(ge=0)]
@@ -29,6 +34,11 @@ class _Signal(BaseModel):
     def _evaluate(self, t: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def bind(self, rig, rate: float) -> _Signal:
+        """The signal as a controller sampling it at ``rate`` [Hz] on the built ``rig`` uses it
+        (design values taken from the model, times on the sample grid); default: itself."""
+        return self
+
 
 class Constant(_Signal):
     """y = value."""
@@ -40,12 +50,18 @@ class Constant(_Signal):
         return np.full_like(t, self.value)
 
 
-class Step(_Signal):
+class StepCommand(_Signal):
+    """A command that moves from 0 to ``amplitude``, starting at ``t0``: the step metrics
+    (``flexlink.metrics``) measure the response against this underlying step."""
+
+    amplitude: float = 1.0
+    t0: float = 0.0
+
+
+class Step(StepCommand):
     """y = amplitude for t >= t0, else 0."""
 
     kind: Literal["step"]
-    amplitude: float = 1.0
-    t0: float = 0.0
 
     def _evaluate(self, t):
         return np.where(t >= self.t0, self.amplitude, 0.0)
@@ -150,8 +166,124 @@ class PointToPoint(_Signal):
         return self.start + (self.end - self.start) * s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
 
 
+# ---- shaped and filtered steps (seed 004 sections 3.2, 4.2) ----------------------------------
+# an instant on the sample grid compared with a time accumulated in floating point
+_TIME_TOLERANCE = 1e-9
+
+
+def _model_modes(rig, link: str | None, n: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """Frequencies [Hz] and damping ratios of the first n in-plane bending modes of a link of
+    the built rig (``Rig.bending_modes``); the link may be omitted when the rig has one."""
+    if link is None:
+        if len(rig.links) != 1:
+            raise ValueError(f"from_model: the rig has links {', '.join(rig.links)}: name one with link = ...")
+        link = next(iter(rig.links))
+    if link not in rig.links:
+        raise ValueError(f"link: no link {link!r} (links: {', '.join(rig.links)})")
+    modes, bending = rig.bending_modes(link)
+    idx = bending[: n or rig.scenario.links[link].modes]
+    return modes.hz[idx], modes.damping_ratio[idx]
+
+
+class _FromModel(StepCommand):
+    """Design values given, or taken from the model's modes of ``link`` when bound
+    (``from_model = true``), scaled by 1 + ``frequency_error`` (seed 004's robustness case:
+    +0.3). ``sample_rate`` [Hz] is the controller's, set when bound."""
+
+    from_model: bool = False
+    link: str | None = None
+    frequency_error: Annotated[float, Field(gt=-1)] = 0.0
+    sample_rate: Positive | None = None
+
+    def _unbound(self) -> None:
+        if self.from_model:
+            raise ValueError(f"a {self.kind} with from_model = true takes its design from a rig: bind it first")
+
+
+class ShapedStep(_FromModel):
+    """The step convolved with a ZV, ZVD or ZVDD shaper (``flexlink.shaping``, seed 004
+    eq. 10-13) for each mode of ``frequencies_hz`` with ``damping`` (default 0); impulse times
+    on the sample grid of ``sample_rate`` when it is set."""
+
+    kind: Literal["shaped_step"]
+    shaper: Literal["zv", "zvd", "zvdd"] = "zvdd"
+    frequencies_hz: Annotated[list[Positive], Field(min_length=1)] | None = None
+    damping: list[Annotated[float, Field(ge=0, lt=1)]] | None = None
+    modes: Annotated[int, Field(ge=1)] | None = None  # from_model: how many (default: the link's)
+
+    @model_validator(mode="after")
+    def _design(self):
+        if self.from_model == (self.frequencies_hz is not None):
+            raise ValueError("give frequencies_hz or from_model = true (one of them)")
+        if self.damping is not None and (self.frequencies_hz is None or len(self.damping) != len(self.frequencies_hz)):
+            raise ValueError("damping needs one ratio per entry of frequencies_hz")
+        return self
+
+    def bind(self, rig, rate):
+        data = self.model_dump(exclude={"from_model", "modes", "frequency_error"})
+        if self.from_model:
+            hz, zeta = _model_modes(rig, self.link, self.modes)
+            data.update(frequencies_hz=hz.tolist(), damping=zeta.tolist())
+        data["frequencies_hz"] = [(1.0 + self.frequency_error) * f for f in data["frequencies_hz"]]
+        data["sample_rate"] = self.sample_rate or rate
+        return ShapedStep.model_validate(data)
+
+    @cached_property
+    def impulses(self) -> shaping.Shaper:
+        self._unbound()
+        f = [(1.0 + self.frequency_error) * f for f in self.frequencies_hz]
+        shaper = shaping.multi_mode(self.shaper, f, self.damping or [0.0] * len(f))
+        return shaper.rounded(1.0 / self.sample_rate) if self.sample_rate else shaper
+
+    def _evaluate(self, t):
+        imp = self.impulses
+        reached = (t[..., None] - self.t0 - imp.times) >= -_TIME_TOLERANCE
+        return self.amplitude * np.sum(np.where(reached, imp.amplitudes, 0.0), axis=-1)
+
+
+class LowpassStep(_FromModel):
+    """The step through an n-th order Butterworth low-pass discretised at ``sample_rate``
+    (seed 004 section 3.2.2), held between samples. Cut-off ``cutoff_hz``, or from the model:
+    ``cutoff_ratio`` times its first mode (seed 004 section 4.2: 50 %)."""
+
+    kind: Literal["lowpass_step"]
+    order: Annotated[int, Field(ge=1, le=10)] = 3
+    cutoff_hz: Positive | None = None
+    cutoff_ratio: Positive = 0.5
+
+    @model_validator(mode="after")
+    def _design(self):
+        if self.from_model == (self.cutoff_hz is not None):
+            raise ValueError("give cutoff_hz or from_model = true (one of them)")
+        return self
+
+    def bind(self, rig, rate):
+        data = self.model_dump(exclude={"from_model", "frequency_error", "cutoff_ratio"})
+        if self.from_model:
+            hz, _ = _model_modes(rig, self.link, 1)
+            data["cutoff_hz"] = self.cutoff_ratio * float(hz[0])
+        data["cutoff_hz"] *= 1.0 + self.frequency_error
+        data["sample_rate"] = self.sample_rate or rate
+        return LowpassStep.model_validate(data)
+
+    @cached_property
+    def response(self):
+        """Unit-step response of the discrete filter by sample index."""
+        self._unbound()
+        if self.sample_rate is None:
+            raise ValueError("a lowpass_step is discrete: it needs sample_rate (or a controller to bind it)")
+        cutoff = (1.0 + self.frequency_error) * self.cutoff_hz
+        return shaping.StepResponse(shaping.butterworth(self.order, cutoff, self.sample_rate))
+
+    def _evaluate(self, t):
+        response = self.response
+        k = np.floor((t - self.t0) * self.sample_rate + 1e-6)
+        return np.where(k >= 0, self.amplitude * response(np.maximum(k, 0).astype(int)), 0.0)
+
+
 Signal = Annotated[
-    Union[Constant, Step, Ramp, Sine, SumOfSines, Chirp, PointToPoint], Field(discriminator="kind")
+    Union[Constant, Step, Ramp, Sine, SumOfSines, Chirp, PointToPoint, ShapedStep, LowpassStep],
+    Field(discriminator="kind"),
 ]
 
 _SIGNAL = TypeAdapter(Signal)

@@ -35,6 +35,13 @@ class PID(Controller):
     Config = PIDConfig
     n_inputs = (1, 2)
 
+    def __init__(self, name, config):
+        self.reference = config.reference  # bound to the rig and the rate in ``bind``
+        super().__init__(name, config)
+
+    def bind(self, rig):
+        self.reference = self.config.reference.bind(rig, self.config.rate)
+
     def reset(self) -> None:
         self.integral = 0.0
         self.previous: float | None = None
@@ -47,7 +54,7 @@ class PID(Controller):
         else:
             rate = 0.0 if self.previous is None else (y - self.previous) / self.dt
             self.previous = y
-        error = float(c.reference(t)) - y
+        error = float(self.reference(t)) - y
         u = c.kp * error + c.ki * (self.integral + error * self.dt) - c.kd * rate
         limit = c.output_limit
         if limit is None or abs(u) < limit:
@@ -67,5 +74,12 @@ class OpenLoop(Controller):
     Config = OpenLoopConfig
     n_inputs = (0,)
 
+    def __init__(self, name, config):
+        self.signal = config.signal  # bound to the rig and the rate in ``bind``
+        super().__init__(name, config)
+
+    def bind(self, rig):
+        self.signal = self.config.signal.bind(rig, self.config.rate)
+
     def step(self, t, inputs):
-        return np.full(len(self.config.outputs), float(self.config.signal(t)))
+        return np.full(len(self.config.outputs), float(self.signal(t)))
