@@ -209,9 +209,13 @@ def run(path: ScenarioArg,
         values = metrics.evaluate(exp, result)
         if recorder:
             recorder.finish(result, values)
+        defined, undefined = metrics.jsonable(values)
+        warnings = metrics.resolution_warnings(exp, duration)
         report = {"scenario": exp.scenario.name, "source": str(path), "duration": duration,
-                  "metrics": values, "paper": exp.scenario.paper}
-        json_tmp.write_text(json.dumps(report, indent=2) + "\n")
+                  "metrics": defined, "undefined": undefined, "warnings": warnings, "paper": exp.scenario.paper}
+        json_tmp.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
+    for warning in warnings:
+        print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
     rows = metrics.comparison(values, exp.scenario.paper)
     if rows:
         _print_metrics(rows)
@@ -257,6 +261,48 @@ def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]
     if exe is None:
         fail("no rerun viewer found (install rerun-sdk)")
     raise typer.Exit(subprocess.call([exe, str(path)]))
+
+
+# ---- reproductions ----------------------------------------------------------------------------
+@app.command("compare")
+def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (reproductions/*.toml).")],
+             json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+             save: Annotated[Optional[Path], typer.Option(
+                 "--save", help="Folder for each run's recording (<run>.rrd) and the comparison (<name>.json).")] = None,
+             plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw the runs side by side into FILE.png.")] = None,
+             strict: Annotated[bool, typer.Option("--strict", help="Exit 1 if a row fails.")] = False) -> None:
+    """Rerun a paper's experiments and print simulated vs paper, with tolerances and sources."""
+    from flexlink import compare, metrics
+
+    loaded = _checked(path, lambda: compare.load(path))
+    if save is not None:
+        if save.exists() and not save.is_dir():
+            fail(f"--save {save}: not a folder")
+        save.mkdir(parents=True, exist_ok=True)
+    result = _checked(path, lambda: compare.compare(loaded, save))
+    report = result.to_json()
+    if plot is not None:
+        with atomic_output(plot) as tmp:
+            _checked(path, lambda: compare.plot(loaded, result, tmp))
+    if save is not None:
+        write_atomic(save / f"{result.reproduction}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
+    if json_out:
+        print(json.dumps(report, indent=2, allow_nan=False))
+    else:
+        console = Console()
+        if not console.is_terminal:
+            console.width = 200
+        table = Table(title=f"{result.reproduction}: {result.passed} passed, {result.failed} failed")
+        for col in ("run", "metric", "simulated", "paper", "tolerance", "pass", "source"):
+            table.add_column(col, justify="right" if col in ("simulated", "paper") else "left", overflow="fold")
+        for row in report["rows"]:
+            table.add_row(row["run"], row["metric"], metrics.text(row["simulated"]), metrics.text(row["paper"]),
+                          compare.tolerance_text(row["tolerance"]), "pass" if row["pass"] else "FAIL", row["source"])
+        console.print(table)
+        for note in report["notes"]:
+            print(f"note: {note}")
+    if strict and result.failed:
+        raise typer.Exit(1)
 
 
 def main() -> None:

@@ -12,6 +12,15 @@ names, so the run prints simulated and reported values side by side:
   frequencies of the amplitude spectrum, ascending) — for every channel of a sensor on a link
   (strain gauges, piezo patches and films, accelerometers, tip position);
 * ``effort.<actuator>.rms``, ``.peak`` of the commands of each actuator a controller drives.
+
+A metric that has no value for a run is ``Undefined`` with the reason (JSON: ``null``, the
+reason under ``"undefined"``; ``jsonable``): a settling time when the run ends outside the band,
+an overshoot when the response never reached the target, a non-finite number.
+
+Building blocks for reproductions (``flexlink.compare``): windowed statistics over
+[t0, t1] (``window_stat``), the reduction of a metric against a baseline and the attenuation
+between two windows (``reduction_pct``), Welch's PSD (``welch_psd``) and the spectral peak
+nearest each given frequency (``nearest_peaks``).
 """
 
 from __future__ import annotations
@@ -32,7 +41,22 @@ N_PEAKS = 3
 # lobe is at -31.5 dB = 2.7 %)
 PEAK_FLOOR = 0.05
 
-Value = float | list[float] | None
+
+
+@dataclass(frozen=True)
+class Undefined:
+    """A metric without a value for this run, and why."""
+
+    reason: str
+
+    def __bool__(self) -> bool:
+        return False
+
+    def __str__(self) -> str:
+        return f"undefined ({self.reason})"
+
+
+Value = float | list[float] | Undefined
 
 
 # ---- step response --------------------------------------------------------------------------
@@ -55,22 +79,29 @@ def step_response(t: np.ndarray, y: np.ndarray, target: float, t0: float = 0.0) 
     y0 = y[before[-1]] if len(before) else y[0]
     after = t >= t0
     if not after.any() or target == y0:
-        return {"rise_time": None, "settling_time": None, "overshoot_pct": None}
+        why = Undefined("no samples after the step" if not after.any() else "the step does not move the target")
+        return {"rise_time": why, "settling_time": why, "overshoot_pct": why}
     t, s = t[after] - t0, (y[after] - y0) / (target - y0)
     lo, hi = (_first_crossing(t, s, level) for level in RISE_BAND)
     outside = np.flatnonzero(np.abs(s - 1.0) > SETTLING_BAND)
     if len(outside) == 0:
         settling = 0.0
     elif outside[-1] == len(s) - 1:
-        settling = None
+        settling = Undefined(f"the run ends outside the {100 * SETTLING_BAND:g} % band")
     else:
         k = outside[-1]
         level = 1.0 + math.copysign(SETTLING_BAND, s[k] - 1.0)
         settling = float(t[k] + (level - s[k]) / (s[k + 1] - s[k]) * (t[k + 1] - t[k]))
+    peak_s = float(s.max())
+    if peak_s >= 1.0 or not isinstance(settling, Undefined):
+        overshoot = 100.0 * max(0.0, peak_s - 1.0)
+    else:  # still on its way: the overshoot is yet to come, or not
+        overshoot = Undefined(f"the response has not reached the target (at most {100 * peak_s:.3g} % of the step)")
     return {
-        "rise_time": None if lo is None or hi is None else hi - lo,
+        "rise_time": Undefined(f"the response never reached {100 * RISE_BAND[1]:g} % of the step")
+        if lo is None or hi is None else hi - lo,
         "settling_time": settling,
-        "overshoot_pct": 100.0 * max(0.0, float(s.max()) - 1.0),
+        "overshoot_pct": overshoot,
     }
 
 
@@ -99,10 +130,15 @@ def spectral_peaks(f: np.ndarray, a: np.ndarray, n: int = N_PEAKS) -> list[float
         return []
     k, _ = scipy.signal.find_peaks(a, height=PEAK_FLOOR * a.max())
     k = np.sort(k[np.argsort(a[k])[::-1][:n]])
+    return (f[0] + _refined_bins(a, k) * (f[1] - f[0])).tolist()
+
+
+def _refined_bins(a: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Fractional bin of each local maximum k of a: the vertex of the parabola through the log
+    amplitudes of bins k - 1, k, k + 1."""
     la, lb, lc = (np.log(np.maximum(a[k + d], 1e-300)) for d in (-1, 0, 1))
     curvature = la - 2.0 * lb + lc  # < 0 at a strict maximum
-    offset = np.divide(0.5 * (la - lc), curvature, out=np.zeros_like(la), where=curvature < 0)
-    return ((k + offset) * (f[1] - f[0])).tolist()
+    return k + np.divide(0.5 * (la - lc), curvature, out=np.zeros_like(la), where=curvature < 0)
 
 
 # ---- what the experiment's controllers track --------------------------------------------------
@@ -149,7 +185,7 @@ def evaluate(exp, result) -> dict[str, Value]:
         if isinstance(track.signal, StepCommand):
             step = step_response(track.t, track.measured, track.signal.amplitude, track.signal.t0)
             out.update({f"step.{name}.{k}": v for k, v in step.items()})
-            if step["settling_time"] is not None:
+            if not isinstance(step["settling_time"], Undefined):
                 settled.append(track.signal.t0 + step["settling_time"])
     for channel in vibration_channels(exp):
         t, y = result.t(f"sensors/{channel}"), result[f"sensors/{channel}"]
@@ -163,32 +199,170 @@ def evaluate(exp, result) -> dict[str, Value]:
         if f"actuators/{name}" in result.series:  # driven by a controller
             u = result[f"actuators/{name}"]
             out[f"effort.{name}.rms"], out[f"effort.{name}.peak"] = rms(u), peak(u)
+    return {k: _finite(v) for k, v in out.items()}
+
+
+def _finite(value: Value) -> Value:
+    if isinstance(value, float) and not math.isfinite(value):
+        return Undefined(f"not finite ({value})")
+    if isinstance(value, list) and not all(math.isfinite(v) for v in value):
+        return Undefined("not finite")
+    return value
+
+
+def jsonable(values: dict[str, Value]) -> tuple[dict, dict[str, str]]:
+    """(values with ``null`` for the undefined ones, {name: reason}): strict JSON, no NaN."""
+    values = {k: _finite(v) for k, v in values.items()}
+    return ({k: None if isinstance(v, Undefined) else v for k, v in values.items()},
+            {k: v.reason for k, v in values.items() if isinstance(v, Undefined)})
+
+
+def resolution_warnings(exp, duration: float) -> list[str]:
+    """Warnings for a run too short for its spectra to resolve the modes its links report: a
+    Hann window of length T has a main lobe 2/T wide on either side, so the first mode needs
+    f_1 > 2/T (apart from the static part) and neighbouring modes a spacing above 2/T."""
+    from flexlink.analysis import analytic_modes
+
+    out = []
+    if not vibration_channels(exp):
+        return out
+    for name in exp.rig.links:
+        hz = np.asarray(analytic_modes(exp.rig, name).hz, float)
+        gap = float(np.min(np.concatenate([hz[:1], np.diff(hz)])))
+        if duration < 2.0 / gap:
+            out.append(f"links.{name}: a {duration:g} s run cannot resolve its modes at "
+                       f"{', '.join(f'{f:.3g}' for f in hz)} Hz in a spectrum (needs at least {2.0 / gap:.3g} s)")
+    return out
+
+
+# ---- windows, reductions, spectra (reproductions) -----------------------------------------
+WINDOW_STATS = ("rms", "peak", "mean", "mean_abs", "peak_to_peak")
+
+
+def window(t: np.ndarray, y: np.ndarray, t0: float | None = None, t1: float | None = None):
+    """The samples with t0 <= t <= t1 (either bound open when None)."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    keep = np.ones(len(t), bool)
+    if t0 is not None:
+        keep &= t >= t0 - 1e-9
+    if t1 is not None:
+        keep &= t <= t1 + 1e-9
+    return t[keep], y[keep]
+
+
+def window_stat(t, y, stat: str, t0: float | None = None, t1: float | None = None) -> float | Undefined:
+    """``rms``, ``peak`` (largest |y|), ``mean``, ``mean_abs`` (the mean amplitude) or
+    ``peak_to_peak`` of y over [t0, t1]."""
+    tw, yw = window(t, y, t0, t1)
+    if len(yw) == 0:
+        span = f"[{t[0]:g}, {t[-1]:g}] s" if len(t) else "no samples"
+        return Undefined(f"no samples in [{t0}, {t1}] s (the run covers {span})")
+    value = {"rms": rms, "peak": peak, "mean": lambda v: float(np.mean(v)),
+             "mean_abs": lambda v: float(np.mean(np.abs(v))),
+             "peak_to_peak": lambda v: float(np.ptp(v))}[stat](yw)
+    return _finite(value)
+
+
+def reduction_pct(value: Value, reference: Value) -> float | Undefined:
+    """100 (1 - value / reference) [%]: the reduction of a metric against a baseline run, or the
+    attenuation between two windows of one run (reference: the earlier window)."""
+    for v in (value, reference):
+        if isinstance(v, Undefined):
+            return v
+    if not isinstance(value, (int, float)) or not isinstance(reference, (int, float)):
+        return Undefined("a reduction needs two numbers")
+    if reference == 0.0:
+        return Undefined("the reference value is 0")
+    return _finite(100.0 * (1.0 - value / reference))
+
+
+def welch_psd(t, y, segment: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Welch's power spectral density (f [Hz], P [unit^2/Hz], scipy.signal.welch): Hann
+    segments of ``segment`` seconds (default: half the record, so three half-overlapping
+    segments), each linearly detrended."""
+    y = np.asarray(y, float)
+    fs = 1.0 / (t[1] - t[0])
+    nperseg = len(y) // 2 if segment is None else int(round(segment * fs))
+    return scipy.signal.welch(y, fs=fs, window="hann", nperseg=min(len(y), max(8, nperseg)), detrend="linear")
+
+
+def _bands(targets: np.ndarray) -> np.ndarray:
+    """Edges [Hz] of the band of each (ascending) target frequency: the geometric means between
+    neighbours, the outer bands as wide (in log f) as their inner halves; a lone target's band
+    spans a factor 2 either side."""
+    logs = np.log(targets)
+    if len(logs) == 1:
+        return np.exp(logs[0] + np.log(2.0) * np.array([-1.0, 1.0]))
+    mids = 0.5 * (logs[1:] + logs[:-1])
+    return np.exp(np.concatenate([[2 * logs[0] - mids[0]], mids, [2 * logs[-1] - mids[-1]]]))
+
+
+#: a spectral peak must stand this many times above the higher of its two bases (6 dB)
+PEAK_PROMINENCE = 2.0
+
+
+def nearest_peaks(f: np.ndarray, a: np.ndarray, targets, prominence: float = PEAK_PROMINENCE) -> list:
+    """For each target frequency, the spectral peak of a(f) in its band (nearer, in log f, to it
+    than to any other target: ``_bands``): the local maximum that stands out most, by the ratio
+    of its height to the higher of its two bases (scipy.signal.find_peaks' prominence of log a),
+    at least ``prominence``. Returns (frequency [Hz], height) per target, or ``Undefined`` when
+    its band holds no such peak. Frequencies are refined between bins by a parabola through the
+    log values, as in ``spectral_peaks``. Matching by the nearest frequency, not by position, so
+    a missing or extra peak does not shift the others; and by prominence, not height, so a
+    resonance wins over the slope of a stronger neighbour's skirt."""
+    targets = np.asarray(targets, float)
+    order = np.argsort(targets)
+    edges = _bands(targets[order])
+    a = np.asarray(a, float)
+    if len(a) < 3 or not np.any(a > 0):
+        return [Undefined("an empty spectrum")] * len(targets)
+    k, props = scipy.signal.find_peaks(np.log(np.maximum(a, 1e-300)), prominence=math.log(prominence))
+    out: list = [None] * len(targets)
+    for j, lo, hi in zip(order, edges[:-1], edges[1:]):
+        inside = np.flatnonzero((f[k] >= lo) & (f[k] < hi))
+        if len(inside) == 0:
+            out[j] = Undefined(f"no spectral peak between {lo:.3g} and {hi:.3g} Hz standing {prominence:g}x above its surroundings")
+            continue
+        p = k[inside[np.argmax(props["prominences"][inside])]]
+        out[j] = (float(f[0] + _refined_bins(a, np.array([p]))[0] * (f[1] - f[0])), float(a[p]))
     return out
 
 
 # ---- simulated vs paper ---------------------------------------------------------------------
-def _text(value) -> str:
-    if value is None:
+def error_pct(ours: Value, paper) -> float | list[float | None] | None:
+    """100 (ours / paper - 1); for lists of frequencies, each paper value against the nearest of
+    ours (not position by position); None where it has no meaning."""
+    scalar = (int, float)
+    if isinstance(ours, scalar) and isinstance(paper, scalar) and paper:
+        return 100.0 * (ours / paper - 1.0)
+    if isinstance(ours, list) and isinstance(paper, list) and ours and all(isinstance(b, scalar) and b for b in paper):
+        return [100.0 * (min(ours, key=lambda a: abs(a - b)) / b - 1.0) for b in paper]
+    return None
+
+
+def paper_rows(metrics: dict[str, Value], paper: dict) -> list[dict]:
+    """Every metric and every paper figure: {metric, simulated, paper, error_pct} (data; the
+    front ends format it)."""
+    names = list(metrics) + [k for k in paper if k not in metrics]
+    return [{"metric": k, "simulated": metrics.get(k), "paper": paper.get(k),
+             "error_pct": error_pct(metrics[k], paper[k]) if k in metrics and k in paper else None} for k in names]
+
+
+def text(value, digits: int = 4, signed: bool = False) -> str:
+    """A value as a table shows it: numbers to ``digits`` significant digits, lists in brackets,
+    "-" for none or undefined."""
+    if value is None or isinstance(value, Undefined):
         return "-"
     if isinstance(value, str):
         return value
+    if isinstance(value, bool):
+        return str(value).lower()
     if isinstance(value, list):
-        return "[" + ", ".join(f"{v:.4g}" for v in value) + "]"
-    return f"{value:.4g}"
-
-
-def _error_pct(ours, paper) -> str:
-    """100 (ours / paper - 1), elementwise for lists of equal length; "" where it has no meaning."""
-    scalar = (int, float)
-    if isinstance(ours, scalar) and isinstance(paper, scalar) and paper:
-        return f"{100.0 * (ours / paper - 1.0):+.3g}"
-    if isinstance(ours, list) and isinstance(paper, list) and len(ours) == len(paper) and all(paper):
-        return "[" + ", ".join(f"{100.0 * (a / b - 1.0):+.3g}" for a, b in zip(ours, paper)) + "]"
-    return ""
+        return "[" + ", ".join(text(v, digits, signed) for v in value) + "]"
+    return f"{value:+.{digits}g}" if signed else f"{value:.{digits}g}"
 
 
 def comparison(metrics: dict[str, Value], paper: dict) -> list[tuple[str, str, str, str]]:
-    """Rows (metric, simulated, paper, error %) of every metric and every paper figure, as text."""
-    names = list(metrics) + [k for k in paper if k not in metrics]
-    return [(k, _text(metrics.get(k)), _text(paper.get(k)),
-             _error_pct(metrics[k], paper[k]) if k in metrics and k in paper else "") for k in names]
+    """``paper_rows`` as text (metric, simulated, paper, error %)."""
+    return [(r["metric"], text(r["simulated"]), text(r["paper"]),
+             "" if r["error_pct"] is None else text(r["error_pct"], 3, signed=True)) for r in paper_rows(metrics, paper)]

@@ -40,7 +40,8 @@ def test_step_response_of_a_second_order_system(amplitude):
 def test_settling_is_none_when_the_run_ends_outside_the_band():
     t = np.arange(0, 0.6, 1e-3)  # it settles at 0.89 s
     m = metrics.step_response(t, second_order(t), 1.0)
-    assert m["settling_time"] is None and m["rise_time"] is not None
+    assert isinstance(m["settling_time"], metrics.Undefined) and m["rise_time"] > 0
+    assert "outside the 2 % band" in m["settling_time"].reason
 
 
 def test_rms_and_peak_of_a_sine():

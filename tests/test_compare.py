@@ -1,0 +1,119 @@
+"""``flexlink compare``: rows pass or fail on their tolerance, cross-run metrics, bad files."""
+
+import json
+import math
+
+import pytest
+from conftest import ROOT, SCENARIOS
+from typer.testing import CliRunner
+
+from flexlink import cli, compare
+
+PD = SCENARIOS / "seed004_single_link_pd_chain.toml"
+KP, STEP = 2.0, 0.7853981633974483  # the PD scenario's motor-side K_p and its 45 deg step
+FIRST_COMMAND = {"kind": "window", "series": "actuators/drive", "stat": "peak", "t0": 0.0, "t1": 0.0}
+
+
+def reproduction(tmp_path, rows: str, runs: str | None = None) -> str:
+    runs = runs or f"""
+[runs.pd]
+scenario = "{PD}"
+set = ["simulation.duration=0.05"]
+
+[runs.again]
+scenario = "{PD}"
+duration = 0.05
+"""
+    path = tmp_path / "rep.toml"
+    path.write_text(f'name = "test"\nbaseline = "pd"\n{runs}\n{rows}')
+    return str(path)
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli.app, [str(a) for a in args])
+
+
+ROWS = f"""
+# at t = 0 the hub is at rest: the PD command is K_p times the step
+[[rows]]
+run = "pd"
+metric = {{ kind = "window", series = "actuators/drive", stat = "peak", t0 = 0.0, t1 = 0.0 }}
+paper = {KP * STEP}
+tolerance = {{ rel = 1e-9 }}
+source = "the PD law"
+
+[[rows]]
+run = "pd"
+metric = {{ kind = "window", series = "actuators/drive", stat = "peak", t0 = 0.0, t1 = 0.0 }}
+paper = {2 * KP * STEP}
+tolerance = {{ rel = 0.1 }}
+source = "a deliberately wrong paper value"
+
+# the same deterministic run twice: no reduction
+[[rows]]
+run = "again"
+metric = {{ kind = "reduction", of = "effort.drive.rms" }}
+paper = 0.0
+tolerance = {{ abs = 1e-9 }}
+source = "determinism"
+"""
+
+
+def test_a_wrong_paper_value_fails_its_row_and_strict_exits_1(tmp_path):
+    path = reproduction(tmp_path, ROWS)
+    out = invoke("compare", path, "--json", "--save", tmp_path / "saved", "--plot", tmp_path / "runs.png")
+    assert out.exit_code == 0, out.output
+    report = json.loads(out.stdout)
+    assert set(report) == {"reproduction", "rows", "passed", "failed", "notes"}
+    assert report["reproduction"] == "test" and (report["passed"], report["failed"]) == (2, 1)
+    right, wrong, same = report["rows"]
+    assert set(right) == {"run", "metric", "simulated", "paper", "tolerance", "pass", "source"}
+    assert right["simulated"] == pytest.approx(KP * STEP, rel=1e-12) and right["pass"]
+    assert not wrong["pass"] and wrong["tolerance"] == {"rel": 0.1}
+    assert same["simulated"] == 0.0 and same["pass"] and same["metric"] == "reduction(effort.drive.rms vs pd)"
+    assert sorted(p.name for p in (tmp_path / "saved").iterdir()) == ["again.rrd", "pd.rrd", "test.json"]
+    assert (tmp_path / "runs.png").read_bytes()[:4] == b"\x89PNG"
+    strict = invoke("compare", path, "--strict")
+    assert strict.exit_code == 1 and "2 passed, 1 failed" in strict.stdout and "FAIL" in strict.stdout
+
+
+@pytest.mark.parametrize("rows, key", [
+    ('[[rows]]\nrun = "nope"\nmetric = "effort.drive.rms"\npaper = 1\ntolerance = { rel = 0.1 }\nsource = "x"',
+     "rows[0].run: no run 'nope'"),
+    ('[[rows]]\nrun = "pd"\nmetric = "effort.drive.rms"\npaper = 1\nsource = "x"', "rows[0].tolerance: Field required"),
+    ('[[rows]]\nrun = "pd"\nmetric = "effort.drive.rms"\npaper = 1\ntolerance = {}\nsource = "x"', "rows[0].tolerance: give at least one"),
+    ('[[rows]]\nrun = "pd"\nmetric = { kind = "window", series = "x", stat = "median" }\npaper = 1\ntolerance = { rel = 0.1 }\nsource = "x"',
+     "rows[0].metric.stat"),
+    ('[[rows]]\nrun = "pd"\nmetric = "no.such.metric"\npaper = 1\ntolerance = { rel = 0.1 }\nsource = "x"',
+     "rows[0].metric: no metric 'no.such.metric' in run pd"),
+    ('[[rows]]\nrun = "pd"\nmetric = { kind = "window", series = "sensors/nothing" }\npaper = 1\ntolerance = { rel = 0.1 }\nsource = "x"',
+     "rows[0].metric: no series 'sensors/nothing' in run pd"),
+])
+def test_a_bad_reproduction_is_one_line_naming_file_and_key(tmp_path, rows, key):
+    path = reproduction(tmp_path, rows, runs=f'[runs.pd]\nscenario = "{PD}"\nduration = 0.01\n')
+    out = invoke("compare", path)
+    assert out.exit_code == 2 and out.stdout == ""
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"flexlink: error: {path}: {key}"), lines
+
+
+def test_a_missing_scenario_is_named_by_its_run(tmp_path):
+    path = reproduction(tmp_path, ROWS, runs='[runs.pd]\nscenario = "missing.toml"\n[runs.again]\nscenario = "missing.toml"\n')
+    out = invoke("compare", path)
+    assert out.exit_code == 2 and "runs.pd.scenario: no such file" in out.stderr
+
+
+def test_tolerances():
+    assert compare.Tolerance(rel=0.3).passes(1.29, 1.0) and not compare.Tolerance(rel=0.3).passes(1.31, 1.0)
+    assert compare.Tolerance(abs=2).passes(0.2, 2.2) and not compare.Tolerance(abs=2).passes(4.3, 2.2)
+    assert compare.Tolerance(min=90).passes(90.0, 100) and not compare.Tolerance(min=90).passes(89.9, 100)
+    assert compare.Tolerance(max=0.5).passes(0.0, 0.04) and not compare.Tolerance(max=0.5).passes(0.6, 0.04)
+    assert not compare.Tolerance(rel=1.0).passes(None, 1.0)  # undefined fails
+    assert compare.Tolerance(rel=0.3, min=0).text() == "±30 %, >= 0"
+
+
+def test_the_shipped_reproductions_load():
+    for path in sorted((ROOT / "reproductions").glob("*.toml")):
+        loaded = compare.load(path)
+        assert all(loaded.scenario_path(r).is_file() for r in loaded.reproduction.runs)
+        assert not math.isnan(sum(r.paper for r in loaded.reproduction.rows))
