@@ -162,9 +162,9 @@ def tracking(exp, result) -> dict[str, Tracking]:
     out = {}
     for name, ctrl in exp.controllers.items():
         c = ctrl.config
-        signal = getattr(ctrl, "reference", None)  # as bound to the rig
-        if signal is None or not c.inputs:
+        if getattr(c, "reference", None) is None or not c.inputs:
             continue
+        signal = ctrl.reference  # as the controller bound it to the rig
         t = result.t(f"actuators/{c.outputs[0]}")
         key = f"sensors/{c.inputs[0]}"
         held = np.searchsorted(result.t(key), t + 0.5 * exp.dt, side="right") - 1

@@ -73,3 +73,64 @@ def test_comparison_with_the_paper():
     assert table["b"] == ("[2, 3.3]", "[2, 3]", "[+0, +10]")
     assert table["c"] == ("-", "-", "")
     assert table["d"] == ("-", "Table 3", "")
+
+
+# ---- undefined metrics, strict JSON -------------------------------------------------------
+def test_overshoot_of_a_step_that_never_rose_is_undefined_with_a_reason():
+    t = np.arange(0, 0.05, 1e-3)  # by 0.05 s the response has covered w_n^2 t^2 / 2 ~ 20 % of the step
+    m = metrics.step_response(t, second_order(t), 1.0)
+    assert isinstance(m["overshoot_pct"], metrics.Undefined) and "has not reached the target" in m["overshoot_pct"].reason
+    assert isinstance(m["rise_time"], metrics.Undefined)
+    settled = metrics.step_response(np.arange(0, 5, 1e-3), second_order(np.arange(0, 5, 1e-3)), 1.0)
+    assert settled["overshoot_pct"] > 0
+
+
+def test_jsonable_writes_null_with_the_reason_and_no_nan():
+    import json
+
+    values = {"a": 1.0, "b": metrics.Undefined("why"), "c": float("inf"), "d": [1.0, float("nan")]}
+    defined, undefined = metrics.jsonable(values)
+    assert defined == {"a": 1.0, "b": None, "c": None, "d": None}
+    assert undefined["b"] == "why" and "not finite" in undefined["c"] and set(undefined) == {"b", "c", "d"}
+    json.dumps(defined, allow_nan=False)
+
+
+# ---- windows, reductions, spectra ----------------------------------------------------------
+def test_window_statistics_of_a_sine():
+    t = np.arange(0, 4, 1e-4)
+    y = np.where(t >= 2, 0.5, 1.0) * np.sin(2 * np.pi * 5 * t)  # amplitude 1, then 0.5 from 2 s
+    assert metrics.window_stat(t, y, "rms", 2.0, 4.0) == pytest.approx(0.5 / np.sqrt(2), rel=1e-3)
+    assert metrics.window_stat(t, y, "peak", 0.0, 2.0) == pytest.approx(1.0, rel=1e-5)
+    assert metrics.window_stat(t, y, "mean_abs", 2.0, 4.0) == pytest.approx(0.5 * 2 / np.pi, rel=1e-3)
+    assert metrics.window_stat(t, y, "mean", 0.0, 2.0) == pytest.approx(0.0, abs=1e-3)
+    assert metrics.window_stat(t, y, "peak_to_peak", 2.0, 4.0) == pytest.approx(1.0, rel=1e-5)
+    # attenuation between the windows: 100 (1 - 0.5 / 1) = 50 %
+    late, early = (metrics.window_stat(t, y, "peak", *w) for w in ((2.0, 4.0), (0.0, 1.99)))
+    assert metrics.reduction_pct(late, early) == pytest.approx(50.0, rel=1e-4)
+    empty = metrics.window_stat(t, y, "rms", 5.0, 6.0)
+    assert isinstance(empty, metrics.Undefined) and "no samples" in empty.reason
+    assert isinstance(metrics.reduction_pct(1.0, 0.0), metrics.Undefined)
+    assert metrics.reduction_pct(empty, 1.0) is empty
+
+
+def test_welch_psd_integrates_to_the_variance_and_peaks_at_the_sine():
+    rng = np.random.default_rng(0)
+    t = np.arange(0, 8, 1e-3)
+    y = 0.7 * np.sin(2 * np.pi * 12.0 * t) + 0.05 * rng.standard_normal(len(t))
+    f, p = metrics.welch_psd(t, y)
+    assert np.trapezoid(p, f) == pytest.approx(np.var(y), rel=0.02)  # Parseval, Hann-windowed segments
+    assert f[np.argmax(p)] == pytest.approx(12.0, abs=f[1] - f[0])
+
+
+def test_peaks_are_matched_to_the_nearest_target_not_by_position():
+    t = np.arange(0, 8, 1e-3)
+    # modes at 3.3, 20.9 and 58.7 Hz with nothing near the second, and a strong extra line at 113 Hz
+    y = np.sin(2 * np.pi * 3.31 * t) + 0.03 * np.sin(2 * np.pi * 56.0 * t) + 0.5 * np.sin(2 * np.pi * 113.0 * t)
+    f, a = metrics.amplitude_spectrum(t, y)
+    first, second, third = metrics.nearest_peaks(f, a, [3.34, 20.9, 58.7])
+    assert first[0] == pytest.approx(3.31, abs=0.02) and first[1] == pytest.approx(1.0, rel=0.2)
+    assert isinstance(second, metrics.Undefined) and "between" in second.reason
+    assert third[0] == pytest.approx(56.0, abs=0.02) and third[1] == pytest.approx(0.03, rel=0.2)
+    # position by position the third peak would be 113 Hz
+    assert metrics.spectral_peaks(f, a)[-1] == pytest.approx(113.0, abs=0.05)
+    assert metrics.error_pct([3.31, 56.0, 113.0], [3.3, 48.0])[1] == pytest.approx(100 * (56 / 48 - 1))

@@ -117,3 +117,23 @@ def test_signals_that_need_a_rig_say_so():
         signals.parse_signal({"kind": "lowpass_step"})
     with pytest.raises(ValueError, match="needs sample_rate"):
         signals.parse_signal({"kind": "lowpass_step", "cutoff_hz": 2.0})(0.0)
+
+
+def test_from_model_designs_on_the_rigs_modes_and_the_controller_grid():
+    from conftest import SCENARIOS
+
+    from flexlink.loop import Experiment
+
+    exp = Experiment.from_file(SCENARIOS / "seed004_single_link_zvdd_chain.toml",
+                               ["controllers.hub_pd.reference.frequency_error=0.3"])
+    modes, bending = exp.rig.bending_modes("beam")
+    ref = exp.controllers["hub_pd"].reference
+    assert ref.frequencies_hz == pytest.approx(1.3 * modes.hz[bending[:3]], rel=1e-12)
+    assert ref.damping == pytest.approx(modes.damping_ratio[bending[:3]], rel=1e-12)
+    times = ref.impulses.times
+    assert np.allclose(times * 1000, np.round(times * 1000), atol=1e-9)  # the 1 kHz grid
+    assert ref(times[-1] + 1e-3) == pytest.approx(ref.amplitude, rel=1e-12)
+
+    exp = Experiment.from_file(SCENARIOS / "seed004_single_link_lowpass_chain.toml")
+    ref = exp.controllers["hub_pd"].reference
+    assert ref.cutoff_hz == pytest.approx(0.5 * modes.hz[bending[0]], rel=1e-12) and ref.sample_rate == 1000.0
