@@ -181,7 +181,9 @@ def run(path: ScenarioArg,
         record = run_one(path, set_ or [], duration, watch=watch)
         if not record.ok:
             fail(record.error)
-        json_tmp.write_text(json.dumps(record.report(), indent=2) + "\n")
+        json_tmp.write_text(json.dumps(record.report(), indent=2, allow_nan=False) + "\n")
+    for warning in record.warnings:
+        print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
     rows = metrics.comparison(record.metrics, record.paper)
     if rows:
         _print_metrics(rows)
@@ -313,6 +315,50 @@ def identify(path: ScenarioArg,
     print(f"ARX({na}, {nb}, nk={nk}) {input_} -> {output} at {1 / dt:g} S/s: fit {found.fit_pct:.2f} % on the held-out half")
     for f, z in zip(found.resonances_hz, found.damping):
         print(f"  resonance {f:9.3f} Hz  damping {z:.5f}")
+
+# ---- reproductions ----------------------------------------------------------------------------
+@app.command("compare")
+def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (reproductions/*.toml).")],
+             json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+             save: Annotated[Optional[Path], typer.Option(
+                 "--save", help="Folder for each run's recording (<run>.rrd) and the comparison (<name>.json).")] = None,
+             plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw the runs side by side into FILE.png.")] = None,
+             strict: Annotated[bool, typer.Option("--strict", help="Exit 1 if a row fails.")] = False) -> None:
+    """Rerun a paper's experiments and print simulated vs paper, with tolerances and sources."""
+    from flexlink import compare, metrics
+
+    loaded = _checked(path, lambda: compare.load(path))
+    if save is not None:
+        if save.exists() and not save.is_dir():
+            fail(f"--save {save}: not a folder")
+        save.mkdir(parents=True, exist_ok=True)
+    result = _checked(path, lambda: compare.compare(loaded, save))
+    report = result.to_json()
+    if plot is not None:
+        try:
+            with files.atomic_output(plot) as tmp:
+                _checked(path, lambda: compare.plot(loaded, result, tmp))
+        except OSError as exc:
+            fail(str(exc))
+    if save is not None:
+        write_atomic(save / f"{result.reproduction}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
+    if json_out:
+        print(json.dumps(report, indent=2, allow_nan=False))
+    else:
+        console = Console()
+        if not console.is_terminal:
+            console.width = 200
+        table = Table(title=f"{result.reproduction}: {result.passed} passed, {result.failed} failed")
+        for col in ("run", "metric", "simulated", "paper", "tolerance", "pass", "source"):
+            table.add_column(col, justify="right" if col in ("simulated", "paper") else "left", overflow="fold")
+        for row in report["rows"]:
+            table.add_row(row["run"], row["metric"], metrics.text(row["simulated"]), metrics.text(row["paper"]),
+                          compare.tolerance_text(row["tolerance"]), "pass" if row["pass"] else "FAIL", row["source"])
+        console.print(table)
+        for note in report["notes"]:
+            print(f"note: {note}")
+    if strict and result.failed:
+        raise typer.Exit(1)
 
 
 def main() -> None:
