@@ -294,18 +294,30 @@ def identify(path: ScenarioArg,
              duration: Annotated[Optional[float], typer.Option("--duration", help="Seconds (default: the scenario's).")] = None,
              json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
              plot: Annotated[Optional[Path], typer.Option("--plot", help="Write measured vs ARX spectra to PNG.")] = None,
+             tune_pid: Annotated[Optional[str], typer.Option(
+                 "--tune-pid", help="Tune the discrete PD of eq. 2 on the ARX model for these modes [Hz], e.g. 245.9,691.")] = None,
              set_: SetOpt = None) -> None:
     """Seed 003: run the scenario, fit an ARX model (eq. 1) from --input to --output, report the
-    held-out fit, resonances and damping."""
+    held-out fit, resonances and damping; with --tune-pid, PD gains for the pid kind tuned on
+    the identified model."""
+    import numpy as np
+
     from flexlink import identification
 
     if duration is not None and not duration > 0:
         fail(f"--duration {duration:g}: must be > 0")
+    try:
+        targets = [float(f) for f in tune_pid.split(",")] if tune_pid else None
+    except ValueError:
+        fail(f"--tune-pid {tune_pid}: frequencies in Hz, comma-separated")
     exp = _experiment(path, set_)
     result = exp.run(duration)
     u, y, dt = _checked(path, lambda: identification.from_result(result, input_, output))
     found = _checked(path, lambda: identification.identify(u, y, dt, na, nb, nk, band_hz=band))
     report = {"scenario": exp.scenario.name, "input": input_, "output": output, **found.report()}
+    if targets:
+        grid = np.concatenate([-np.logspace(-4, 0, 9)[::-1], [0.0], np.logspace(-4, 0, 9)])
+        report["pid"] = _checked(path, lambda: identification.tune_pid(found.model, targets, grid, np.r_[0.0, np.logspace(-8, -3, 11)]))
     if plot is not None:
         with atomic_output(plot) as tmp:
             identification.plot(found, u, y, tmp)
@@ -315,6 +327,10 @@ def identify(path: ScenarioArg,
     print(f"ARX({na}, {nb}, nk={nk}) {input_} -> {output} at {1 / dt:g} S/s: fit {found.fit_pct:.2f} % on the held-out half")
     for f, z in zip(found.resonances_hz, found.damping):
         print(f"  resonance {f:9.3f} Hz  damping {z:.5f}")
+    if targets:
+        pid = report["pid"]
+        print(f"  PD on the model (eq. 2): kp = {pid['kp']:g}, kd = {pid['kd']:g}: least damping of the "
+              f"target modes {pid['min_damping']:.4f}")
 
 # ---- reproductions ----------------------------------------------------------------------------
 @app.command("compare")

@@ -1,5 +1,5 @@
 """Design-time tool beside the loop: ARX identification from a run (seed 003, section 3, eq. 1)
-and a pole-placement design on the identified model.
+and the discrete PID of eq. 2 tuned on the identified model.
 
 ARX (eq. 1): y(t) + a_1 y(t-1) + ... + a_na y(t-na) = b_1 u(t-nk) + ... + b_nb u(t-nk-nb+1)
 + e(t), fitted by linear least squares on the estimation data (``arx``). The data are the
@@ -20,6 +20,9 @@ from dataclasses import dataclass
 import control
 import numpy as np
 import scipy.signal
+
+
+RESONANCE_DAMPING = 0.05  # a pole pair damped less than this is a resonance
 
 
 @dataclass(frozen=True)
@@ -45,17 +48,22 @@ class ARX:
                                   u_past if u_past is not None else [])
         return scipy.signal.lfilter(num, self.a, u, zi=zi)[0]
 
-    def resonances(self, band_hz: float | None = None) -> tuple[list[float], list[float]]:
+    def poles(self) -> tuple[np.ndarray, np.ndarray]:
         """Natural frequencies [Hz] and damping ratios of the complex pole pairs of A(z),
-        ascending (up to ``band_hz`` if given)."""
+        ascending."""
         z = np.roots(self.a)
         z = z[z.imag > 1e-12]
         s = np.log(z) / self.dt
         wn = np.abs(s)
         order = np.argsort(wn)
-        hz = wn[order] / (2 * math.pi)
-        zeta = -s.real[order] / wn[order]
-        keep = hz <= band_hz if band_hz is not None else np.ones(len(hz), bool)
+        return wn[order] / (2 * math.pi), -s.real[order] / wn[order]
+
+    def resonances(self, band_hz: float | None = None, max_damping: float = RESONANCE_DAMPING
+                   ) -> tuple[list[float], list[float]]:
+        """The resonances: pole pairs damped below ``max_damping`` (a high-order fit also has
+        well-damped poles that only shape the response between the modes), up to ``band_hz``."""
+        hz, zeta = self.poles()
+        keep = (zeta < max_damping) & (hz <= (band_hz if band_hz is not None else np.inf))
         return hz[keep].tolist(), zeta[keep].tolist()
 
     def system(self) -> control.TransferFunction:
@@ -128,9 +136,11 @@ class Identification:
     damping: list[float]
 
     def report(self) -> dict:
+        hz, zeta = self.model.poles()
         return {"na": len(self.model.a) - 1, "nb": len(self.model.b), "nk": self.model.nk, "dt": self.model.dt,
-                "a": self.model.a.tolist(), "b": self.model.b.tolist(), "fit_pct": self.fit_pct,
-                "resonances_hz": self.resonances_hz, "damping": self.damping}
+                "fit_pct": self.fit_pct, "resonances_hz": self.resonances_hz, "damping": self.damping,
+                "poles_hz": hz.tolist(), "poles_damping": zeta.tolist(),
+                "a": self.model.a.tolist(), "b": self.model.b.tolist()}
 
 
 def identify(u: np.ndarray, y: np.ndarray, dt: float, na: int, nb: int, nk: int = 1,
@@ -164,10 +174,10 @@ def from_result(result, input_key: str, output_key: str) -> tuple[np.ndarray, np
 
 # ---- design on the identified model ------------------------------------------------------
 def state_space(model: ARX) -> control.StateSpace:
-    """Non-minimal realisation whose state is the past of the data,
-    x(t) = [y(t-1) .. y(t-na), u(t-1) .. u(t-nk-nb+1)], so x is measured and a state feedback
-    u(t) = -F x(t) needs no observer (an RST controller): x(t+1) = A x(t) + B u(t), y(t) = C x(t)
-    + D u(t), with y(t) = -sum a_i y(t-i) + sum b_j u(t-nk-j+1) (D = b_1 when nk = 0)."""
+    """Realisation whose state is the past of the data,
+    x(t) = [y(t-1) .. y(t-na), u(t-1) .. u(t-nk-nb+1)]: x(t+1) = A x(t) + B u(t),
+    y(t) = C x(t) + D u(t), with y(t) = -sum a_i y(t-i) + sum b_j u(t-nk-j+1) (D = b_1 when
+    nk = 0)."""
     na, nb, nk = len(model.a) - 1, len(model.b), model.nk
     nu = nk + nb - 1  # past inputs kept
     n = na + nu
@@ -189,53 +199,46 @@ def state_space(model: ARX) -> control.StateSpace:
     return control.ss(A, B[:, None], C[None, :], [[D]], model.dt)
 
 
-def damping_poles(model: ARX, zeta: float, band_hz: float) -> np.ndarray:
-    """Target closed-loop poles: each identified mode up to ``band_hz`` at its natural frequency
-    with damping ratio ``zeta`` (unless it already has more), every other pole of the
-    realisation moved to the origin (deadbeat)."""
-    sys = state_space(model)
-    n = sys.nstates
-    z = np.roots(model.a)
-    poles = []
-    for p in z[z.imag > 1e-12]:
-        s = np.log(p) / model.dt
-        wn = abs(s)
-        if wn / (2 * math.pi) <= band_hz:
-            zt = max(zeta, -s.real / wn)
-            s_new = complex(-zt * wn, wn * math.sqrt(1 - zt**2))
-            q = np.exp(s_new * model.dt)
-            poles += [q, np.conj(q)]
-    poles += [0.0] * (n - len(poles))
-    # distinct poles for control.place (a tiny spread at the origin)
-    poles = np.array(poles, dtype=complex)
-    zeros = np.flatnonzero(poles == 0)
-    poles[zeros] = np.linspace(-0.05, 0.05, len(zeros)) if len(zeros) > 1 else 0.0
-    return poles
+def pid_controller(kp: float, ki: float, kd: float, dt: float) -> control.TransferFunction:
+    """The discrete PID of eq. 2 as the ``pid`` kind runs it on a measurement y with reference 0:
+    u = -(K_p + K_i T_s / (1 - z^-1) + K_d (1 - z^-1) / T_s) y (K_i = K_p / T_i, K_d = K_p T_d)."""
+    z = control.tf([1.0, 0.0], [1.0], dt)
+    return -(kp + ki * dt * z / (z - 1) + kd * (z - 1) / (z * dt)) if ki else -(kp + kd * (z - 1) / (z * dt))
 
 
-def place_controller(model: ARX, zeta: float, band_hz: float) -> control.StateSpace:
-    """The state feedback u = -F x (``control.place``) of the realisation ``state_space(model)``
-    as a controller from the measured y to u: its state is the data's past, updated from y(t)
-    and u(t) as they come (u = K y for the ``statespace`` controller kind)."""
-    sys = state_space(model)
-    F = np.atleast_2d(control.place(sys.A, sys.B, damping_poles(model, zeta, band_hz)))
-    na = len(model.a) - 1
-    n = sys.nstates
-    # with x(t) known, u(t) = -F x(t); the controller's state is x(t), its input y(t):
-    # x(t+1) = shift(x(t)) with y(t) entering slot 0 and u(t) slot na
-    shift = np.zeros((n, n))
-    for i in range(1, na):
-        shift[i, i - 1] = 1.0
-    for j in range(na + 1, n):
-        shift[j, j - 1] = 1.0
-    e_y = np.zeros(n)
-    e_y[0] = 1.0
-    e_u = np.zeros(n)
-    if n > na:
-        e_u[na] = 1.0
-    Ak = shift - np.outer(e_u, F[0])
-    Bk = e_y[:, None]
-    return control.ss(Ak, Bk, -F, [[0.0]], model.dt)
+def closed_loop_modes(model: ARX, K, band_hz: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Natural frequencies [Hz] and damping of the closed-loop poles of u = K y around the ARX
+    model in the band (None if the loop is unstable)."""
+    poles = control.feedback(state_space(model), control.ss(K), sign=+1).poles()
+    if np.any(np.abs(poles) >= 1.0):
+        return None
+    s = np.log(poles[np.abs(poles) > 1e-9].astype(complex)) / model.dt
+    wn = np.abs(s)
+    keep = (s.imag > 0) & (wn / (2 * math.pi) <= band_hz)
+    return wn[keep] / (2 * math.pi), -s.real[keep] / wn[keep]
+
+
+def tune_pid(model: ARX, targets_hz, kp_grid: np.ndarray, kd_grid: np.ndarray) -> dict:
+    """PD gains of eq. 2 (K_i = 0: the task is damping, not tracking) tuned on the ARX model, the
+    way the paper tuned its PID in simulation on the identified model for its dominant modes
+    (sections 4 and 6): on the grid, the gains whose closed loop around the model is stable and
+    whose least-damped target mode (the closed-loop pole nearest each of ``targets_hz``) is best
+    damped."""
+    best = None
+    band = 1.5 * max(targets_hz)
+    for kp in kp_grid:
+        for kd in kd_grid:
+            modes = closed_loop_modes(model, pid_controller(kp, 0.0, kd, model.dt), band)
+            if modes is None or not len(modes[1]):
+                continue
+            nearest = [int(np.argmin(np.abs(modes[0] - f))) for f in targets_hz]
+            worst = float(np.min(modes[1][nearest]))
+            if best is None or worst > best["min_damping"]:
+                best = {"kp": float(kp), "ki": 0.0, "kd": float(kd), "min_damping": worst,
+                        "modes_hz": modes[0].tolist(), "damping": modes[1].tolist()}
+    if best is None:
+        raise ValueError("no gains on the grid stabilise the identified model")
+    return best
 
 
 def plot(found: Identification, u: np.ndarray, y: np.ndarray, path) -> None:

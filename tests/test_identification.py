@@ -83,15 +83,21 @@ def test_realisation_has_the_arx_transfer_function():
     np.testing.assert_allclose([complex(ss(x)) for x in z], [complex(tf(x)) for x in z], rtol=1e-9)
 
 
-def test_pole_placement_puts_the_closed_loop_poles_at_the_targets():
-    """u = K y around the ARX plant: closed-loop poles = the designed ones (the modes at 10 %
-    damping, the rest deadbeat), found from the interconnection, not from the design."""
-    a, b, hz, _ = two_mode_arx()
-    model = idf.ARX(a, b, 1, DT)
-    K = idf.place_controller(model, 0.1, 1000.0)
-    closed = control.feedback(idf.state_space(model), K, sign=+1)
-    poles = closed.poles()
-    s = np.log(poles[np.abs(poles) > 0.2].astype(complex)) / DT
-    modes = sorted((abs(x) / (2 * math.pi), -x.real / abs(x)) for x in s if x.imag > 0)
-    assert [m[0] for m in modes] == pytest.approx(hz, rel=1e-6)
-    assert [m[1] for m in modes] == pytest.approx([0.1, 0.1], rel=1e-6)
+def test_pid_of_eq_2_adds_the_damping_of_rate_feedback_to_a_known_mode():
+    """Rate feedback u = -K_d dy/dt on a mode y'' + 2 zeta w y' + w^2 y = g u adds damping
+    g K_d / (2 w) (continuous time; at 10 kS/s and 245 Hz the sampled loop is within 10 % for a
+    small gain), the closed-loop poles from python-control's own feedback of the two systems;
+    and the gains tuned on the grid damp the mode at least as well as any small gain does."""
+    w, zeta, g = 2 * math.pi * 245.0, 0.005, 1e4
+    plant = control.sample_system(control.tf([g], [1.0, 2 * zeta * w, w * w]), DT, "zoh")
+    den = np.squeeze(plant.den[0][0])
+    num = np.concatenate([np.zeros(len(den) - len(plant.num[0][0])), plant.num[0][0]])  # powers of z^-1
+    model = idf.ARX(den / den[0], num[1:] / den[0], 1, DT)
+    kd = 0.002
+    cl = control.feedback(plant, -idf.pid_controller(0.0, 0.0, kd, DT))
+    s = np.log(cl.poles().astype(complex)) / DT
+    damping = float(-s[s.imag > 0].real[0] / abs(s[s.imag > 0][0]))
+    assert damping == pytest.approx(zeta + g * kd / (2 * w), rel=0.1)
+    assert idf.closed_loop_modes(model, idf.pid_controller(0.0, 0.0, kd, DT), 1000.0)[1][0] == pytest.approx(damping)
+    best = idf.tune_pid(model, [245.0], np.array([0.0]), np.linspace(0.0, 0.02, 21))
+    assert best["min_damping"] >= damping
