@@ -264,7 +264,7 @@ def synthesize(path: ScenarioArg,
         warnings.simplefilter("ignore")
         report, arrays = _checked(path, lambda: synthesis.synthesize(nominal, [perturbed], method, rate, input_,
                                                                      sensor, scale))
-    with atomic_output(output) as tmp:
+    with _failing_on(OSError), files.atomic_output(output) as tmp:
         with open(tmp, "wb") as f:
             np.savez(f, **arrays)
     report["file"] = str(output)
@@ -319,7 +319,7 @@ def identify(path: ScenarioArg,
         grid = np.concatenate([-np.logspace(-4, 0, 9)[::-1], [0.0], np.logspace(-4, 0, 9)])
         report["pid"] = _checked(path, lambda: identification.tune_pid(found.model, targets, grid, np.r_[0.0, np.logspace(-8, -3, 11)]))
     if plot is not None:
-        with atomic_output(plot) as tmp:
+        with _failing_on(OSError), files.atomic_output(plot) as tmp:
             identification.plot(found, u, y, tmp)
     if json_out:
         print(json.dumps(report, indent=2))
