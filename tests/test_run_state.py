@@ -274,6 +274,6 @@ def test_run_one_gives_a_record_and_an_invalid_scenario_is_a_record_too(tmp_path
     record = run_one(SCENARIOS / "seed004_single_link_pd_chain.toml", ["links.beam.elements=6"], duration=0.2)
     assert record.ok and record.error is None and record.wall_s > 0
     assert record.metrics["step.hub_pd.rise_time"] is None or record.metrics["step.hub_pd.rise_time"] > 0
-    assert record.report()["metrics"] is record.metrics and record.result.time == pytest.approx(0.2)
+    assert record.report()["metrics"] == record.metrics and record.result.time == pytest.approx(0.2)
     bad = run_one(SCENARIOS / "seed004_single_link_pd_chain.toml", ["links.beam.length=-1"])
     assert bad.status == "invalid" and ": links.beam.length: " in bad.error and bad.result is None
