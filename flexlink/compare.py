@@ -360,7 +360,7 @@ class Task:
     overrides: list[str]
     duration: float | None
     seed: int | None
-    modes: int  # how many model modes of each link the rows may ask for
+    modes: int  # how many model modes of each link the rows ask for (0: none, skip the modal analysis)
     save: Path | None = None
 
 
@@ -387,7 +387,7 @@ def execute(task: Task) -> RunData:
         raise ScenarioError(record.error)
     exp = built["exp"]
     modes = {}
-    for link in exp.rig.links:
+    for link in exp.rig.links if task.modes else ():
         m, bending = exp.rig.bending_modes(link)
         modes[link] = m.hz[bending[: max(task.modes, exp.scenario.links[link].modes)]].tolist()
     default = next(iter(exp.rig.links)) if len(exp.rig.links) == 1 else None
@@ -453,7 +453,8 @@ def _row_value(rep: Reproduction, row: Row, runs: dict[str, RunData], source: st
 def compare(loaded: Loaded, save: Path | None = None, workers: int = WORKERS) -> Comparison:
     """Run every run of the reproduction (``workers`` processes) and evaluate its rows."""
     rep = loaded.reproduction
-    modes = max([r.metric.mode for r in rep.rows if isinstance(r.metric, SpectralMetric)] + [1])
+    modes = max([leaf.mode for r in rep.rows for leaf in _leaves(r.metric)
+                 if isinstance(leaf, SpectralMetric) and leaf.frequencies_hz is None] + [0])
     tasks = [Task(name, loaded.scenario_path(name), list(spec.set), spec.duration, spec.seed, modes,
                   save / f"{name}.rrd" if save else None) for name, spec in rep.runs.items()]
     if workers > 1 and len(tasks) > 1:
@@ -494,7 +495,7 @@ def plot(loaded: Loaded, comparison: Comparison, path: Path) -> None:
     rep = loaded.reproduction
     spec = rep.plot
     names = (spec.runs if spec and spec.runs else list(rep.runs))
-    series = spec.series if spec else sorted({s for r in rep.rows for s in _series_of(r.metric)})
+    series = spec.series if spec else sorted({leaf.series for r in rep.rows for leaf in _leaves(r.metric)})
     if not series:
         raise keyed(loaded.source, "plot.series", "nothing to plot (give [plot] series = [...])")
     fig, axes = plt.subplots(len(series), len(names), figsize=(3.2 * len(names), 2.4 * len(series)),
@@ -521,9 +522,9 @@ def plot(loaded: Loaded, comparison: Comparison, path: Path) -> None:
     plt.close(fig)
 
 
-def _series_of(m) -> list[str]:
+def _leaves(m):
+    """The window and spectral metric tables inside a row's metric."""
     if isinstance(m, (WindowMetric, SpectralMetric)):
-        return [m.series]
-    if isinstance(m, (AttenuationMetric, ReductionMetric, DifferenceMetric)):
-        return _series_of(m.of)
-    return []
+        yield m
+    elif isinstance(m, (AttenuationMetric, ReductionMetric, DifferenceMetric)):
+        yield from _leaves(m.of)

@@ -3,11 +3,12 @@
 import json
 import math
 
+import numpy as np
 import pytest
 from conftest import ROOT, SCENARIOS
 from typer.testing import CliRunner
 
-from flexlink import cli, compare
+from flexlink import cli, compare, metrics
 
 PD = SCENARIOS / "seed004_single_link_pd_chain.toml"
 KP, STEP = 2.0, 0.7853981633974483  # the PD scenario's motor-side K_p and its 45 deg step
@@ -117,3 +118,42 @@ def test_the_shipped_reproductions_load():
         loaded = compare.load(path)
         assert all(loaded.scenario_path(r).is_file() for r in loaded.reproduction.runs)
         assert not math.isnan(sum(r.paper for r in loaded.reproduction.rows))
+
+
+def synthetic_run(name: str, amplitude_late: float) -> compare.RunData:
+    """A run whose channel "sensors/x" is 1.0 sin(2 pi 5 t) + 0.2 sin(2 pi 31 t) over 0-2 s and
+    ``amplitude_late`` times that over 2-4 s, sampled at 1 kHz; the model's modes 5.1 / 30 Hz."""
+    from flexlink.loop import Result, Series
+
+    t = np.arange(0, 4, 1e-3)
+    y = np.where(t < 2, 1.0, amplitude_late) * (np.sin(2 * np.pi * 5 * t) + 0.2 * np.sin(2 * np.pi * 31 * t))
+    return compare.RunData(name, Result({"sensors/x": Series(t, y)}, 4.0, np.zeros(1), np.zeros(1)), {},
+                           {"beam": [5.1, 30.0]}, "beam")
+
+
+def row_value(metric: dict, run="b", baseline="a"):
+    rep = compare.Reproduction.model_validate({
+        "name": "s", "baseline": baseline, "runs": {"a": {"scenario": "x"}, "b": {"scenario": "x"}},
+        "rows": [{"run": run, "metric": metric, "paper": 0, "tolerance": {"abs": 1}, "source": "-"}]})
+    runs = {"a": synthetic_run("a", 1.0), "b": synthetic_run("b", 0.25)}
+    return compare._row_value(rep, rep.rows[0], runs, "s.toml", "rows[0].metric")
+
+
+def test_spectral_attenuation_reduction_and_difference_rows_on_known_signals():
+    late = {"t0": 2.0, "t1": 4.0}
+    # the Welch peak nearest the model's second mode (30 Hz) is the 31 Hz line
+    assert row_value({"kind": "spectral_peak", "series": "sensors/x", "mode": 2}) == pytest.approx(31.0, abs=0.1)
+    # its amplitude over 2-4 s: 0.25 x 0.2 (a sine on a bin of the 0.5 Hz grid)
+    assert row_value({"kind": "mode_amplitude", "series": "sensors/x", "mode": 2, **late}) == pytest.approx(0.05, rel=1e-3)
+    # attenuation of the 5 Hz amplitude from 0-2 s to 2-4 s within one run: 75 %
+    att = {"kind": "attenuation", "before": [0.0, 1.999], "after": [2.0, 4.0],
+           "of": {"kind": "mode_amplitude", "series": "sensors/x", "frequencies_hz": [5.0, 31.0]}}
+    assert row_value(att) == pytest.approx(75.0, rel=1e-3)
+    # reduction of the late RMS against the baseline run a: 100 (1 - 0.25) = 75 %
+    rms = {"kind": "window", "series": "sensors/x", "stat": "rms", **late}
+    assert row_value({"kind": "reduction", "of": rms}) == pytest.approx(75.0, rel=1e-9)
+    # b's reduction minus a's own (0): 75 points
+    assert row_value({"kind": "difference", "minus": "a", "of": {"kind": "reduction", "of": rms}}) == pytest.approx(75.0)
+    # a window outside the run is undefined, with the reason
+    missing = row_value({"kind": "window", "series": "sensors/x", "t0": 5.0, "t1": 6.0})
+    assert isinstance(missing, metrics.Undefined) and "no samples" in missing.reason
