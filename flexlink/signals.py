@@ -18,6 +18,7 @@ import scipy.signal
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
 
 from flexlink import shaping
+from flexlink.instruments.base import InstrumentError
 
 Positive = Annotated[float, Field(gt=0)]
 Frequency = Annotated[float, Field(ge=0)]
@@ -226,7 +227,9 @@ class ShapedStep(_FromModel):
             data.update(frequencies_hz=hz.tolist(), damping=zeta.tolist())
         data["frequencies_hz"] = [(1.0 + self.frequency_error) * f for f in data["frequencies_hz"]]
         data["sample_rate"] = self.sample_rate or rate
-        return ShapedStep.model_validate(data)
+        bound = ShapedStep.model_validate(data)
+        bound.impulses  # noqa: B018  (designed now, so a bad design fails at bind)
+        return bound
 
     @cached_property
     def impulses(self) -> shaping.Shaper:
@@ -264,7 +267,12 @@ class LowpassStep(_FromModel):
             data["cutoff_hz"] = self.cutoff_ratio * float(hz[0])
         data["cutoff_hz"] *= 1.0 + self.frequency_error
         data["sample_rate"] = self.sample_rate or rate
-        return LowpassStep.model_validate(data)
+        bound = LowpassStep.model_validate(data)
+        try:
+            bound.response  # noqa: B018  (designed now, so a bad design fails at bind)
+        except ValueError as exc:
+            raise ValueError(f"cutoff_hz: {exc}") from None
+        return bound
 
     @cached_property
     def response(self):
@@ -287,6 +295,15 @@ Signal = Annotated[
 ]
 
 _SIGNAL = TypeAdapter(Signal)
+
+
+def bound(signal: Signal, rig, rate: float, key: str) -> Signal:
+    """``signal.bind(rig, rate)`` for the controller key ``key`` (``reference``): a design that
+    does not fit the rig is an error naming the key."""
+    try:
+        return signal.bind(rig, rate)
+    except ValueError as exc:
+        raise InstrumentError(key, str(exc)) from None
 
 
 def parse_signal(data: dict) -> Signal:

@@ -137,3 +137,16 @@ def test_from_model_designs_on_the_rigs_modes_and_the_controller_grid():
     exp = Experiment.from_file(SCENARIOS / "seed004_single_link_lowpass_chain.toml")
     ref = exp.controllers["hub_pd"].reference
     assert ref.cutoff_hz == pytest.approx(0.5 * modes.hz[bending[0]], rel=1e-12) and ref.sample_rate == 1000.0
+
+
+def test_a_design_that_does_not_fit_the_rig_names_the_reference():
+    from conftest import SCENARIOS
+
+    from flexlink.errors import ScenarioError
+    from flexlink.loop import Experiment
+
+    path = SCENARIOS / "seed004_single_link_lowpass_chain.toml"
+    with pytest.raises(ScenarioError, match=r"controllers\.hub_pd\.reference: cutoff_hz: .* Nyquist frequency 500 Hz"):
+        Experiment.from_file(path, ["controllers.hub_pd.reference.cutoff_ratio=400"])
+    with pytest.raises(ScenarioError, match=r"controllers\.hub_pd\.reference: link: no link 'tube'"):
+        Experiment.from_file(path, ['controllers.hub_pd.reference.link="tube"'])

@@ -16,7 +16,7 @@ import numpy as np
 from pydantic import Field
 
 from flexlink.controllers.base import Controller, ControllerConfig
-from flexlink.signals import Constant, Signal
+from flexlink.signals import Constant, Signal, bound
 
 
 class PIDConfig(ControllerConfig):
@@ -39,7 +39,7 @@ class PID(Controller):
         super().__init__(name, config)
 
     def bind(self, rig):
-        self.reference = self.config.reference.bind(rig, self.config.rate)
+        self.reference = bound(self.config.reference, rig, self.config.rate, "reference")
 
     def reset(self) -> None:
         self.integral = 0.0
@@ -78,7 +78,7 @@ class OpenLoop(Controller):
         super().__init__(name, config)
 
     def bind(self, rig):
-        self.signal = self.config.signal.bind(rig, self.config.rate)
+        self.signal = bound(self.config.signal, rig, self.config.rate, "signal")
 
     def step(self, t, inputs):
         return np.full(len(self.config.outputs), float(self.signal(t)))
