@@ -1,0 +1,24 @@
+"""``flexlink run`` writes strict JSON: undefined metrics as null with their reasons, and a
+warning when the run is too short for a spectrum to resolve the link's modes."""
+
+import json
+
+from conftest import SCENARIOS
+from typer.testing import CliRunner
+
+from flexlink import cli
+
+
+def test_a_short_run_reports_undefined_metrics_and_warns(tmp_path):
+    out_file = tmp_path / "m.json"
+    out = CliRunner().invoke(cli.app, ["run", str(SCENARIOS / "seed004_single_link_pd_chain.toml"),
+                                       "--duration", "0.05", "--metrics", str(out_file)])
+    assert out.exit_code == 0, out.output
+    report = json.loads(out_file.read_text(), parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
+    # 0.05 s: the hub is still rising (rise 0.074 s at the full run), so nothing of the step is defined
+    assert report["metrics"]["step.hub_pd.settling_time"] is None
+    assert "outside the 2 % band" in report["undefined"]["step.hub_pd.settling_time"]
+    assert "has not reached the target" in report["undefined"]["step.hub_pd.overshoot_pct"]
+    # the first mode (3.3 Hz) needs 2 / 3.3 = 0.6 s of record
+    assert len(report["warnings"]) == 1 and "cannot resolve its modes" in report["warnings"][0]
+    assert "flexlink: warning:" in out.stderr
