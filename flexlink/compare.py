@@ -361,6 +361,7 @@ class Task:
     duration: float | None
     seed: int | None
     modes: int  # how many model modes of each link the rows ask for (0: none, skip the modal analysis)
+    source: str  # the reproduction file, for errors
     save: Path | None = None
 
 
@@ -384,7 +385,7 @@ def execute(task: Task) -> RunData:
 
     record = run_one(task.scenario, task.overrides, task.duration, task.seed, watch=watch)
     if not record.ok:
-        raise ScenarioError(record.error)
+        raise keyed(task.source, f"runs.{task.name}", record.error)
     exp = built["exp"]
     modes = {}
     for link in exp.rig.links if task.modes else ():
@@ -455,11 +456,17 @@ def compare(loaded: Loaded, save: Path | None = None, workers: int = WORKERS) ->
     rep = loaded.reproduction
     modes = max([leaf.mode for r in rep.rows for leaf in _leaves(r.metric)
                  if isinstance(leaf, SpectralMetric) and leaf.frequencies_hz is None] + [0])
-    tasks = [Task(name, loaded.scenario_path(name), list(spec.set), spec.duration, spec.seed, modes,
+    tasks = [Task(name, loaded.scenario_path(name), list(spec.set), spec.duration, spec.seed, modes, loaded.source,
                   save / f"{name}.rrd" if save else None) for name, spec in rep.runs.items()]
     if workers > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=min(workers, len(tasks), os.cpu_count() or 1)) as pool:
-            done = list(pool.map(execute, tasks))
+            futures = [pool.submit(execute, task) for task in tasks]
+            try:
+                done = [f.result() for f in futures]
+            except BaseException:  # a bad run (or ^C): the runs not started yet are not started
+                for f in futures:
+                    f.cancel()
+                raise
     else:
         done = [execute(t) for t in tasks]
     runs = {d.name: d for d in done}

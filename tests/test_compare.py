@@ -98,10 +98,15 @@ def test_a_bad_reproduction_is_one_line_naming_file_and_key(tmp_path, rows, key)
     assert len(lines) == 1 and lines[0].startswith(f"flexlink: error: {path}: {key}"), lines
 
 
-def test_a_missing_scenario_is_named_by_its_run(tmp_path):
+def test_a_missing_scenario_or_a_bad_override_is_named_by_its_run(tmp_path):
     path = reproduction(tmp_path, ROWS, runs='[runs.pd]\nscenario = "missing.toml"\n[runs.again]\nscenario = "missing.toml"\n')
     out = invoke("compare", path)
     assert out.exit_code == 2 and "runs.pd.scenario: no such file" in out.stderr
+    path = reproduction(tmp_path, ROWS, runs=f'[runs.pd]\nscenario = "{PD}"\nset = ["links.beam.length=-1"]\n'
+                                             f'[runs.again]\nscenario = "{PD}"\nduration = 0.01\n')
+    out = invoke("compare", path)
+    assert out.exit_code == 2 and len(out.stderr.strip().splitlines()) == 1
+    assert f"{path}: runs.pd: {PD}: links.beam.length: Input should be greater than 0" in out.stderr
 
 
 def test_tolerances():
