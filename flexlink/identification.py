@@ -15,6 +15,7 @@ s = ln(z) / T_s.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import control
@@ -44,9 +45,11 @@ class ARX:
         """Output of the model for input u, from the initial conditions of the past outputs and
         inputs (most recent first; zero if not given)."""
         num = self.numerator
-        zi = scipy.signal.lfiltic(num, self.a, y_past if y_past is not None else [],
-                                  u_past if u_past is not None else [])
-        return scipy.signal.lfilter(num, self.a, u, zi=zi)[0]
+        with warnings.catch_warnings():  # a high-order B with tiny leading terms is not an error
+            warnings.simplefilter("ignore", scipy.signal.BadCoefficients)
+            zi = scipy.signal.lfiltic(num, self.a, y_past if y_past is not None else [],
+                                      u_past if u_past is not None else [])
+            return scipy.signal.lfilter(num, self.a, u, zi=zi)[0]
 
     def poles(self) -> tuple[np.ndarray, np.ndarray]:
         """Natural frequencies [Hz] and damping ratios of the complex pole pairs of A(z),

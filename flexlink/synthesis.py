@@ -13,12 +13,14 @@ All controllers K are for positive feedback u = K y (the lower LFT of ``control.
 
 - ``hinf``: mixed sensitivity with the disturbance at the plant input: w = [d, n],
   z = [W_e y, W_u u], y_m = y + W_n n, so ||[W_e S G W_d, W_e T W_n; W_u K S G W_d, W_u K S W_n]||
-  is minimised (``control.hinfsyn``); a disturbance at the input excites the modes as the hub
-  does, so the design must damp them rather than cancel them.
+  is minimised (``hinf_controller``: gamma bisection with SLICOT SB10FD, see there why not
+  ``control.hinfsyn``); a disturbance at the input excites the modes as the hub does, so the
+  design must damp them rather than cancel them.
 - ``lsdp``: McFarlane-Glover H-inf loop shaping (section III.C, eq. 23): the shaped plant
   G_s = W_2 G W_1, the normalised-coprime-factor robust stabiliser K_s from two Riccati
   equations (``control.care``), K = W_1 K_s W_2, with stability margin epsilon.
-- ``mu``: D-K iteration (section III.D, eq. 24-25): H-inf synthesis on D P D^-1, then the
+- ``mu``: D-K iteration (section III.D, eq. 24-25): H-inf synthesis on D P D^-1 (the 9 real
+  deltas treated as complex scalars, so the bound is conservative for them), then the
   complex-mu upper bound of the closed loop with slycot ``ab13md`` on a frequency grid, its
   D-scales fitted by stable minimum-phase first-order filters, repeated.
 """
@@ -406,7 +408,7 @@ def fit_scale(omegas: np.ndarray, magnitude: np.ndarray, weight: np.ndarray | No
 def dk_iteration(uncertain: control.StateSpace, n_uncertain: int, weights: Weights,
                  omegas: np.ndarray, iterations: int = 4) -> tuple[control.StateSpace, list[DKStep]]:
     """mu-synthesis by D-K iteration on the LFT plant ``uncertain`` (inputs [w_delta, u],
-    outputs [z_delta, y]): start with D = I; K step: ``control.hinfsyn`` of D P D^-1; D step: the
+    outputs [z_delta, y]): start with D = I; K step: ``hinf_controller`` of D P D^-1; D step: the
     mu upper bound of the closed loop lft(P, K) on ``omegas`` with its D-scales, each fitted by
     ``fit_scale``. Stops after ``iterations`` or when the peak bound stops decreasing; returns
     the controller with the smallest peak bound and the history."""
@@ -456,10 +458,6 @@ def closed_loop_stable(plant: control.StateSpace, K: control.StateSpace) -> bool
         return bool(np.all(np.abs(poles) < 1.0))
     return bool(np.all(poles.real < 0.0))
 
-
-__all__ = ["Mode", "ModalModel", "Ranges", "Weights", "lft_plant", "vertices", "modal_model", "uncertain_model",
-           "performance_plant", "hinf", "ncf_margin", "ncf_controller", "lsdp", "mu_bound", "fit_scale",
-           "dk_iteration", "closed_loop_stable"]
 
 
 # ---- from a rig ----------------------------------------------------------------------------
