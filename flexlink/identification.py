@@ -262,7 +262,10 @@ def plot(found: Identification, u: np.ndarray, y: np.ndarray, path) -> None:
         ax.axvline(r, color="k", lw=0.4, ls=":")
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("|Y(f)|")
-    ax.set_xlim(0, min(f[-1], 1.5 * max(found.resonances_hz, default=f[-1])))
+    top = min(f[-1], 1.5 * max(found.resonances_hz, default=f[-1]))
+    shown = np.abs(np.fft.rfft(y))[f <= top]
+    ax.set_xlim(0, top)
+    ax.set_ylim(shown.max() * 1e-5, shown.max() * 3)
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, format="png", dpi=120)
