@@ -112,8 +112,17 @@ class Sensor(Instrument):
     def measure(self, data: mujoco.MjData) -> np.ndarray:
         raise NotImplementedError
 
+    def measure_linear(self, data: mujoco.MjData) -> np.ndarray:
+        """The transducer output without quantisation (an encoder's counts), for
+        ``flexlink.lti``; the same as ``measure`` for every other kind."""
+        return self.measure(data)
+
+    def chain_config(self) -> ElectricalChain:
+        """The electrical chain in effect (a kind may add stages, e.g. a follower's high pass)."""
+        return self.config.electrical
+
     def realise(self, fs: float, rng: np.random.Generator) -> None:
-        self._chain = self.config.electrical.realise(fs, rng)
+        self._chain = self.chain_config().realise(fs, rng)
 
     def sample(self, data: mujoco.MjData):
         """One sample (a float, or an array for several channels)."""

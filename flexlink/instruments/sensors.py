@@ -67,6 +67,9 @@ class Encoder(Sensor):
     def measure(self, data):
         return math.floor(data.qpos[self._adr] / self._count + 1e-9) * self._count
 
+    def measure_linear(self, data):
+        return data.qpos[self._adr]
+
 
 class TachometerConfig(SensorConfig):
     kind: Literal["tachometer"] = "tachometer"
@@ -220,13 +223,12 @@ class PiezoSensor(LinkSensor):
     def measure(self, data):
         return self._weights @ self._curvature(data)
 
-    def realise(self, fs, rng):
+    def chain_config(self):
         c = self.config
-        chain = c.electrical
-        if c.input_resistance is not None:
-            corner = piezo.follower_corner_hz(c.input_resistance, c.total_capacitance)
-            chain = chain.model_copy(update={"highpass_hz": corner})
-        self._chain = chain.realise(fs, rng)
+        if c.input_resistance is None:
+            return c.electrical
+        corner = piezo.follower_corner_hz(c.input_resistance, c.total_capacitance)
+        return c.electrical.model_copy(update={"highpass_hz": corner})
 
 
 def _face_width(link) -> float | None:

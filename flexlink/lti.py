@@ -1,0 +1,234 @@
+"""Design-time tool beside the loop: the rig as a linear time-invariant system.
+
+``linearize`` differentiates MuJoCo's forward dynamics by central differences about an
+operating point (qpos0 at rest, or a given configuration): the state is
+x = [dq (tangent space, nv), v (nv), act (na: e.g. a motor's current-loop filter)], with
+dx/dt = [v, qacc(x, u), act_dot(x, u)] from ``mj_forward`` (passive springs, modal-damping
+tendons, actuator dynamics, soft constraints included). Inputs are actuator commands of any
+kind: each actuator's own ``apply`` turns the command into ``ctrl`` or ``qfrc_applied``
+(motors, joint forces, piezo patches, exciters), so B is d(dx/dt)/du through it. Outputs are
+sensor channels: the transducer (``Sensor.measure_linear``: an encoder without its counts) is
+differentiated, then the electrical chain's gain and its analogue high- and low-pass
+prototypes are put in series as LTI parts. Offset, noise, saturation and ADC quantisation are
+left out (they are not linear), and so is Coulomb friction (joint frictionloss is switched off
+while differentiating, as in ``flexlink.modal``).
+
+``reduce`` (balanced truncation, ``control.balred``; the rigid-body and any unstable part are
+kept) and ``discretize`` (zero-order hold at a controller rate, as the loop holds commands)
+work on the result; ``summary`` gives poles, damping and DC gain for the ``flexlink lti``
+command.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+
+import control
+import mujoco
+import numpy as np
+
+Reader = Callable[[mujoco.MjData], np.ndarray]
+STEP = 1e-6  # central-difference step in states (rad, m, rad/s, m/s) and commands
+MARGINAL = 1e-6  # Re(pole) > -MARGINAL |pole|: not asymptotically stable (balred keeps it)
+RIGID_HZ = 1e-4  # poles below this are rigid-body ones (differentiation leaves them at ~1e-6 Hz)
+
+
+class LinearizationError(ValueError):
+    """An input, output or state that the experiment does not have."""
+
+
+def operating_point(experiment, state=None) -> tuple[np.ndarray, np.ndarray]:
+    """(qpos, qvel) of the operating point: qpos0 at rest, with ``state`` either a mapping
+    {joint name: displacement from qpos0 [rad or m]} (hinge and slide joints; e.g. the LSM's
+    ``{"elbow": -20 deg}``) or a (qpos, qvel) pair."""
+    model = experiment.rig.model
+    qpos, qvel = model.qpos0.copy(), np.zeros(model.nv)
+    if state is None:
+        return qpos, qvel
+    if isinstance(state, Mapping):
+        for joint, value in state.items():
+            try:
+                j = model.joint(joint)
+            except KeyError:
+                raise LinearizationError(f"state: no joint {joint!r}") from None
+            if j.type[0] not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                raise LinearizationError(f"state: joint {joint!r} is not a hinge or slide")
+            qpos[j.qposadr[0]] += float(value)
+        return qpos, qvel
+    qpos, qvel = (np.asarray(a, dtype=float).copy() for a in state)
+    if qpos.shape != (model.nq,) or qvel.shape != (model.nv,):
+        raise LinearizationError(f"state: qpos needs {model.nq} and qvel {model.nv} values")
+    return qpos, qvel
+
+
+def state_names(model: mujoco.MjModel) -> list[str]:
+    """Labels of x: ``q:<joint>[k]``, ``v:<joint>[k]``, ``act:<actuator>``."""
+    dof = []
+    for i in range(model.nv):
+        j = model.dof_jntid[i]
+        name = model.joint(j).name or f"joint{j}"
+        first = model.jnt_dofadr[j]
+        count = sum(model.dof_jntid == j)
+        dof.append(name if count == 1 else f"{name}[{i - first}]")
+    act = [model.actuator(int(np.flatnonzero(model.actuator_actadr == a)[0])).name or f"act{a}"
+           for a in range(model.na)]
+    return [f"q:{n}" for n in dof] + [f"v:{n}" for n in dof] + [f"act:{n}" for n in act]
+
+
+def jacobians(experiment, inputs: Sequence[str], readers: Sequence[Reader], state=None,
+              step: float = STEP) -> tuple[np.ndarray, ...]:
+    """(A, B, C, D) of dx/dt = f(x, u), y = h(x, u) about the operating point, by central
+    differences; ``readers`` map the MuJoCo data to output values (one float or array each,
+    concatenated). Commands of actuators not in ``inputs`` are held at zero."""
+    rig = experiment.rig
+    model = rig.model
+    acts = list(experiment.actuators.values())
+    index = {name: i for i, name in enumerate(experiment.actuators)}
+    for name in inputs:
+        if name not in index:
+            raise LinearizationError(f"inputs: no actuator {name!r} (actuators: {', '.join(index) or 'none'})")
+    cols = [index[name] for name in inputs]
+    qpos0, qvel0 = operating_point(experiment, state)
+    nv, na = model.nv, model.na
+    data = mujoco.MjData(model)
+    qfrc = np.zeros(nv)
+    commands = np.zeros(len(acts))
+
+    def evaluate(dx: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        data.qpos[:] = qpos0
+        mujoco.mj_integratePos(model, data.qpos, dx[:nv], 1.0)
+        data.qvel[:] = qvel0 + dx[nv : 2 * nv]
+        data.act[:] = dx[2 * nv :]
+        data.ctrl[:] = 0.0
+        mujoco.mj_forward(model, data)  # frames of the state, for actuators that act at sites
+        commands[:] = 0.0
+        commands[cols] = u
+        qfrc[:] = 0.0
+        for act, command in zip(acts, commands):
+            act.apply(data, float(command), qfrc)
+        data.qfrc_applied[:] = qfrc
+        mujoco.mj_forward(model, data)
+        xdot = np.concatenate([data.qvel, data.qacc, data.act_dot])
+        y = np.concatenate([np.atleast_1d(np.asarray(r(data), dtype=float)) for r in readers]) if readers else np.zeros(0)
+        return xdot, y
+
+    flags = model.opt.disableflags
+    model.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS | mujoco.mjtDisableBit.mjDSBL_WARMSTART
+    try:
+        nx, nu = 2 * nv + na, len(cols)
+        x0, u0 = np.zeros(nx), np.zeros(nu)
+        f0, h0 = evaluate(x0, u0)
+
+        def columns(n: int, perturb) -> tuple[np.ndarray, np.ndarray]:
+            F, H = np.zeros((len(f0), n)), np.zeros((len(h0), n))
+            for k in range(n):
+                fp, hp = perturb(k, step)
+                fm, hm = perturb(k, -step)
+                F[:, k] = (fp - fm) / (2 * step)
+                H[:, k] = (hp - hm) / (2 * step)
+            return F, H
+
+        A, C = columns(nx, lambda k, s: evaluate(x0 + s * np.eye(nx)[k], u0))
+        B, D = columns(nu, lambda k, s: evaluate(x0, u0 + s * np.eye(nu)[k]))
+    finally:
+        model.opt.disableflags = flags
+    return A, B, C, D
+
+
+def output_filter(chain) -> control.TransferFunction:
+    """The LTI part of an electrical chain: gain x s / (s + w_h) x w_l / (s + w_l) (the
+    analogue prototypes of ``electrical._FirstOrder``)."""
+    tf = control.tf([chain.gain], [1.0])
+    if chain.highpass_hz is not None:
+        wh = 2 * np.pi * chain.highpass_hz
+        tf = tf * control.tf([1.0, 0.0], [1.0, wh])
+    if chain.lowpass_hz is not None:
+        wl = 2 * np.pi * chain.lowpass_hz
+        tf = tf * control.tf([wl], [1.0, wl])
+    return tf
+
+
+def _channel(experiment, name: str):
+    if name not in experiment.channels:
+        raise LinearizationError(f"outputs: no sensor channel {name!r} (channels: {', '.join(experiment.channels)})")
+    return experiment.channels[name]
+
+
+def linearize(experiment, inputs: Sequence[str], outputs: Sequence[str], state=None) -> control.StateSpace:
+    """The rig between actuator commands ``inputs`` and sensor channels ``outputs`` about qpos0
+    at rest (or ``state``, see ``operating_point``), as a continuous-time ``control.StateSpace``
+    with labelled inputs, outputs and states; the electrical chains' gain and filters in series
+    (see the module docstring for what is left out)."""
+    if not inputs or not outputs:
+        raise LinearizationError("give at least one input and one output")
+    readers = []
+    for name in outputs:
+        sensor, k = _channel(experiment, name)
+        readers.append(lambda data, s=sensor, k=k: np.atleast_1d(s.measure_linear(data))[k])
+    A, B, C, D = jacobians(experiment, inputs, readers, state)
+    names = state_names(experiment.rig.model)
+    plant = control.ss(A, B, C, D, inputs=list(inputs), outputs=[f"{o}:transducer" for o in outputs],
+                       states=names)
+    filters = [output_filter(_channel(experiment, o)[0].chain_config()) for o in outputs]
+    chain = control.ss(control.append(*[control.ss(f) for f in filters]))
+    filter_states = [f"{o}:filter{i}" for o, f in zip(outputs, filters) for i in range(control.ss(f).nstates)]
+    A2, B2, C2, D2 = chain.A, chain.B, chain.C, chain.D
+    # series: chain after plant, states [plant, filters]
+    n, m = plant.nstates, chain.nstates
+    A_s = np.block([[A, np.zeros((n, m))], [B2 @ C, A2]])
+    B_s = np.vstack([B, B2 @ D])
+    C_s = np.hstack([D2 @ C, C2])
+    D_s = D2 @ D
+    return control.ss(A_s, B_s, C_s, D_s, inputs=list(inputs), outputs=list(outputs), states=names + filter_states)
+
+
+def reduce(sys: control.StateSpace, order: int) -> control.StateSpace:
+    """Balanced truncation to ``order`` states (``control.balred``, Hsu & Hou's treatment of the
+    unstable part). Modes that are not asymptotically stable -- the rigid-body modes, whose
+    poles at 0 differentiation leaves at +-1e-8 or so, and elastic modes without damping -- are
+    kept whole, so ``order`` must be at least their number (give the modes to remove damping
+    ratios); labels of inputs and outputs are kept."""
+    poles = sys.poles()
+    marginal = int(np.sum(poles.real > -MARGINAL * np.maximum(np.abs(poles), 1.0)))
+    if not marginal <= order <= sys.nstates:
+        raise LinearizationError(
+            f"order {order}: must lie in {marginal}..{sys.nstates}; the {marginal} states of rigid-body and "
+            f"undamped modes are kept (give the modes to remove damping ratios)")
+    if order == sys.nstates:
+        return sys
+    red = control.balred(sys, order)
+    return control.ss(red.A, red.B, red.C, red.D, inputs=sys.input_labels, outputs=sys.output_labels)
+
+
+def discretize(sys: control.StateSpace, rate: float) -> control.StateSpace:
+    """Zero-order-hold equivalent at ``rate`` [Hz]: exact for commands held between samples,
+    as the loop holds them."""
+    if not rate > 0:
+        raise LinearizationError(f"rate must be > 0, got {rate}")
+    return control.sample_system(sys, 1.0 / rate, method="zoh")
+
+
+def summary(sys: control.StateSpace) -> dict:
+    """Poles [Hz] (natural frequencies, ascending, one per complex pair), their damping ratios,
+    and the DC gain: the response at 1e-4 of the slowest nonzero pole's frequency, "inf" where
+    it still grows as the frequency falls (an input that reaches an output through a
+    rigid-body integrator)."""
+    poles = sys.poles()
+    keep = poles[poles.imag >= 0]  # one of each conjugate pair
+    wn = np.abs(keep)
+    order = np.argsort(wn, kind="stable")
+    keep, wn = keep[order], wn[order]
+    zeta = np.divide(-keep.real, wn, out=np.ones_like(wn), where=wn > 0)
+    nonzero = wn[wn > RIGID_HZ * 2 * np.pi]
+    w_low = 1e-4 * (nonzero.min() if len(nonzero) else 1.0)
+    g, g10 = (np.atleast_2d(sys(1j * w)) for w in (w_low, w_low / 10))
+    rigid = np.abs(g10) > 5.0 * np.abs(g)
+    dc = [["inf" if r else float(v.real) for v, r in zip(row, rrow)] for row, rrow in zip(g, rigid)]
+    return {
+        "inputs": list(sys.input_labels),
+        "outputs": list(sys.output_labels),
+        "states": sys.nstates,
+        "poles_hz": (wn / (2 * np.pi)).tolist(),
+        "damping": zeta.tolist(),
+        "dc_gain": dc,
+    }

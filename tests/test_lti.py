@@ -1,0 +1,181 @@
+"""flexlink.lti: the rig as an LTI system, checked against a hand-built two-mode chain, the
+model's own modes, textbook systems and MuJoCo simulations of a small sine."""
+
+import control
+import mujoco
+import numpy as np
+import pytest
+from conftest import experiment
+
+from flexlink import analysis, lti
+from flexlink.loop import Experiment
+from conftest import SCENARIOS
+
+
+@pytest.fixture(scope="module")
+def seed001():
+    return Experiment.from_file(SCENARIOS / "seed001_single_link_pid_chain.toml")
+
+
+@pytest.fixture(scope="module")
+def seed001_lti(seed001):
+    return lti.linearize(seed001, ["motor", "pzt"], ["hub_angle", "tip", "pvdf"])
+
+
+def test_two_element_chain_matches_hand_built_mass_and_stiffness(tmp_path):
+    """Two rigid elements (a full piece [l/2, 3l/2] and a half piece [3l/2, 2l] on hinges at
+    l/2 and 3l/2, stiffness EI/l): linearised Lagrange equations by hand, a joint torque at the
+    first hinge and the tip deflection w(L) = 1.5 l q1 + 0.5 l q2."""
+    exp = experiment(tmp_path, "seed004_clamped_chain", """
+[actuators.torque]
+kind = "joint_force"
+joint = "beam_hinge0"
+
+[sensors.tip]
+kind = "tip_position"
+link = "beam"
+""", "links.beam.elements=2", "links.beam.damping_ratios=[]")
+    sys = lti.linearize(exp, ["torque"], ["tip"])
+    beam = exp.rig.links["beam"].beam
+    l = beam.length / 2
+    m1, m2 = beam.mu * l, beam.mu * l / 2
+    i1, i2 = m1 * l**2 / 12, m2 * (l / 2) ** 2 / 12
+    M = np.array([[i1 + m1 * (l / 2) ** 2 + i2 + m2 * (5 * l / 4) ** 2, i2 + m2 * (5 * l / 4) * (l / 4)],
+                  [i2 + m2 * (5 * l / 4) * (l / 4), i2 + m2 * (l / 4) ** 2]])
+    K = np.eye(2) * beam.EI / l
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(M, K), np.zeros((2, 2))]])
+    B = np.concatenate([np.zeros(2), np.linalg.solve(M, [1.0, 0.0])])[:, None]
+    C = np.array([[1.5 * l, 0.5 * l, 0.0, 0.0]])
+    np.testing.assert_allclose(sys.A, A, rtol=1e-6, atol=1e-6 * np.abs(A).max())
+    np.testing.assert_allclose(sys.B, B, rtol=1e-6, atol=1e-9 * np.abs(B).max())
+    np.testing.assert_allclose(sys.C, C, rtol=1e-6, atol=1e-9)
+    assert sys.input_labels == ["torque"] and sys.output_labels == ["tip"]
+
+
+def test_seed001_poles_match_flexlink_modes_and_the_analytic_beam(seed001, seed001_lti):
+    """Motor torque and PZT to hub angle, tip and PVDF: the elastic poles are the modes
+    ``flexlink modes`` reports (0.1 %), hence also the analytic hub-beam-payload ones."""
+    table = analysis.mode_table(seed001.rig, "beam", 3)
+    s = lti.summary(seed001_lti)
+    poles = np.array(s["poles_hz"])
+    zeta = np.array(s["damping"])
+    elastic = poles[(poles > 1.0) & (np.abs(zeta) < 0.5)][:3]  # the 58 Hz current loop and the
+    for model_hz, exact_hz, f in zip(table["model_hz"], table["analytic_hz"], elastic):  # PVDF high pass are real
+        assert f == pytest.approx(model_hz, rel=1e-3)
+        assert f == pytest.approx(exact_hz, rel=1e-3)
+    assert zeta[(poles > 1.0) & (np.abs(zeta) < 0.5)][:2] == pytest.approx([0.01, 0.01], rel=1e-3)
+    # the real poles: the current loop at 58 Hz and the follower's high pass 1 / (2 pi R C)
+    real = poles[np.isclose(zeta, 1.0)]
+    assert any(np.isclose(real, 58.0, rtol=1e-6))
+    assert any(np.isclose(real, 1 / (2 * np.pi * 10e6 * 3.1e-9), rtol=1e-6))
+    assert s["dc_gain"][0][0] == "inf"  # torque integrates twice into the hub angle
+
+
+def _sine_response(exp, sys, actuator, amplitude, hz, channels, settle=0.3, periods=2):
+    """MuJoCo from the linear model's steady-state initial condition for u = U sin(wt), the
+    command evaluated at each physics step's midpoint; each channel's transducer through its
+    realised electrical chain at 3 kHz, fitted by a + b cos + c sin over whole periods after
+    ``settle`` s (the high pass starts at rest). Returns the measured complex gains."""
+    m = exp.rig.model
+    d = mujoco.MjData(m)
+    w = 2 * np.pi * hz
+    nv = m.nv
+    j = sys.input_labels.index(actuator)
+    n_plant = 2 * nv + m.na
+    X = np.linalg.solve(1j * w * np.eye(sys.nstates) - sys.A, sys.B[:, j])[:n_plant]
+    x0 = amplitude * X.imag
+    d.qpos[:] = m.qpos0
+    mujoco.mj_integratePos(m, d.qpos, x0[:nv], 1.0)
+    d.qvel[:] = x0[nv : 2 * nv]
+    d.act[:] = x0[2 * nv :]
+    act = exp.actuators[actuator]
+    sensors = [exp.channels[c] for c in channels]
+    dt = m.opt.timestep
+    stride = int(round(1 / (3000 * dt)))
+    chains = [s.chain_config().realise(1.0 / (stride * dt), np.random.default_rng(0)) for s, _ in sensors]
+    total = int(round((settle + periods / hz) / dt))
+    t_s, y_s = [], []
+    qfrc = np.zeros(nv)
+    for k in range(total + 1):
+        if k % stride == 0:
+            mujoco.mj_forward(m, d)
+            t_s.append(k * dt)
+            y_s.append([ch(float(np.atleast_1d(s.measure_linear(d))[i])) for ch, (s, i) in zip(chains, sensors)])
+        qfrc[:] = 0.0
+        act.apply(d, amplitude * np.sin(w * (k + 0.5) * dt), qfrc)
+        d.qfrc_applied[:] = qfrc
+        mujoco.mj_step(m, d)
+    t, y = np.array(t_s), np.array(y_s)
+    keep = t >= total * dt - periods / hz - 1e-12
+    basis = np.column_stack([np.ones(keep.sum()), np.cos(w * t[keep]), np.sin(w * t[keep])])
+    coef = np.linalg.lstsq(basis, y[keep], rcond=None)[0]
+    return (coef[2] + 1j * coef[1]) / amplitude
+
+
+@pytest.mark.parametrize("actuator,amplitude", [("motor", 0.05), ("pzt", 1.0)])
+def test_seed001_frequency_response_matches_a_simulated_small_sine(seed001, seed001_lti, actuator, amplitude):
+    """Below mode 1 (4.11 Hz), between modes 1 and 2 (13.6 Hz) and above mode 2: 2 % in
+    magnitude, 3 deg in phase, for the hub angle (encoder counts left out), tip and PVDF."""
+    channels = ["hub_angle", "tip", "pvdf"]
+    for hz in (2.0, 8.0, 20.0):
+        measured = _sine_response(seed001, seed001_lti, actuator, amplitude, hz, channels)
+        model = seed001_lti(2j * np.pi * hz)[:, seed001_lti.input_labels.index(actuator)]
+        for name, g_sim, g_lin in zip(channels, measured, model):
+            assert abs(g_sim) == pytest.approx(abs(g_lin), rel=0.02), (name, hz)
+            phase = np.degrees(np.angle(g_sim / g_lin))
+            assert abs(phase) < 3.0, (name, hz, phase)
+
+
+def test_output_chain_gain_and_filters_are_the_analogue_prototypes():
+    from flexlink.instruments.electrical import ElectricalChain
+
+    chain = ElectricalChain(gain=3.0, highpass_hz=1.0, lowpass_hz=100.0)
+    tf = lti.output_filter(chain)
+    for hz in (0.1, 1.0, 30.0, 100.0):
+        s = 2j * np.pi * hz
+        expected = 3.0 * s / (s + 2 * np.pi) * (2 * np.pi * 100) / (s + 2 * np.pi * 100)
+        assert complex(tf(s)) == pytest.approx(expected, rel=1e-12)
+
+
+def test_summary_of_textbook_systems():
+    """A rigid body plus one mode, 1/(J s^2) + r / (s^2 + 2 zeta w s + w^2): poles, damping,
+    DC gains (inf through the integrator, r / w^2 for the mode alone)."""
+    w, zeta, r = 2 * np.pi * 5.0, 0.02, 3.0
+    mode = control.tf([r], [1, 2 * zeta * w, w**2])
+    rigid = control.tf([1.0], [2.0, 0.0, 0.0])
+    sys = control.ss(control.append(control.ss(mode), control.ss(rigid + mode)))
+    s = lti.summary(sys)
+    assert s["poles_hz"][-2:] == pytest.approx([5.0, 5.0])
+    assert s["damping"][-1] == pytest.approx(zeta)
+    assert s["dc_gain"][0][0] == pytest.approx(r / w**2)
+    assert s["dc_gain"][1][1] == "inf"
+
+
+def test_discretize_is_the_zero_order_hold_of_a_double_integrator():
+    """x'' = u held over T: A_d = [[1, T], [0, 1]], B_d = [T^2 / 2, T]."""
+    T = 0.01
+    d = lti.discretize(control.ss([[0, 1], [0, 0]], [[0], [1]], [[1, 0]], 0), 1 / T)
+    np.testing.assert_allclose(d.A, [[1, T], [0, 1]], atol=1e-15)
+    np.testing.assert_allclose(d.B, [[T**2 / 2], [T]], atol=1e-15)
+    assert d.dt == pytest.approx(T)
+
+
+def test_reduce_keeps_the_dominant_mode_of_a_two_mode_system():
+    """Modes at 1 Hz (residue 1) and 30 Hz (residue 1e-3), 2 % damping: balanced truncation to
+    2 states keeps the 1 Hz pole and its DC gain within 0.2 %; below the rigid part it refuses."""
+    w1, w2 = 2 * np.pi, 2 * np.pi * 30
+    g = control.tf([1.0], [1, 0.04 * w1, w1**2]) + control.tf([1e-3], [1, 0.04 * w2, w2**2])
+    red = lti.reduce(control.ss(g), 2)
+    assert lti.summary(red)["poles_hz"] == pytest.approx([1.0], rel=2e-3)
+    assert lti.summary(red)["dc_gain"][0][0] == pytest.approx(1 / w1**2 + 1e-3 / w2**2, rel=2e-3)
+    with pytest.raises(lti.LinearizationError, match="order 1"):
+        lti.reduce(control.ss(control.tf([1.0], [1.0, 0.0, 0.0]) + g), 1)
+
+
+def test_bad_names_are_one_line_errors(seed001):
+    with pytest.raises(lti.LinearizationError, match="no actuator 'nope'"):
+        lti.linearize(seed001, ["nope"], ["tip"])
+    with pytest.raises(lti.LinearizationError, match="no sensor channel 'nope'"):
+        lti.linearize(seed001, ["motor"], ["nope"])
+    with pytest.raises(lti.LinearizationError, match="no joint 'nope'"):
+        lti.linearize(seed001, ["motor"], ["tip"], state={"nope": 0.1})
