@@ -259,6 +259,68 @@ def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]
     raise typer.Exit(subprocess.call([exe, str(path)]))
 
 
+# ---- LTI models -------------------------------------------------------------------------
+def _names(option: str, value: str) -> list[str]:
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    if not names:
+        fail(f"{option}: give comma-separated names")
+    return names
+
+
+@app.command()
+def lti(path: ScenarioArg,
+        inputs: Annotated[str, typer.Option("--inputs", help="Actuators, comma-separated.")],
+        outputs: Annotated[str, typer.Option("--outputs", help="Sensor channels, comma-separated.")],
+        order: Annotated[Optional[int], typer.Option("--order", min=1, help="Balanced truncation to N states.")] = None,
+        rate: Annotated[Optional[float], typer.Option("--rate", help="Discretise (ZOH) at this rate [Hz].")] = None,
+        state: Annotated[Optional[list[str]], typer.Option(
+            "--state", help="Operating point: JOINT=displacement from qpos0 [rad or m].")] = None,
+        json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+        plot: Annotated[Optional[Path], typer.Option("--plot", help="Write a Bode plot (PNG).")] = None,
+        set_: SetOpt = None) -> None:
+    """The rig linearised between actuators and sensor channels: poles, damping, DC gain."""
+    from flexlink import lti as lti_mod
+
+    point = {}
+    for item in state or []:
+        joint, _, value = item.partition("=")
+        try:
+            point[joint.strip()] = float(value)
+        except ValueError:
+            fail(f"--state {item}: expected JOINT=value")
+    exp = _experiment(path, set_)
+    try:
+        plant = lti_mod.model(exp, _names("--inputs", inputs), _names("--outputs", outputs), point or None, order, rate)
+    except lti_mod.LinearizationError as exc:
+        fail(f"{path}: {exc}")
+    report = {"scenario": exp.scenario.name, **lti_mod.summary(plant)}
+    if plot is not None:
+        with atomic_output(plot) as tmp:
+            lti_mod.bode_figure(plant).savefig(tmp, format="png", dpi=120)
+    if json_out:
+        print(json.dumps(report, indent=2))
+    else:
+        console = Console()
+        console.print(f"[bold]{report['scenario']}[/]: {', '.join(report['inputs'])} -> "
+                      f"{', '.join(report['outputs'])}, {report['states']} states"
+                      + (f", discrete at {report['rate']:g} Hz" if "rate" in report else ""))
+        table = Table(title="poles")
+        for col in ("Hz", "damping"):
+            table.add_column(col, justify="right")
+        for f, z in zip(report["poles_hz"], report["damping"]):
+            table.add_row(f"{f:.5g}", f"{z:.4g}")
+        console.print(table)
+        gains = Table(title="DC gain (output <- input)")
+        gains.add_column("output")
+        for name in report["inputs"]:
+            gains.add_column(name, justify="right")
+        for name, row in zip(report["outputs"], report["dc_gain"]):
+            gains.add_row(name, *[v if isinstance(v, str) else f"{v:.5g}" for v in row])
+        console.print(gains)
+    if plot is not None:
+        print(f"wrote {plot}", file=sys.stderr if json_out else sys.stdout)
+
+
 def main() -> None:
     app()
 

@@ -209,11 +209,13 @@ def discretize(sys: control.StateSpace, rate: float) -> control.StateSpace:
 
 
 def summary(sys: control.StateSpace) -> dict:
-    """Poles [Hz] (natural frequencies, ascending, one per complex pair), their damping ratios,
-    and the DC gain: the response at 1e-4 of the slowest nonzero pole's frequency, "inf" where
-    it still grows as the frequency falls (an input that reaches an output through a
-    rigid-body integrator)."""
+    """Poles [Hz] (natural frequencies, ascending, one per complex pair; a discrete system's
+    mapped back by s = ln(z) / T), their damping ratios, and the DC gain: the response at 1e-4
+    of the slowest nonzero pole's frequency, "inf" where it still grows as the frequency falls
+    (an input that reaches an output through a rigid-body integrator)."""
     poles = sys.poles()
+    if sys.isdtime(strict=True):
+        poles = np.log(poles.astype(complex)) / sys.dt
     keep = poles[poles.imag >= 0]  # one of each conjugate pair
     wn = np.abs(keep)
     order = np.argsort(wn, kind="stable")
@@ -221,10 +223,10 @@ def summary(sys: control.StateSpace) -> dict:
     zeta = np.divide(-keep.real, wn, out=np.ones_like(wn), where=wn > 0)
     nonzero = wn[wn > RIGID_HZ * 2 * np.pi]
     w_low = 1e-4 * (nonzero.min() if len(nonzero) else 1.0)
-    g, g10 = (np.atleast_2d(sys(1j * w)) for w in (w_low, w_low / 10))
+    g, g10 = (response(sys, w) for w in (w_low, w_low / 10))
     rigid = np.abs(g10) > 5.0 * np.abs(g)
     dc = [["inf" if r else float(v.real) for v, r in zip(row, rrow)] for row, rrow in zip(g, rigid)]
-    return {
+    out = {
         "inputs": list(sys.input_labels),
         "outputs": list(sys.output_labels),
         "states": sys.nstates,
@@ -232,3 +234,55 @@ def summary(sys: control.StateSpace) -> dict:
         "damping": zeta.tolist(),
         "dc_gain": dc,
     }
+    if sys.isdtime(strict=True):
+        out["rate"] = 1.0 / sys.dt
+    return out
+
+
+def response(sys: control.StateSpace, w: float) -> np.ndarray:
+    """Frequency response (outputs x inputs) at w [rad/s], continuous or discrete."""
+    x = np.exp(1j * w * sys.dt) if sys.isdtime(strict=True) else 1j * w
+    return np.atleast_2d(sys(x))
+
+
+def model(experiment, inputs, outputs, state=None, order: int | None = None,
+          rate: float | None = None) -> control.StateSpace:
+    """``linearize``, then ``reduce`` to ``order`` states and ``discretize`` at ``rate`` where
+    given (what ``flexlink lti`` reports)."""
+    sys = linearize(experiment, inputs, outputs, state)
+    if order is not None:
+        sys = reduce(sys, order)
+    if rate is not None:
+        sys = discretize(sys, rate)
+    return sys
+
+
+def bode_figure(sys: control.StateSpace, hz: tuple[float, float] | None = None):
+    """A matplotlib figure with the Bode plot of every input-output pair, over ``hz`` (default:
+    a decade below the slowest to a decade above the fastest elastic pole, at most 10 kHz)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if hz is None:
+        poles = np.array(summary(sys)["poles_hz"])
+        poles = poles[poles > RIGID_HZ]
+        hz = (0.1 * poles.min(), min(10.0 * poles.max(), 1e4)) if len(poles) else (0.1, 100.0)
+        if sys.isdtime(strict=True):
+            hz = (hz[0], min(hz[1], 0.5 / sys.dt))
+    w = 2 * np.pi * np.logspace(np.log10(hz[0]), np.log10(hz[1]), 800)
+    g = np.stack([response(sys, wk) for wk in w])  # (freq, outputs, inputs)
+    fig, (mag, phase) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    for i, out in enumerate(sys.output_labels):
+        for j, inp in enumerate(sys.input_labels):
+            mag.semilogx(w / (2 * np.pi), 20 * np.log10(np.abs(g[:, i, j]) + 1e-300), label=f"{inp} -> {out}")
+            phase.semilogx(w / (2 * np.pi), np.degrees(np.angle(g[:, i, j])))
+    mag.set_ylabel("magnitude [dB]")
+    phase.set_ylabel("phase [deg]")
+    phase.set_xlabel("frequency [Hz]")
+    mag.legend(fontsize="small")
+    for ax in (mag, phase):
+        ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    return fig

@@ -179,3 +179,38 @@ def test_bad_names_are_one_line_errors(seed001):
         lti.linearize(seed001, ["motor"], ["nope"])
     with pytest.raises(lti.LinearizationError, match="no joint 'nope'"):
         lti.linearize(seed001, ["motor"], ["tip"], state={"nope": 0.1})
+
+
+def test_cli_lti_json_plot_and_errors(tmp_path):
+    """``flexlink lti``: the JSON keys, a Bode PNG, and one-line errors that leave no plot."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = str(Path(sys.executable).with_name("flexlink"))
+    scenario = SCENARIOS / "seed004_clamped_chain.toml"
+    extra = tmp_path / "bench.toml"
+    extra.write_text(scenario.read_text() + """
+[actuators.torque]
+kind = "joint_force"
+joint = "beam_hinge0"
+
+[sensors.tip]
+kind = "tip_position"
+link = "beam"
+""")
+    plot = tmp_path / "bode.png"
+    out = subprocess.run([exe, "lti", str(extra), "--inputs", "torque", "--outputs", "tip", "--json",
+                          "--plot", str(plot)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    exact = analysis.analytic_modes(Experiment.from_file(extra).rig, "beam", 3).hz
+    assert report["poles_hz"][:3] == pytest.approx(exact, rel=5e-3)  # the clamped-free beam
+    assert report["damping"][:3] == pytest.approx([0.005, 0.0036, 0.003], rel=1e-3)
+    assert len(report["dc_gain"]) == 1 and report["dc_gain"][0][0] > 0
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    bad = tmp_path / "bad.png"
+    out = subprocess.run([exe, "lti", str(extra), "--inputs", "torque", "--outputs", "nope", "--plot", str(bad)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "no sensor channel 'nope'" in out.stderr and not bad.exists()
