@@ -108,3 +108,42 @@ class Beam:
     @property
     def mass(self) -> float:
         return self.mu * self.length
+
+
+def searle_parameter(width: float, thickness: float, curvature: float) -> float:
+    """Searle's parameter beta = b^2 / (R t) of a strip of width b and thickness t bent to
+    radius R = 1 / |curvature| (Searle 1908; Ashwell 1950): beam behaviour for beta << 1,
+    cylindrical (plate) bending for beta >> 1."""
+    return width**2 * abs(curvature) / thickness
+
+
+def anticlastic_rigidity_ratio(searle: float, poisson: float) -> float:
+    """Bending rigidity B of a free-edged strip bent to radius R, relative to EI, as a function
+    of Searle's parameter beta = b^2 / (R t) (Ashwell 1950, semi-membrane theory).
+
+    Across the width (eta = y / b in [-1/2, 1/2]) the strip takes a transverse deflection
+    h = b^2 kappa H(eta). Fibres displaced by h from the neutral surface are stretched by
+    -kappa h, and on the curved strip that membrane force loads the cross-section like an
+    elastic foundation: H'''' + 4 a^4 H = 0 with a^4 = 3 (1 - nu^2) beta^2, free edges
+    H''(+-1/2) = -nu (no transverse moment), H'''(+-1/2) = 0. The energy per unit length then
+    gives B / EI = (1 + 2 nu H'(1/2)) / (1 - nu^2) (integrating the bending and membrane
+    energies by parts): 1 for beta -> 0, where the anticlastic curvature -nu kappa is free
+    (H = -nu eta^2 / 2), and 1 / (1 - nu^2), the plate rigidity D, for beta -> infinity, where
+    the membrane forces suppress it; 1 + nu^2 beta^2 / 60 for small beta."""
+    if searle < 0 or not 0 <= poisson < 0.5:
+        raise ValueError(f"need searle >= 0 and 0 <= poisson < 0.5, got {searle}, {poisson}")
+    a = (3.0 * (1.0 - poisson**2)) ** 0.25 * math.sqrt(searle)
+    if a < 1e-3:  # series of the exact solution; cosh/cos cancel below
+        return 1.0 + poisson**2 * searle**2 / 60.0
+    u = a / 2.0
+    # cosh and sinh scaled by 1 / cosh(u): the solution's slope H'(1/2) is invariant to it
+    ch, sh, c, s = 1.0, math.tanh(u), math.cos(u), math.sin(u)
+    f1, f2 = ch * c, sh * s  # even solutions cosh(a eta) cos(a eta), sinh(a eta) sin(a eta)
+    d1, d2 = sh * c - ch * s, ch * s + sh * c  # their derivatives in u
+    # H = c1 f1 + c2 f2: f1'' = -2 f2, f2'' = 2 f1, f1''' = -2 d2, f2''' = 2 d1 (in u)
+    system = [[-2.0 * a**2 * f2, 2.0 * a**2 * f1], [-2.0 * d2, 2.0 * d1]]
+    det = system[0][0] * system[1][1] - system[0][1] * system[1][0]
+    c1 = -poisson * system[1][1] / det
+    c2 = poisson * system[1][0] / det
+    slope = a * (c1 * d1 + c2 * d2)  # H'(1/2)
+    return (1.0 + 2.0 * poisson * slope) / (1.0 - poisson**2)

@@ -51,7 +51,7 @@ def operating_point(experiment, state=None) -> tuple[np.ndarray, np.ndarray]:
                 j = model.joint(joint)
             except KeyError:
                 raise LinearizationError(f"state: no joint {joint!r}") from None
-            if j.type[0] not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+            if int(j.type[0]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
                 raise LinearizationError(f"state: joint {joint!r} is not a hinge or slide")
             qpos[j.qposadr[0]] += float(value)
         return qpos, qvel

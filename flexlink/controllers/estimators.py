@@ -1,0 +1,125 @@
+"""Estimators of a link's flexible states (seed 002, "One-Link Case" and "Two-Link Case").
+
+The design model is the rig linearised (``flexlink.lti.jacobians``) between actuator commands
+and sensor channels, truncated to a link's first elastic modes in second-order form (seed 002
+eqs. 8-9 and 13: q_i'' + 2 zeta_i omega_i q_i' + omega_i^2 q_i = b_i u, "no rigid body
+dynamics"), its states expressed as the link's modal coordinates q_i = (1 / omega_i^2)
+int EI phi_i'' w'' dx of the analytic modes (``recording.modal_filter``, what the recording
+shows), then discretised with a zero-order hold at the estimator's rate. The steady-state
+Kalman filter (``control.dlqe``) treats the commands' disturbances (std ``process_std`` per
+input) as process noise and the sensor noise (std ``measurement_std`` per channel) as
+measurement noise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from flexlink import lti
+from flexlink.analysis import analytic_modes
+from flexlink.recording import modal_filter
+
+ELASTIC_HZ = 1e-3  # modes of the linearisation below this are rigid-body modes
+
+
+def modal_model(experiment, link: str, inputs: Sequence[str], outputs: Sequence[str], modes: int = 2,
+                state=None) -> control.StateSpace:
+    """Continuous model with states [q_1..q_n, q_1'..q_n'] of ``link``'s first ``modes``
+    analytic modal coordinates, truncated to the rig's first ``modes`` elastic modes at the
+    operating point (``lti.operating_point``; e.g. the LSM at a 70 deg elbow), the sensor
+    channels ``outputs`` through their electrical gains. Outputs are ``outputs`` followed by
+    ``<link>:q<i>``."""
+    if link not in experiment.rig.links:
+        raise lti.LinearizationError(f"no link {link!r} (links: {', '.join(experiment.rig.links)})")
+    rig = experiment.rig
+    shape = analytic_modes(rig, link, modes)
+    x, P = modal_filter(rig.links[link], shape)
+    curvature = rig.links[link].curvature_operator(x)
+    channels = [lti._channel(experiment, o) for o in outputs]
+    readers = [lambda d, s=s, k=k: s.chain_config().gain * np.atleast_1d(s.measure_linear(d))[k]
+               for s, k in channels]
+    readers.append(lambda d: P @ curvature(d))
+    A, B, C, D = lti.jacobians(experiment, inputs, readers, state)
+    nv = rig.model.nv
+    if rig.model.na:
+        raise lti.LinearizationError("modal_model: actuators with their own dynamics (current loops) "
+                                     "are not part of the second-order modal model")
+    Aq, Av, Bv = A[nv:, :nv], A[nv:, nv:], B[nv:]
+    w2, Phi = np.linalg.eig(-Aq)  # M^-1 K phi = omega^2 phi
+    w2, Phi = w2.real, Phi.real
+    order = np.argsort(w2)
+    w2, Phi = w2[order], Phi[:, order]
+    elastic = np.flatnonzero(w2 > (2 * np.pi * ELASTIC_HZ) ** 2)[:modes]
+    if len(elastic) < modes:
+        raise lti.LinearizationError(f"the linearisation has only {len(elastic)} elastic modes")
+    left = np.linalg.inv(Phi)[elastic]  # modal coordinates eta = left q
+    Phi_s = Phi[:, elastic]
+    omega2 = np.diag(w2[elastic])
+    damping = left @ Av @ Phi_s  # diagonal for modal dampers designed at this configuration
+    b = left @ Bv
+    Cq, Cv = C[:, :nv] @ Phi_s, C[:, nv : 2 * nv] @ Phi_s
+    # states in the analytic modal coordinates: q = Q eta
+    Q = Cq[len(outputs):]
+    Qi = np.linalg.inv(Q)
+    A_m = np.block([[np.zeros((modes, modes)), np.eye(modes)], [-Q @ omega2 @ Qi, Q @ damping @ Qi]])
+    B_m = np.vstack([np.zeros((modes, len(inputs))), Q @ b])
+    C_m = np.hstack([Cq @ Qi, Cv @ Qi])
+    names = [f"{link}:q{i + 1}" for i in range(modes)]
+    return control.ss(A_m, B_m, C_m, D, inputs=list(inputs), outputs=list(outputs) + names,
+                      states=names + [f"{n}_rate" for n in names])
+
+
+@dataclass
+class KalmanDesign:
+    """Steady-state Kalman filter of a discrete model (A, B, C, D at ``rate``): predictor gain L
+    (x_e[k+1] = A x_e + B u + L (y - C x_e - D u), ``control.dlqe``) and the measurement update
+    M = P C^T (C P C^T + R)^-1 of the current estimate x[k|k] = x_e + M (y - C x_e - D u),
+    with L = A M."""
+
+    model: control.StateSpace
+    L: np.ndarray
+    M: np.ndarray
+    P: np.ndarray
+    poles: np.ndarray
+
+
+def kalman_design(model: control.StateSpace, rate: float, process_std: Sequence[float],
+                  measurement_std: Sequence[float], measured: int | None = None) -> KalmanDesign:
+    """Discretise ``model`` (ZOH at ``rate``) and design the filter on its first ``measured``
+    outputs (default: all), process noise entering with the inputs."""
+    sysd = lti.discretize(model, rate)
+    n_y = sysd.noutputs if measured is None else measured
+    A, B, C, D = sysd.A, sysd.B, sysd.C[:n_y], sysd.D[:n_y]
+    QN = np.diag(np.asarray(process_std, dtype=float) ** 2)
+    RN = np.diag(np.asarray(measurement_std, dtype=float) ** 2)
+    if QN.shape != (B.shape[1],) * 2 or RN.shape != (n_y,) * 2:
+        raise ValueError(f"need {B.shape[1]} process and {n_y} measurement noise levels")
+    L, P, poles = control.dlqe(A, B, C, QN, RN)
+    M = P @ C.T @ np.linalg.inv(C @ P @ C.T + RN)
+    measured_sys = control.ss(A, B, C, D, sysd.dt, inputs=sysd.input_labels,
+                              outputs=sysd.output_labels[:n_y], states=sysd.state_labels)
+    return KalmanDesign(measured_sys, np.asarray(L), M, np.asarray(P), np.asarray(poles))
+
+
+class KalmanFilter:
+    """The current estimate x[k|k] of a ``KalmanDesign``, one sample at a time."""
+
+    def __init__(self, design: KalmanDesign):
+        self.design = design
+        self.reset()
+
+    def reset(self) -> None:
+        self.x_pred = np.zeros(self.design.model.nstates)
+
+    def step(self, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Update with the measurements y[k] (taken with the command u[k] held over the
+        coming sample) and return x[k|k]; then predict x[k+1|k]."""
+        sys = self.design.model
+        innovation = y - sys.C @ self.x_pred - sys.D @ u
+        x = self.x_pred + self.design.M @ innovation
+        self.x_pred = sys.A @ x + sys.B @ u
+        return x

@@ -1,0 +1,187 @@
+"""Seed 002 (the LSM's outer link): beam or plate rigidity, Table 3 frequencies, the modal
+films' transfer functions and the Kalman estimators of the one- and two-link experiments."""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import SCENARIOS
+
+from flexlink import analysis, lti
+from flexlink.analysis import analytic_modes
+from flexlink.beam import anticlastic_rigidity_ratio, searle_parameter
+from flexlink.controllers import estimators
+from flexlink.loop import Experiment
+from flexlink.recording import modal_filter
+
+NU = 0.33
+RUN_S = 5.0  # the PD step and its vibration: the estimators' largest errors come in the first second
+GAUGES = ["gauge_127", "gauge_459"]
+# assumed: 12-bit converter on +-10 V (the LSM's A/D boards; bits not reported): quantisation
+# noise LSB / sqrt(12); the torque disturbance 1 N m (the estimates barely depend on it: the
+# errors are those of the two-mode truncation)
+MEASUREMENT_STD = 20.0 / 2**12 / math.sqrt(12.0)
+PROCESS_STD = 1.0
+
+
+def _rigidity_by_energy(searle: float, nu: float, degree: int = 40) -> float:
+    """B / EI by Rayleigh-Ritz: the strip's energy per unit length, int (1 + H''^2 + 2 nu H'')
+    + 4 a^4 int H^2 over eta in [-1/2, 1/2], minimised over even Legendre polynomials H (free
+    edges: natural boundary conditions), integrals by Gauss-Legendre; an independent solution
+    of the semi-membrane problem."""
+    a4 = 3.0 * (1.0 - nu**2) * searle**2
+    x, w = np.polynomial.legendre.leggauss(degree + 10)  # x = 2 eta
+    w = w / 2.0
+    basis = [np.polynomial.Legendre.basis(k) for k in range(2, degree + 1, 2)]  # a constant adds nothing
+    H = np.array([b(x) for b in basis])
+    H2 = np.array([4.0 * b.deriv(2)(x) for b in basis])  # d2/deta2 = 4 d2/dx2
+    K = (H2 * w) @ H2.T + 4 * a4 * (H * w) @ H.T
+    f = 2 * nu * H2 @ w
+    c = np.linalg.solve(K, -f / 2)
+    return (1.0 + c @ K @ c + f @ c) / (1.0 - nu**2)
+
+
+def test_anticlastic_rigidity_goes_from_beam_to_plate_with_searles_parameter():
+    """EI for beta -> 0, D = EI / (1 - nu^2) for beta -> infinity, the small-beta series
+    1 + nu^2 beta^2 / 60 (first-order perturbation of the free anticlastic shape), and an
+    independent energy minimisation on a grid in between."""
+    assert anticlastic_rigidity_ratio(0.0, NU) == 1.0
+    assert anticlastic_rigidity_ratio(1e9, NU) == pytest.approx(1 / (1 - NU**2), rel=1e-4)
+    for beta in (0.05, 0.2):
+        assert anticlastic_rigidity_ratio(beta, NU) - 1 == pytest.approx(NU**2 * beta**2 / 60, rel=0.01)
+    for beta in (0.5, 3.0, 10.0, 40.0):
+        assert anticlastic_rigidity_ratio(beta, NU) == pytest.approx(_rigidity_by_energy(beta, NU), rel=2e-4)
+
+
+@pytest.fixture(scope="module")
+def one_link():
+    """The one-link PD experiment (30 deg elbow step) with the true modal coordinates of the
+    outer link and its largest curvature, sampled at every sample instant."""
+    return _run("seed002_lsm_one_link_pd_chain")
+
+
+@pytest.fixture(scope="module")
+def two_link():
+    return _run("seed002_lsm_two_link_pd_chain")
+
+
+def _run(name):
+    exp = Experiment.from_file(SCENARIOS / f"{name}.toml")
+    link = exp.rig.links["outer"]
+    x, P = modal_filter(link, analytic_modes(exp.rig, "outer", 2))
+    modal = link.curvature_operator(x)
+    grid = link.curvature_operator(np.linspace(0.0, link.beam.length, 147))
+    samples = {"t": [], "q": [], "kappa": 0.0}
+
+    def on_sample(t, data):
+        samples["t"].append(t)
+        samples["q"].append(P @ modal(data))
+        samples["kappa"] = max(samples["kappa"], float(np.abs(grid(data)).max()))
+
+    result = exp.run(RUN_S, on_sample=on_sample)
+    return exp, result, np.array(samples["t"]), np.array(samples["q"]), samples["kappa"]
+
+
+def test_the_strip_bends_as_a_beam_at_the_experiments_curvatures(one_link):
+    """Searle's parameter at the largest curvature of the one-link run (and at the paper's
+    ~5 cm tip deflection, about 5/3 of ours) is far below the transition, so the rigidity is EI
+    within 0.1 %, not the plate value (+12 %) the paper assumed."""
+    exp, _, _, _, kappa = one_link
+    section = exp.rig.links["outer"].beam.section
+    beta = searle_parameter(section.width, section.thickness, kappa)
+    assert beta < 0.5
+    assert anticlastic_rigidity_ratio(2 * beta, NU) - 1 < 1e-3
+    assert not exp.scenario.links["outer"].plate
+
+
+@pytest.mark.parametrize("name", ["seed002_lsm_one_link_pd_chain", "seed002_lsm_outer_chain", "seed002_lsm_outer_flex"])
+def test_one_link_frequencies_match_table_3(name):
+    """Table 3 (shoulder locked, elbow free): MIT beam 2.02 / 9.4 / 34.8 Hz, MM beam
+    2.03 / 9.93 / 34.6 Hz; each within 5 %."""
+    exp = Experiment.from_file(SCENARIOS / f"{name}.toml")
+    link = "outer" if "outer" in exp.rig.links else "free_hub"
+    hz = np.array(analysis.mode_table(exp.rig, link, 3)["model_hz"])
+    for paper in ([2.02, 9.4, 34.8], [2.03, 9.93, 34.6]):
+        assert np.abs(hz / paper - 1).max() < 0.05, (hz, paper)
+
+
+@pytest.fixture(scope="module")
+def films():
+    exp = Experiment.from_file(SCENARIOS / "seed002_lsm_one_link_pd_chain.toml")
+    return exp, lti.linearize(exp, ["elbow_drive"], ["pvdf_1B", "pvdf_2A", "elbow_rate"])
+
+
+def _peak(sys, output: int, hz: float) -> float:
+    f = np.linspace(0.98 * hz, 1.02 * hz, 801)
+    return max(abs(lti.response(sys, 2 * np.pi * x)[output, 0]) for x in f)
+
+
+def test_modal_films_select_their_modes(films):
+    """Elbow torque to the films (seed 002 Figs. 6-7): with b ~ phi_i'' the secondary
+    orthogonality int EI phi_1'' phi_2'' dx = 0 (exact for rigid end bodies, which store no
+    strain energy) leaves film 1B's second resonance more than 50 dB below its first (the paper
+    measures about 30 dB: its Table 4 gains C_1B,2 / C_1B,1 = 36.3 / 264 are a manufactured
+    film's), and 2A's first resonance more than 30 dB below its second; the tachometer sees
+    both (eq. 15)."""
+    exp, sys = films
+    f1, f2 = analysis.mode_table(exp.rig, "outer", 2)["model_hz"]
+    db = lambda k: 20 * math.log10(_peak(sys, k, f2) / _peak(sys, k, f1))  # noqa: E731
+    assert db(0) < -50.0
+    assert db(1) > 30.0
+    assert abs(db(2)) < 20.0
+
+
+def _estimate(exp, result, t, q, inputs, state=None):
+    model = estimators.modal_model(exp, "outer", inputs, GAUGES, 2, state=state)
+    design = estimators.kalman_design(model, 100.0, [PROCESS_STD] * len(inputs), [MEASUREMENT_STD] * 2,
+                                      measured=2)
+    tu = result.t(f"actuators/{inputs[0]}")
+    u = np.column_stack([result[f"actuators/{a}"] for a in inputs])
+    tg = result.t(f"sensors/{GAUGES[0]}")
+    y = np.column_stack([result[f"sensors/{g}"][np.searchsorted(tg, tu - 1e-9)] for g in GAUGES])
+    truth = q[np.searchsorted(t, tu - 1e-9)]
+    kf = estimators.KalmanFilter(design)
+    est = np.array([kf.step(uk, yk) for uk, yk in zip(u, y)])[:, :2]
+    return np.abs(est - truth).max(axis=0) / np.abs(truth).max(axis=0)
+
+
+def test_lqe_tracks_the_modal_coordinates_in_the_one_link_experiment(one_link):
+    """Fourth-order LQE at 100 Hz from the two gauges (seed 002, "One-Link Case"): maximum
+    error of each estimated modal coordinate <= 15 % of its peak (the paper: 10-15 %)."""
+    exp, result, t, q, _ = one_link
+    errors = _estimate(exp, result, t, q, ["elbow_drive"])
+    assert errors.max() <= 0.15, errors
+
+
+def test_lqe_linearised_at_70_deg_tracks_the_two_link_experiment(two_link):
+    """The two-link slew (-20 / -40 deg from a 90 deg elbow) with the estimator designed on the
+    model linearised at a 70 deg elbow, both joints free ("Two-Link Case"): <= 15 %."""
+    exp, result, t, q, _ = two_link
+    errors = _estimate(exp, result, t, q, ["shoulder_drive", "elbow_drive"], state={"elbow": math.radians(-20.0)})
+    assert errors.max() <= 0.15, errors
+
+
+def test_modal_model_is_the_linearisation_restricted_to_two_modes(films):
+    """The estimator model's poles are the rig's first two elastic poles, and at each
+    resonance, where that mode's residue dominates, its gauge response is the full
+    linearisation's within 1 % (gauge 459 sits near a node of phi_2'' and is left out at mode 2)."""
+    exp, _ = films
+    model = estimators.modal_model(exp, "outer", ["elbow_drive"], GAUGES, 2)
+    full = lti.linearize(exp, ["elbow_drive"], GAUGES)
+    f1, f2 = analysis.mode_table(exp.rig, "outer", 2)["model_hz"]
+    assert lti.summary(model)["poles_hz"] == pytest.approx([f1, f2], rel=1e-4)
+    for hz, gauges in ((f1, [0, 1]), (f2, [0])):
+        w = 2 * np.pi * hz
+        np.testing.assert_allclose(np.abs(lti.response(model, w)[gauges, 0]), np.abs(lti.response(full, w)[gauges, 0]),
+                                   rtol=0.01)
+
+
+def test_kalman_gains_agree_with_the_predictor_form():
+    """On a textbook plant (double integrator at 10 Hz, position measured): python-control's
+    predictor gain L equals A M of the measurement update."""
+    import control
+
+    plant = control.ss([[0, 1], [0, 0]], [[0], [1]], [[1, 0]], 0)
+    design = estimators.kalman_design(plant, 10.0, [1.0], [0.1])
+    np.testing.assert_allclose(design.L, design.model.A @ design.M, rtol=1e-10)
+    assert np.all(np.abs(design.poles) < 1)
