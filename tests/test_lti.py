@@ -1,15 +1,31 @@
 """flexlink.lti: the rig as an LTI system, checked against a hand-built two-mode chain, the
 model's own modes, textbook systems and MuJoCo simulations of a small sine."""
 
+import json
+import subprocess
+import sys
+from pathlib import Path
+
 import control
 import mujoco
 import numpy as np
 import pytest
-from conftest import experiment
+from conftest import SCENARIOS, experiment
 
 from flexlink import analysis, lti
 from flexlink.loop import Experiment
-from conftest import SCENARIOS
+
+
+# a torque at the clamped seed-004 beam's first hinge and its tip deflection
+BENCH = """
+[actuators.torque]
+kind = "joint_force"
+joint = "beam_hinge0"
+
+[sensors.tip]
+kind = "tip_position"
+link = "beam"
+"""
 
 
 @pytest.fixture(scope="module")
@@ -26,15 +42,7 @@ def test_two_element_chain_matches_hand_built_mass_and_stiffness(tmp_path):
     """Two rigid elements (a full piece [l/2, 3l/2] and a half piece [3l/2, 2l] on hinges at
     l/2 and 3l/2, stiffness EI/l): linearised Lagrange equations by hand, a joint torque at the
     first hinge and the tip deflection w(L) = 1.5 l q1 + 0.5 l q2."""
-    exp = experiment(tmp_path, "seed004_clamped_chain", """
-[actuators.torque]
-kind = "joint_force"
-joint = "beam_hinge0"
-
-[sensors.tip]
-kind = "tip_position"
-link = "beam"
-""", "links.beam.elements=2", "links.beam.damping_ratios=[]")
+    exp = experiment(tmp_path, "seed004_clamped_chain", BENCH, "links.beam.elements=2", "links.beam.damping_ratios=[]")
     sys = lti.linearize(exp, ["torque"], ["tip"])
     beam = exp.rig.links["beam"].beam
     l = beam.length / 2
@@ -183,23 +191,10 @@ def test_bad_names_are_one_line_errors(seed001):
 
 def test_cli_lti_json_plot_and_errors(tmp_path):
     """``flexlink lti``: the JSON keys, a Bode PNG, and one-line errors that leave no plot."""
-    import json
-    import subprocess
-    import sys
-    from pathlib import Path
-
     exe = str(Path(sys.executable).with_name("flexlink"))
     scenario = SCENARIOS / "seed004_clamped_chain.toml"
     extra = tmp_path / "bench.toml"
-    extra.write_text(scenario.read_text() + """
-[actuators.torque]
-kind = "joint_force"
-joint = "beam_hinge0"
-
-[sensors.tip]
-kind = "tip_position"
-link = "beam"
-""")
+    extra.write_text(scenario.read_text() + BENCH)
     plot = tmp_path / "bode.png"
     out = subprocess.run([exe, "lti", str(extra), "--inputs", "torque", "--outputs", "tip", "--json",
                           "--plot", str(plot)], capture_output=True, text=True, timeout=120)
