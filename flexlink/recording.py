@@ -11,7 +11,8 @@ Entity paths, all on the ``sim_time`` timeline [s]:
   cylinder, sphere, ellipsoid, mesh; visible groups 0-2) drawn under ``/world/bodies/<body>/<geom>``;
   the links' own geoms are left out (the centre line draws them);
 * ``/links/<name>/modal/q<i>`` — modal coordinates q_i = <phi_i, w> of the link's deflection on
-  its first ``modes`` analytic modes (mass-normalised, sqrt(kg) m), see ``modal_filter``;
+  its first ``modes`` analytic modes (mass-normalised, sqrt(kg) m),
+  ``flexlink.links.base.modal_projection``;
 * ``/spectrum/<channel>`` — amplitude spectrum (bar chart over frequency [Hz]) of every link
   sensor channel, at the end (``recording.spectrum``); ``/metrics`` — metrics (markdown table).
 
@@ -34,9 +35,9 @@ import rerun.blueprint as rrb
 
 from flexlink import metrics
 from flexlink.analysis import analytic_modes
+from flexlink.links.base import modal_projection
 
 TIMELINE = "sim_time"
-GAUSS_ORDER = 4  # Gauss–Legendre points per element for the modal filter
 VISIBLE_GROUPS = 3  # MuJoCo's viewer shows geom groups 0, 1, 2 by default
 LINE_RADIUS = rr.Radius.ui_points(3.0)
 LINK_COLOR = (191, 153, 77)  # the chain's geom colour
@@ -80,23 +81,6 @@ def _geom_shape(model: mujoco.MjModel, g: int):
     return None
 
 
-def modal_filter(link, modes) -> tuple[np.ndarray, np.ndarray]:
-    """Points x and matrix P with modal coordinates q = P kappa(x) from the link's curvature.
-
-    The stiffness form of q_i = <phi_i, w>: the modes satisfy int EI phi_i'' v'' dx =
-    omega_i^2 <phi_i, v> for every admissible v, so q_i = int EI phi_i'' w'' dx / omega_i^2
-    (Gauss–Legendre on each element). It needs no slope at the root and ignores rigid motion, so
-    it holds on a hub and for the chain's kinked centre line, where the mass form
-    (``Modes.project``) would need w'(0).
-    """
-    edges = np.linspace(0.0, link.beam.length, link.elements + 1)
-    t, w = np.polynomial.legendre.leggauss(GAUSS_ORDER)
-    half = np.diff(edges)[:, None] / 2.0
-    x = (edges[:-1, None] + half * (t + 1.0)).ravel()
-    weights = (half * w).ravel()
-    return x, link.beam.EI * modes.ddphi(x) * weights / modes.omega[:, None] ** 2
-
-
 def _link_bodies(model: mujoco.MjModel, links) -> set[int]:
     """Bodies a link builds: in the subtree of its root and named ``<link>_...``."""
     out = set()
@@ -119,7 +103,7 @@ class Recorder:
         spec = exp.scenario.recording
         self.period, self.magnification = 1.0 / spec.rate, spec.magnification
         self.next_frame = 0.0
-        self.filters = {name: modal_filter(link, analytic_modes(exp.rig, name)) for name, link in exp.rig.links.items()}
+        self.filters = {name: modal_projection(link, analytic_modes(exp.rig, name)) for name, link in exp.rig.links.items()}
         self.bodies = self._log_geoms()
         stream.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 

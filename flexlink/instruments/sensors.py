@@ -18,6 +18,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from flexlink import analytic
+from flexlink.analysis import analytic_modes
 from flexlink.beam import Rectangle
 from flexlink.instruments import piezo
 from flexlink.instruments.base import InstrumentError, PiezoLayerConfig, PiezoPreset, Sensor, SensorConfig
@@ -396,5 +397,33 @@ class TipPosition(LinkSensor):
         return self.config.gain * self.link.deflection(data, self._x)[0]
 
 
+class ModalCoordinateConfig(LinkSensorConfig):
+    """Modal coordinate q_i of analytic mode ``mode`` = i of the link, times ``gain``."""
+
+    kind: Literal["modal_coordinate"] = "modal_coordinate"
+    mode: Annotated[int, Field(ge=1, le=20)]
+    gain: float = 1.0
+
+
+@SENSORS.register("modal_coordinate")
+class ModalCoordinate(LinkSensor):
+    """The true modal coordinate q_i = <phi_i, w> [sqrt(kg) m] of the link's deflection on its
+    mass-normalised analytic mode i (the modes ``flexlink modes`` compares with, the recording's
+    ``/links/<name>/modal/q<i>``), by ``flexlink.links.base.modal_projection``: a reference to
+    measure modal filters and modal controllers against, not a transducer."""
+
+    Config = ModalCoordinateConfig
+
+    def bind(self, rig):
+        super().bind(rig)
+        modes = analytic_modes(rig, self.link.name, self.config.mode)
+        project = self.link.modal_operator(modes)
+        i = self.config.mode - 1
+        self._q = lambda data: project(data)[i]
+
+    def measure(self, data):
+        return self.config.gain * self._q(data)
+
+
 __all__ = ["JointSensor", "Encoder", "Tachometer", "StrainGauge", "PztPatch", "PvdfModal", "Accelerometer",
-           "TipPosition"]
+           "TipPosition", "ModalCoordinate"]

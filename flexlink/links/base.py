@@ -117,6 +117,12 @@ class Link(ABC):
         x = self.check_x(x)
         return lambda data: self.curvature(data, x)
 
+    def modal_operator(self, modes) -> Callable[[mujoco.MjData], np.ndarray]:
+        """A reader of the modal coordinates q = <phi_i, w> on ``modes`` (``modal_projection``)."""
+        x, P = modal_projection(self, modes)
+        curvature = self.curvature_operator(x)
+        return lambda data: P @ curvature(data)
+
     @abstractmethod
     def moment_pair_qfrc(self, data: mujoco.MjData, x1: float, x2: float, moment: float) -> np.ndarray:
         """Generalised force (nv,) of a bending-moment pair: -M at x1 and +M at x2 (x1 < x2).
@@ -137,6 +143,27 @@ class Link(ABC):
         if not x1 < x2:
             raise ValueError(f"link {self.name!r}: moment pair needs x1 < x2")
         return np.clip(np.minimum(hi, x2) - np.maximum(lo, x1), 0.0, None) / (hi - lo)
+
+
+MODAL_GAUSS_ORDER = 4  # Gauss–Legendre points per element of the modal projection
+
+
+def modal_projection(link: Link, modes) -> tuple[np.ndarray, np.ndarray]:
+    """Points x and matrix P with modal coordinates q = P w''(x) from the link's curvature.
+
+    ``modes``: mass-normalised shapes with ``omega`` and ``ddphi`` (``flexlink.analytic.Modes``).
+    The stiffness form of q_i = <phi_i, w>: the modes satisfy int EI phi_i'' v'' dx =
+    omega_i^2 <phi_i, v> for every admissible v, so q_i = int EI phi_i'' w'' dx / omega_i^2
+    (Gauss–Legendre on each element). It needs no slope at the root and ignores rigid motion, so
+    it holds on a hub and for the chain's kinked centre line, where the mass form
+    (``Modes.project``) would need w'(0).
+    """
+    edges = np.linspace(0.0, link.beam.length, link.elements + 1)
+    t, w = np.polynomial.legendre.leggauss(MODAL_GAUSS_ORDER)
+    half = np.diff(edges)[:, None] / 2.0
+    x = (edges[:-1, None] + half * (t + 1.0)).ravel()
+    weights = (half * w).ravel()
+    return x, link.beam.EI * modes.ddphi(x) * weights / modes.omega[:, None] ** 2
 
 
 def linear_weights(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
