@@ -1,0 +1,134 @@
+"""IMSC design helpers (seed 000 eq. 3, 8-14) and the modal_coordinate sensor against analytic
+mode shapes, the link's own moment pairs and python-control's LQR."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import experiment
+from scipy import signal
+
+from flexlink.analysis import analytic_modes
+from flexlink.controllers import modal
+from flexlink.instruments import piezo
+
+LINK = "link3"
+SENSORS = ("link3_s1", "link3_s2", "link3_s3")
+ACTUATORS = ("link3_a1", "link3_a2", "link3_a3")
+TRUTH = """
+[sensors.q1]
+kind = "modal_coordinate"
+link = "link3"
+mode = 1
+
+[sensors.q2]
+kind = "modal_coordinate"
+link = "link3"
+mode = 2
+"""
+
+
+@pytest.fixture(scope="module")
+def prr(tmp_path_factory):
+    """The seed 000 circle rig with link 3 in 40 elements (chain curvature error << 1 %)."""
+    return experiment(tmp_path_factory.mktemp("imsc"), "seed000_3prr_circle_chain", TRUTH,
+                      f"links.{LINK}.elements=40")
+
+
+def hinges(exp):
+    model = exp.rig.model
+    n = exp.rig.links[LINK].elements
+    return np.array([model.joint(f"{LINK}_hinge{j}").qposadr[0] for j in range(n)])
+
+
+def bend(exp, modes, eta) -> mujoco.MjData:
+    """Deflect link 3 into w = sum eta_i phi_i: chain hinge j turns by the slope change over its
+    element, sum_i eta_i (phi_i'((j+1) l) - phi_i'(j l))."""
+    link = exp.rig.links[LINK]
+    edges = np.linspace(0.0, link.beam.length, link.elements + 1)
+    slope = np.asarray(eta) @ modes.dphi(edges)
+    data = mujoco.MjData(exp.rig.model)
+    data.qpos[hinges(exp)] = np.diff(slope)
+    mujoco.mj_kinematics(exp.rig.model, data)
+    return data
+
+
+def patch_gain(exp, name) -> float:
+    """K_s [V m] of a PZT patch sensor: its voltage per unit curvature, V = K_s w''
+    (piezo.patch_sensor_voltage with the slope change (x2 - x1) w'')."""
+    c = exp.sensors[name].config
+    layer = c.layer()
+    z = -(exp.rig.links[LINK].beam.section.half_depth + layer.thickness / 2)  # face "-y"
+    patch = piezo.PiezoPatch(layer, c.x1, c.x2, c.width, c.capacitance)
+    return float(piezo.patch_sensor_voltage(patch, z, 0.0, c.x2 - c.x1))
+
+
+def test_modal_filter_recovers_modal_coordinates(prr):
+    """Seed 000 eq. 9-11 (phi'' in Psi): three patch sensors, two modes, within 1 %; the
+    modal_coordinate sensor gives the same coordinates (the truth the filter is measured against)."""
+    modes = analytic_modes(prr.rig, LINK, 2)
+    eta = np.array([2.0e-4, -6.0e-5])
+    data = bend(prr, modes, eta)
+    volts = np.array([prr.sensors[s].measure(data) for s in SENSORS])
+    centres = [(prr.sensors[s].config.x1 + prr.sensors[s].config.x2) / 2 for s in SENSORS]
+    gains = [patch_gain(prr, s) for s in SENSORS]
+    assert np.ptp(gains) < 1e-12 * abs(gains[0])  # identical sensors: one K_s
+    phi_m = modal.modal_filter_matrix(modal.curvature_matrix(modes, centres), gains[0])
+    np.testing.assert_allclose(phi_m @ volts, eta, rtol=0.01)
+    truth = np.array([prr.sensors["q1"].measure(data), prr.sensors["q2"].measure(data)])
+    np.testing.assert_allclose(truth, eta, rtol=0.01)
+
+
+def test_modal_filter_needs_enough_sensors():
+    with pytest.raises(ValueError, match="cannot separate"):
+        modal.modal_filter_matrix(np.ones((3, 2)), 1.0)
+    with pytest.raises(ValueError, match="cannot separate"):
+        modal.modal_filter_matrix(np.ones((1, 2)), 1.0)
+
+
+def test_synthesizer_excites_the_intended_mode(prr):
+    """u = B^+ e_j through the link's own moment pairs: the generalised hinge forces, projected
+    on the modes (hinge j moves by phi_i'((j+1) l) - phi_i'(j l) per unit eta_i), give modal
+    force 1 on mode j and 0 on the other controlled mode."""
+    modes = analytic_modes(prr.rig, LINK, 2)
+    link = prr.rig.links[LINK]
+    acts = [prr.actuators[a] for a in ACTUATORS]
+    spans = [(a.config.x1, a.config.x2) for a in acts]
+    per_command = [a.config.gain * a.moment_per_volt for a in acts]
+    S = modal.modal_synthesizer(modal.modal_input_matrix(modes, spans, per_command))
+    edges = np.linspace(0.0, link.beam.length, link.elements + 1)
+    shape = np.diff(modes.dphi(edges), axis=1)  # (n, hinges)
+    data = mujoco.MjData(prr.rig.model)
+    dofs = link.dofs
+    for j in range(2):
+        u = S[:, j]
+        qfrc = sum(link.moment_pair_qfrc(data, x1, x2, k * uk) for (x1, x2), k, uk in zip(spans, per_command, u))
+        force = shape @ qfrc[dofs]
+        np.testing.assert_allclose(force, np.eye(2)[j], atol=0.01)
+
+
+def test_lqr_gains_match_seed000_eq8():
+    for hz, zeta, beta in [(75.0, 0.01, 1e-8), (235.0, 0.01, 1e-9), (75.0, 0.0, 1e-12)]:
+        w = 2 * math.pi * hz
+        kp = -(w**2) + w * math.sqrt(w**2 + 1 / beta)
+        kd = -2 * zeta * w + math.sqrt(4 * zeta**2 * w**2 + 1 / beta - 2 * w**2 + 2 * w * math.sqrt(w**2 + 1 / beta))
+        np.testing.assert_allclose(modal.lqr_gains(w, zeta, beta), (kp, kd), rtol=1e-6)
+
+
+def test_compensator_is_the_tustin_image_of_eq14():
+    """H(e^{j w T}) = C(j (2/T) tan(w T / 2)); at 5 Hz (no warping to speak of) the steady state
+    of eq. 16: gain c2 w / sqrt((1 - r^2)^2 + (2 zeta_c r)^2), phase pi/2 - atan(2 zeta_c r /
+    (1 - r^2)), r = w / omega_c."""
+    rate, wc, zc, c2 = 1000.0, 2 * math.pi * 300.0, 0.7, 2.0
+    T = 1 / rate
+    Ad, Bd, Cd, Dd = modal.srf_compensator(wc, zc, rate, c2)
+    w = 2 * math.pi * np.array([5.0, 75.0, 235.0, 300.0, 450.0])
+    _, h = signal.freqz_zpk(*signal.ss2zpk(Ad, Bd, Cd, Dd), worN=w, fs=2 * math.pi / T)
+    s = 1j * 2 / T * np.tan(w * T / 2)
+    np.testing.assert_allclose(h, c2 * wc**2 * s / (s**2 + 2 * zc * wc * s + wc**2), rtol=1e-9)
+    r = w[0] / wc
+    assert abs(h[0]) == pytest.approx(c2 * w[0] / math.hypot(1 - r**2, 2 * zc * r), rel=1e-3)
+    assert np.angle(h[0]) == pytest.approx(math.pi / 2 - math.atan2(2 * zc * r, 1 - r**2), rel=1e-3)
+    with pytest.raises(ValueError, match="Nyquist"):
+        modal.srf_compensator(2 * math.pi * 600.0, zc, rate)
