@@ -18,9 +18,17 @@ from __future__ import annotations
 
 import math
 
+from typing import Annotated, Literal
+
 import control
 import numpy as np
+from pydantic import Field, model_validator
 from scipy.signal import cont2discrete
+
+from flexlink.analysis import analytic_modes
+from flexlink.controllers.base import Controller, ControllerConfig
+from flexlink.instruments import piezo
+from flexlink.registry import CONTROLLERS
 
 
 def curvature_matrix(modes, x) -> np.ndarray:
@@ -79,14 +87,152 @@ def srf_compensator(omega_c: float, zeta_c: float, rate: float, c2: float = 1.0)
     coordinate eta_s to eta_c: C(s) = c2 omega_c^2 s / (s^2 + 2 zeta_c omega_c s + omega_c^2),
     a rate estimate (c2 eta_s' well below omega_c, eq. 18) that rolls off above it. State
     (z, z') with z'' + 2 zeta_c omega_c z' + omega_c^2 z = c2 omega_c^2 eta_s, so eta_c = z'.
-    Tustin's rule, not prewarped: it keeps the response at the controlled modes, well below
-    omega_c, and maps omega_c itself to (2 / T) atan(omega_c T / 2)."""
+    Tustin's rule prewarped at omega_c: the digital resonance stays at omega_c (unwarped, a
+    compensator near the Nyquist frequency would slide down onto the mode it serves)."""
     T = 1.0 / rate
     if not 0 < omega_c < math.pi * rate:
         raise ValueError(f"compensator frequency {omega_c / (2 * math.pi):.4g} Hz must lie below the "
                          f"Nyquist frequency {rate / 2:.4g} Hz")
-    A = np.array([[0.0, 1.0], [-(omega_c**2), -2.0 * zeta_c * omega_c]])
-    B = np.array([[0.0], [c2 * omega_c**2]])
+    w = 2.0 / T * math.tan(omega_c * T / 2.0)
+    A = np.array([[0.0, 1.0], [-(w**2), -2.0 * zeta_c * w]])
+    B = np.array([[0.0], [c2 * w**2]])
     C = np.array([[0.0, 1.0]])
     Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, C, np.zeros((1, 1))), T, method="bilinear")
     return Ad, Bd, Cd, Dd
+
+
+def sampled_mode_loop(omega: float, zeta: float, compensator, rate: float, kp: float, kd: float) -> np.ndarray:
+    """Closed-loop state matrix of one mode eta'' + 2 zeta omega eta' + omega^2 eta = f, held
+    (ZOH) at ``rate``, under f_k = -kp eta_k - kd eta_c,k with eta_c from the discrete
+    ``compensator`` (``srf_compensator``): the IMSC design model of a mode (eq. 6, 13-14)."""
+    plant = cont2discrete((np.array([[0.0, 1.0], [-omega**2, -2.0 * zeta * omega]]), np.array([[0.0], [1.0]]),
+                           np.array([[1.0, 0.0]]), np.zeros((1, 1))), 1.0 / rate, method="zoh")
+    Ap, Bp, Cp = plant[0], plant[1], plant[2]
+    Ac, Bc, Cc, Dc = compensator
+    # f = -kp Cp x - kd (Cc xc + Dc Cp x); x+ = Ap x + Bp f; xc+ = Ac xc + Bc Cp x
+    gain_x = -(kp + kd * Dc[0, 0]) * Cp
+    gain_c = -kd * Cc
+    return np.block([[Ap + Bp @ gain_x, Bp @ gain_c], [Bc @ Cp, Ac]])
+
+
+def margin_beta(omegas, zetas, compensators, rate: float, law: str, margin_db: float) -> float:
+    """The LQR weight beta of eq. 7 whose gains (``lqr_gains``) leave every mode's sampled loop
+    (``sampled_mode_loop``) stable up to a gain factor of 10^(margin_db / 20): the largest gains
+    with that gain margin on the design model (the residual modes are not in it). Bisection on
+    log beta; the gains grow as beta falls."""
+    factor = 10.0 ** (margin_db / 20.0)
+
+    def stable(beta: float) -> bool:
+        for w, z, comp in zip(omegas, zetas, compensators):
+            kp, kd = lqr_gains(w, z, beta)
+            kp = kp if law == "lqr" else 0.0
+            if np.max(np.abs(np.linalg.eigvals(sampled_mode_loop(w, z, comp, rate, factor * kp, factor * kd)))) >= 1.0:
+                return False
+        return True
+
+    lo, hi = -12.0, 4.0  # log10 beta: unstable at lo (huge gains), stable at hi
+    if stable(10.0**lo) or not stable(10.0**hi):
+        raise ValueError("margin_beta: no weight between 1e-12 and 1e4 meets the gain margin")
+    for _ in range(60):
+        mid = (lo + hi) / 2.0
+        lo, hi = (lo, mid) if stable(10.0**mid) else (mid, hi)
+    return 10.0**hi
+
+
+def patch_sensor_gain(config, beam) -> float:
+    """K_s [V m] of a PZT patch sensor (``pzt_patch`` config): its voltage per unit curvature at
+    the patch, V = K_s w'' (``piezo.patch_sensor_voltage`` with slope change (x2 - x1) w''), times
+    its electrical chain's gain: the sensitivity a designer takes from the datasheet values."""
+    patch = piezo.PiezoPatch(config.layer(), config.x1, config.x2, config.width, config.total_capacitance)
+    volts = piezo.patch_sensor_voltage(patch, config.signed_z(beam), 0.0, config.x2 - config.x1)
+    return float(volts) * config.electrical.gain
+
+
+def actuator_moment_per_command(config, beam) -> float:
+    """Bending moment [N m] per command volt of a ``pzt_actuator`` config: amplifier gain times
+    ``piezo.patch_moment_per_volt`` (voltage limits left out)."""
+    patch = piezo.PiezoPatch(config.layer(), config.x1, config.x2, config.width)
+    return config.gain * piezo.patch_moment_per_volt(beam, patch, config.faces, config.model)
+
+
+class IMSCConfig(ControllerConfig):
+    """IMSC of the first ``modes`` modes of ``link`` (seed 000): ``inputs`` its PZT patch sensors,
+    ``outputs`` its PZT actuators (all on ``link``). ``beta``: the LQR weight of eq. 7; ``law``
+    "rate" feeds back the compensated modal rate only (f_i = -k_d^i eta_c,i, the paper's
+    experiment), "lqr" adds -k_p^i eta_i; without ``beta``, the weight with ``gain_margin_db`` on
+    every mode's sampled design loop (``margin_beta``). ``compensator_hz`` (one per mode) and
+    ``compensator_damping``: omega_c and zeta_c of eq. 14 (omega_c above the mode, eq. 18, and
+    below the Nyquist frequency). ``output_limit``: command saturation [V] (the D/A range)."""
+
+    kind: Literal["imsc"] = "imsc"
+    link: str
+    modes: Annotated[int, Field(ge=1, le=10)] = 2
+    beta: Annotated[float, Field(gt=0)] | None = None
+    gain_margin_db: Annotated[float, Field(ge=0)] = 6.0
+    law: Literal["rate", "lqr"] = "rate"
+    compensator_hz: list[Annotated[float, Field(gt=0)]]
+    compensator_damping: Annotated[float, Field(gt=0)] = 0.7
+    output_limit: Annotated[float, Field(gt=0)] | None = None
+
+    @model_validator(mode="after")
+    def _one_compensator_per_mode(self):
+        if len(self.compensator_hz) != self.modes:
+            raise ValueError(f"compensator_hz: give one frequency per mode ({self.modes}), got {len(self.compensator_hz)}")
+        return self
+
+
+@CONTROLLERS.register("imsc")
+class IMSC(Controller):
+    """Modal filter -> per-mode compensated rate (and position) feedback -> modal synthesizer
+    (seed 000 eq. 5-14), designed at bind from the link's analytic modes (the paper's assumed
+    modes) and the scenario's sensor and actuator configs."""
+
+    Config = IMSCConfig
+
+    def bind(self, rig):
+        c = self.config
+        if c.link not in rig.links:
+            raise ValueError(f"link: no link {c.link!r} (links: {', '.join(rig.links)})")
+        beam = rig.links[c.link].beam
+        sensors = [self._instrument(rig, "sensors", name, "pzt_patch", c.link) for name in c.inputs]
+        actuators = [self._instrument(rig, "actuators", name, "pzt_actuator", c.link) for name in c.outputs]
+        gains = np.array([patch_sensor_gain(s, beam) for s in sensors])
+        if np.ptp(gains) > 1e-9 * np.abs(gains).max():
+            raise ValueError("inputs: the modal filter of eq. 10 takes identical sensors (one K_s)")
+        modes = analytic_modes(rig, c.link, c.modes)
+        centres = [(s.x1 + s.x2) / 2.0 for s in sensors]
+        self.filter = modal_filter_matrix(curvature_matrix(modes, centres), gains[0])
+        spans = [(a.x1, a.x2) for a in actuators]
+        per_command = [actuator_moment_per_command(a, beam) for a in actuators]
+        self.synthesizer = modal_synthesizer(modal_input_matrix(modes, spans, per_command))
+        zeta = (list(rig.scenario.links[c.link].damping_ratios) + [0.0] * c.modes)[: c.modes]
+        parts = [srf_compensator(2 * math.pi * hz, c.compensator_damping, c.rate) for hz in c.compensator_hz]
+        self.beta = c.beta if c.beta is not None else margin_beta(modes.omega, zeta, parts, c.rate, c.law,
+                                                                  c.gain_margin_db)
+        gains = [lqr_gains(w, z, self.beta) for w, z in zip(modes.omega, zeta)]
+        self.kp = np.array([g[0] for g in gains]) if c.law == "lqr" else np.zeros(c.modes)
+        self.kd = np.array([g[1] for g in gains])
+        self.A = np.array([p[0] for p in parts])
+        self.B = np.array([p[1][:, 0] for p in parts])
+        self.C = np.array([p[2][0] for p in parts])
+        self.D = np.array([p[3][0, 0] for p in parts])
+        self.reset()
+
+    @staticmethod
+    def _instrument(rig, section: str, name: str, kind: str, link: str):
+        config = getattr(rig.scenario, section).get(name)
+        key = "inputs" if section == "sensors" else "outputs"
+        if config is None or config.kind != kind or config.link != link:
+            raise ValueError(f"{key}: {name!r} is not a {kind} on link {link!r}")
+        return config
+
+    def reset(self) -> None:
+        self.state = np.zeros((self.config.modes, 2))
+
+    def step(self, t, inputs):
+        eta = self.filter @ np.asarray(inputs, dtype=float)
+        rate = np.einsum("ij,ij->i", self.C, self.state) + self.D * eta
+        self.state = np.einsum("ijk,ik->ij", self.A, self.state) + self.B * eta[:, None]
+        u = self.synthesizer @ (-self.kp * eta - self.kd * rate)
+        limit = self.config.output_limit
+        return u if limit is None else np.clip(u, -limit, limit)

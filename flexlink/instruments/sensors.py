@@ -177,6 +177,11 @@ class PiezoSensorConfig(LinkSensorConfig, PiezoLayerConfig):
     def total_capacitance(self) -> float:
         return self.capacitance + self.input_capacitance
 
+    def signed_z(self, beam) -> float:
+        """Distance of the layer's mid-plane from the neutral axis, negative on the -y face."""
+        z = self.z if self.z is not None else beam.section.half_depth + self.layer().thickness / 2.0
+        return -z if self.face == "-y" else z
+
 
 class PiezoSensor(LinkSensor):
     """An electrode of signed width b(x) over [x1, x2]: charge Q = -z e31 int b(x) w''(x) dx
@@ -211,12 +216,9 @@ class PiezoSensor(LinkSensor):
         half = np.diff(edges)[:, None] / 2.0
         x = (edges[:-1, None] + half * (t + 1.0)).ravel()
         self._curvature = self.link.curvature_operator(x)
-        layer = c.layer()
-        z = c.z if c.z is not None else self.link.beam.section.half_depth + layer.thickness / 2.0
-        if c.face == "-y":
-            z = -z  # the -y face stretches where the +y face shortens
+        z = c.signed_z(self.link.beam)  # the -y face stretches where the +y face shortens
         b = self.width(rig, x)
-        self._weights = -z * layer.e31 * (half * w).ravel() * b / c.total_capacitance
+        self._weights = -z * c.layer().e31 * (half * w).ravel() * b / c.total_capacitance
 
     def measure(self, data):
         return self._weights @ self._curvature(data)
