@@ -20,8 +20,11 @@ import math
 
 from typing import Annotated, Literal
 
+from dataclasses import dataclass
+
 import control
 import numpy as np
+import scipy.linalg
 from pydantic import Field, model_validator
 from scipy.signal import cont2discrete
 
@@ -101,39 +104,66 @@ def srf_compensator(omega_c: float, zeta_c: float, rate: float, c2: float = 1.0)
     return Ad, Bd, Cd, Dd
 
 
-def sampled_mode_loop(omega: float, zeta: float, compensator, rate: float, kp: float, kd: float) -> np.ndarray:
-    """Closed-loop state matrix of one mode eta'' + 2 zeta omega eta' + omega^2 eta = f, held
-    (ZOH) at ``rate``, under f_k = -kp eta_k - kd eta_c,k with eta_c from the discrete
-    ``compensator`` (``srf_compensator``): the IMSC design model of a mode (eq. 6, 13-14)."""
-    plant = cont2discrete((np.array([[0.0, 1.0], [-omega**2, -2.0 * zeta * omega]]), np.array([[0.0], [1.0]]),
-                           np.array([[1.0, 0.0]]), np.zeros((1, 1))), 1.0 / rate, method="zoh")
-    Ap, Bp, Cp = plant[0], plant[1], plant[2]
-    Ac, Bc, Cc, Dc = compensator
-    # f = -kp Cp x - kd (Cc xc + Dc Cp x); x+ = Ap x + Bp f; xc+ = Ac xc + Bc Cp x
-    gain_x = -(kp + kd * Dc[0, 0]) * Cp
-    gain_c = -kd * Cc
-    return np.block([[Ap + Bp @ gain_x, Bp @ gain_c], [Bc @ Cp, Ac]])
+@dataclass(frozen=True)
+class ModalPlant:
+    """The design model of a smart link (seed 000 eq. 1-4): N modes eta'' + 2 zeta omega eta' +
+    omega^2 eta = B u, sensors V = K_s Psi eta (m, N); the first ``controlled`` modes are the
+    filter's and the synthesizer's, the rest the residual modes that spill over."""
+
+    omega: np.ndarray
+    zeta: np.ndarray
+    psi: np.ndarray
+    B: np.ndarray
+    K_s: float
+    controlled: int
+
+    def sampled(self, rate: float):
+        """(A, B, C) of the plant held by a ZOH at ``rate``, state (eta, eta')."""
+        n = len(self.omega)
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.diag(self.omega**2), -np.diag(2 * self.zeta * self.omega)]])
+        B = np.vstack([np.zeros_like(self.B), self.B])
+        C = np.hstack([self.K_s * self.psi, np.zeros_like(self.psi)])
+        Ad, Bd, Cd, _, _ = cont2discrete((A, B, C, np.zeros((len(C), B.shape[1]))), 1.0 / rate, method="zoh")
+        return Ad, Bd, Cd
 
 
-def margin_beta(omegas, zetas, compensators, rate: float, law: str, margin_db: float) -> float:
-    """The LQR weight beta of eq. 7 whose gains (``lqr_gains``) leave every mode's sampled loop
-    (``sampled_mode_loop``) stable up to a gain factor of 10^(margin_db / 20): the largest gains
-    with that gain margin on the design model (the residual modes are not in it). Bisection on
-    log beta; the gains grow as beta falls."""
+def imsc_closed_loop(plant: ModalPlant, rate: float, compensators, kp, kd) -> np.ndarray:
+    """State matrix of the sampled plant under IMSC: eta_hat = Phi_m V (filter on the controlled
+    modes' Psi), eta_c,i from ``compensators`` (``srf_compensator``), u = S (-kp eta_hat -
+    kd eta_c) (synthesizer on their B). Spectral radius < 1: stable, spillover included."""
+    n = plant.controlled
+    Ap, Bp, Cp = plant.sampled(rate)
+    phi_m = modal_filter_matrix(plant.psi[:, :n], plant.K_s)
+    S = modal_synthesizer(plant.B[:n])
+    Ac = scipy.linalg.block_diag(*[c[0] for c in compensators])
+    Bc = scipy.linalg.block_diag(*[c[1] for c in compensators])
+    Cc = scipy.linalg.block_diag(*[c[2] for c in compensators])
+    Dc = np.diag([c[3][0, 0] for c in compensators])
+    estimate = phi_m @ Cp  # eta_hat = estimate x
+    kp, kd = np.diag(np.asarray(kp, dtype=float)), np.diag(np.asarray(kd, dtype=float))
+    u_x = -S @ (kp + kd @ Dc) @ estimate
+    u_c = -S @ kd @ Cc
+    return np.block([[Ap + Bp @ u_x, Bp @ u_c], [Bc @ estimate, Ac]])
+
+
+def margin_beta(plant: ModalPlant, rate: float, compensators, law: str, margin_db: float) -> float:
+    """The LQR weight beta of eq. 7 whose gains (``lqr_gains`` on the controlled modes) keep the
+    sampled closed loop (``imsc_closed_loop``, residual modes included) stable up to a gain
+    factor 10^(margin_db / 20): the largest gains with that gain margin on the design model.
+    Bisection on log beta; the gains grow as beta falls."""
     factor = 10.0 ** (margin_db / 20.0)
+    n = plant.controlled
 
     def stable(beta: float) -> bool:
-        for w, z, comp in zip(omegas, zetas, compensators):
-            kp, kd = lqr_gains(w, z, beta)
-            kp = kp if law == "lqr" else 0.0
-            if np.max(np.abs(np.linalg.eigvals(sampled_mode_loop(w, z, comp, rate, factor * kp, factor * kd)))) >= 1.0:
-                return False
-        return True
+        gains = np.array([lqr_gains(w, z, beta) for w, z in zip(plant.omega[:n], plant.zeta[:n])])
+        kp = gains[:, 0] if law == "lqr" else np.zeros(n)
+        loop = imsc_closed_loop(plant, rate, compensators, factor * kp, factor * gains[:, 1])
+        return bool(np.max(np.abs(np.linalg.eigvals(loop))) < 1.0)
 
     lo, hi = -12.0, 4.0  # log10 beta: unstable at lo (huge gains), stable at hi
     if stable(10.0**lo) or not stable(10.0**hi):
         raise ValueError("margin_beta: no weight between 1e-12 and 1e4 meets the gain margin")
-    for _ in range(60):
+    for _ in range(50):
         mid = (lo + hi) / 2.0
         lo, hi = (lo, mid) if stable(10.0**mid) else (mid, hi)
     return 10.0**hi
@@ -160,7 +190,8 @@ class IMSCConfig(ControllerConfig):
     ``outputs`` its PZT actuators (all on ``link``). ``beta``: the LQR weight of eq. 7; ``law``
     "rate" feeds back the compensated modal rate only (f_i = -k_d^i eta_c,i, the paper's
     experiment), "lqr" adds -k_p^i eta_i; without ``beta``, the weight with ``gain_margin_db`` on
-    every mode's sampled design loop (``margin_beta``). ``compensator_hz`` (one per mode) and
+    the sampled design model of the first ``design_modes`` modes, residual modes and spillover
+    included (``margin_beta``). ``compensator_hz`` (one per mode) and
     ``compensator_damping``: omega_c and zeta_c of eq. 14 (omega_c above the mode, eq. 18, and
     below the Nyquist frequency). ``output_limit``: command saturation [V] (the D/A range)."""
 
@@ -169,6 +200,7 @@ class IMSCConfig(ControllerConfig):
     modes: Annotated[int, Field(ge=1, le=10)] = 2
     beta: Annotated[float, Field(gt=0)] | None = None
     gain_margin_db: Annotated[float, Field(ge=0)] = 6.0
+    design_modes: Annotated[int, Field(ge=1, le=20)] = 6
     law: Literal["rate", "lqr"] = "rate"
     compensator_hz: list[Annotated[float, Field(gt=0)]]
     compensator_damping: Annotated[float, Field(gt=0)] = 0.7
@@ -199,18 +231,23 @@ class IMSC(Controller):
         gains = np.array([patch_sensor_gain(s, beam) for s in sensors])
         if np.ptp(gains) > 1e-9 * np.abs(gains).max():
             raise ValueError("inputs: the modal filter of eq. 10 takes identical sensors (one K_s)")
-        modes = analytic_modes(rig, c.link, c.modes)
+        n, N = c.modes, max(c.modes, c.design_modes)
+        modes = analytic_modes(rig, c.link, N)
+        model_modes, bending = rig.bending_modes(c.link)
+        if len(bending) < N:
+            raise ValueError(f"design_modes: link {c.link!r} has {len(bending)} in-plane modes, not {N}")
         centres = [(s.x1 + s.x2) / 2.0 for s in sensors]
-        self.filter = modal_filter_matrix(curvature_matrix(modes, centres), gains[0])
         spans = [(a.x1, a.x2) for a in actuators]
         per_command = [actuator_moment_per_command(a, beam) for a in actuators]
-        self.synthesizer = modal_synthesizer(modal_input_matrix(modes, spans, per_command))
-        zeta = (list(rig.scenario.links[c.link].damping_ratios) + [0.0] * c.modes)[: c.modes]
+        # assumed mode shapes (the paper's), with the built model's damping of each mode
+        plant = ModalPlant(modes.omega, model_modes.damping_ratio[bending[:N]], curvature_matrix(modes, centres),
+                           modal_input_matrix(modes, spans, per_command), float(gains[0]), n)
+        self.filter = modal_filter_matrix(plant.psi[:, :n], plant.K_s)
+        self.synthesizer = modal_synthesizer(plant.B[:n])
         parts = [srf_compensator(2 * math.pi * hz, c.compensator_damping, c.rate) for hz in c.compensator_hz]
-        self.beta = c.beta if c.beta is not None else margin_beta(modes.omega, zeta, parts, c.rate, c.law,
-                                                                  c.gain_margin_db)
-        gains = [lqr_gains(w, z, self.beta) for w, z in zip(modes.omega, zeta)]
-        self.kp = np.array([g[0] for g in gains]) if c.law == "lqr" else np.zeros(c.modes)
+        self.beta = c.beta if c.beta is not None else margin_beta(plant, c.rate, parts, c.law, c.gain_margin_db)
+        gains = [lqr_gains(w, z, self.beta) for w, z in zip(plant.omega[:n], plant.zeta[:n])]
+        self.kp = np.array([g[0] for g in gains]) if c.law == "lqr" else np.zeros(n)
         self.kd = np.array([g[1] for g in gains])
         self.A = np.array([p[0] for p in parts])
         self.B = np.array([p[1][:, 0] for p in parts])
