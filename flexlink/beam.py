@@ -85,7 +85,7 @@ class Beam:
 
     ``plate=True`` uses the cylindrical-bending rigidity D = EI / (1 - nu^2) of a wide beam
     (seed 002, below eq. 5). ``damping_ratios`` are the structural damping ratios of the first
-    modes (zeta_1, zeta_2, ...); modes beyond the list are undamped.
+    modes (zeta_1, ..., zeta_k); modes beyond the list get zeta_k omega / omega_k (``flexlink.rig``).
     """
 
     length: float

@@ -137,17 +137,6 @@ def modal_dampers(modes: ModelModes, selected: np.ndarray, ratios) -> list[tuple
     return out
 
 
-def nice_timestep(dt_max: float) -> float:
-    """Largest of {1, 2, 5} x 10^k not above dt_max (so it divides 1 ms and 0.1 ms sample
-    periods)."""
-    exp = int(np.floor(np.log10(dt_max)))
-    for mant in (5, 2, 1):
-        dt = float(f"{mant}e{exp}")  # decimal, so 1 / dt is a whole number of steps per ms
-        if dt <= dt_max * (1 + 1e-12):
-            return dt
-    return float(f"1e{exp}")
-
-
 @dataclass
 class Decay:
     frequency_hz: float

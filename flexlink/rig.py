@@ -18,9 +18,11 @@ approximately so in other configurations or where the other links move too.
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import mujoco
 import numpy as np
@@ -30,7 +32,7 @@ from flexlink.arms import ARMS, Arm
 from flexlink.links import DISCRETIZATIONS, Link
 from flexlink.scenario import Scenario
 
-DT_SAFETY = 0.5  # dt = DT_SAFETY * 2 / omega_max (semi-implicit Euler is stable for omega dt < 2)
+DT_MARGIN = 0.9  # dt <= DT_MARGIN x the stability limit of semi-implicit Euler (stability_limit)
 DT_MAX = 1e-3
 INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -140,31 +142,96 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
 
 
 def _add_modal_dampers(rig: Rig, name: str, ratios: list[float]) -> None:
+    """Listed modes: exactly the requested ratios; every mode above: stiffness-proportional
+    damping continuing from the last listed one, zeta(omega) = zeta_k omega / omega_k.
+
+    The second is Rayleigh damping C_s = beta K with beta = 2 zeta_k / omega_k, realised on the
+    link's own elastic dofs (``Link.set_stiffness_damping``; the chain's K is diagonal in its
+    hinge angles, so C_s is joint damping beta k_j). Being proportional to K it is diagonal in
+    the modes, phi_i^T C_s phi_i = beta omega_i^2, and leaves rigid-body modes undamped. The
+    modal tendons then add what the listed modes lack, 2 zeta_i omega_i - beta omega_i^2 (which
+    is negative for a listed mode below the line zeta_k omega / omega_k: the sum stays exact)."""
     modes, bending = rig.bending_modes(name)
     if len(bending) < len(ratios):
         raise ValueError(f"link {name!r}: only {len(bending)} bending modes for {len(ratios)} damping ratios")
+    listed = bending[: len(ratios)]
+    beta = 2.0 * ratios[-1] / modes.omega[listed[-1]]
+    if beta > 0.0:
+        _set_stiffness_damping(rig, name, beta, modes.omega[listed[-1]], listed[-1])
     joint_names = [rig.model.joint(rig.model.dof_jntid[d]).name for d in rig.system_dofs(name)]
-    for i, (coef, damping) in enumerate(modal.modal_dampers(modes, bending[: len(ratios)], ratios)):
+    for i, (coef, damping) in enumerate(modal.modal_dampers(modes, listed, ratios)):
         tendon = rig.spec.add_tendon(name=f"{name}_mode{i + 1}_damper")
-        tendon.damping = [damping, 0.0, 0.0]
+        tendon.damping = [damping - beta * modes.omega[listed[i]] ** 2, 0.0, 0.0]
         for joint, c in zip(joint_names, coef):
             if c != 0.0:
                 tendon.wrap_joint(joint, float(c))
 
 
+def _set_stiffness_damping(rig: Rig, name: str, beta: float, omega: float, mode: int) -> None:
+    """Realise C = beta K on the link, checked on the model's own linearisation: where the
+    discretization's coefficient maps to the modes by a constant factor (MuJoCo's box-section
+    rod damps its in-plane bending 20x for a 20:1 section, its twist 1x), rescale it."""
+    link = rig.links[name]
+    link.set_stiffness_damping(rig.spec, beta)
+    rig.model = _compile(rig.spec, rig.links)
+    realised = 2.0 * modal.model_modes(rig.linearise(name)).damping_ratio[mode] / omega
+    if abs(realised / beta - 1.0) > 1e-6:
+        link.set_stiffness_damping(rig.spec, beta * beta / realised)
+
+
+def sample_period(scenario: Scenario) -> float:
+    """The longest period T that every sample clock's period (each controller's 1 / rate and
+    1 / ``simulation.record_rate``) is a whole multiple of: their greatest common divisor, the
+    fastest period whenever the others are multiples of it."""
+    rates = [c.rate for c in scenario.controllers.values()] + [scenario.simulation.record_rate]
+    periods = [Fraction(1.0 / r).limit_denominator(10**9) for r in rates]
+    num = math.gcd(*(p.numerator for p in periods))
+    den = math.lcm(*(p.denominator for p in periods))
+    return num / den
+
+
+def stability_limit(omega: np.ndarray, zeta_explicit: np.ndarray, zeta_implicit: np.ndarray) -> float:
+    """Largest step of semi-implicit Euler that keeps every mode stable, for x'' + 2 zeta_e
+    omega x' (explicit) + 2 zeta_i omega x' (implicit) + omega^2 x = 0: with a = omega h and
+    b_e, b_i = 2 zeta_e a, 2 zeta_i a the one-step map has determinant (1 - b_e) / (1 + b_i)
+    and trace 1 + (1 - b_e - a^2) / (1 + b_i), and |trace| < 1 + det gives
+    a < 2 (sqrt(1 + z^2) + z), z = zeta_i - zeta_e (2 / omega undamped). MuJoCo's Euler
+    integrates joint damping implicitly (``eulerdamp``), the tendon dampers explicitly."""
+    ok = omega > 0
+    z = zeta_implicit[ok] - zeta_explicit[ok]
+    return float(np.min(2.0 / omega[ok] * (np.sqrt(1.0 + z**2) + z)))
+
+
+def modal_stability_limit(rig: Rig, name: str) -> float:
+    """``stability_limit`` of a link's unconstrained system (the soft pins' own dynamics count
+    here), its joint damping implicit as MuJoCo's Euler treats it."""
+    m = rig.model
+    modes = modal.model_modes(modal.linearise(m, rig.system_dofs(name)))
+    joint = np.diag(m.dof_damping[modes.lin.dofs])
+    euler_damp = not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_EULERDAMP
+    implicit = np.einsum("ij,ik,kj->j", modes.shapes, joint, modes.shapes) / (2 * np.maximum(modes.omega, 1e-300))
+    if m.opt.integrator != INTEGRATORS["Euler"] or not euler_damp:
+        implicit = np.zeros_like(implicit)  # all explicit: RK4 and the implicit ones are at least as stable
+    return stability_limit(modes.omega, modes.damping_ratio - implicit, implicit)
+
+
 def _choose_integration(rig: Rig) -> None:
     """Semi-implicit Euler by default: it is symplectic, so it adds no numerical damping to
     undamped modes (and O(zeta omega dt) relative error to damped ones), unlike the
-    implicit-Euler-like ``discrete`` integrator (about omega dt / 2)."""
+    implicit-Euler-like ``discrete`` integrator (about omega dt / 2).
+
+    ``dt = "auto"``: the largest whole fraction T / n of the sample period T
+    (``sample_period``) within ``DT_MARGIN`` of the stability limit of the fastest mode, damping
+    included (``stability_limit``), at most ``DT_MAX`` and the arm's pin limit."""
     sim = rig.scenario.simulation
     integrator = "Euler" if sim.integrator == "auto" else sim.integrator
     rig.spec.option.integrator = INTEGRATORS[integrator]
     if sim.dt == "auto":
-        # unconstrained modes: the soft pins' own dynamics count here
-        omega_max = max(modal.model_modes(modal.linearise(rig.model, rig.system_dofs(n))).omega.max()
-                        for n in rig.links)
-        limits = [DT_MAX, DT_SAFETY * 2.0 / omega_max, rig.arm.timestep_limit or DT_MAX]
-        dt = modal.nice_timestep(min(limits))
+        rig.model.opt.integrator = INTEGRATORS[integrator]
+        limit = min(modal_stability_limit(rig, n) for n in rig.links)
+        dt_max = min(DT_MAX, DT_MARGIN * limit, rig.arm.timestep_limit or DT_MAX)
+        period = sample_period(rig.scenario)
+        dt = period / math.ceil(period / dt_max * (1 - 1e-12))
     else:
         dt = sim.dt
         if rig.arm.timestep_limit and dt > rig.arm.timestep_limit * (1 + 1e-9):

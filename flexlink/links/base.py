@@ -72,6 +72,11 @@ class Link(ABC):
         the weighted sum of theirs (accelerometers, point forces)."""
         raise NotImplementedError(f"{self.discretization} links do not support probes")
 
+    def set_stiffness_damping(self, spec: mujoco.MjSpec, beta: float) -> float:
+        """Give the link's elastic forces the Rayleigh damping C = beta K (K: its own stiffness
+        matrix); return the beta realised. A discretization that cannot realise it raises."""
+        raise NotImplementedError(f"{self.discretization} links do not realise stiffness-proportional damping")
+
     def finalize(self, spec: mujoco.MjSpec) -> None:
         """Edit the parsed spec before compiling (e.g. correct vertex masses)."""
 

@@ -49,6 +49,14 @@ class ChainLink(Link):
         ET.SubElement(parent, "site", name=f"{self.name}_tip", pos=fmt([l / 2, 0, 0]))
         return root
 
+    def set_stiffness_damping(self, spec, beta):
+        """The chain's stiffness matrix is diagonal in its hinge angles, K = diag(k_j), so
+        C = beta K is joint damping beta k_j on each hinge."""
+        for j in range(self.elements):
+            joint = spec.joint(f"{self.name}_hinge{j}")
+            joint.damping[0] = beta * joint.stiffness[0]
+        return beta
+
     def attach_tip_body(self, root: ET.Element, mass: float, offset: float, inertia: float) -> None:
         tip_seg = root.find(f".//body[@name='{self.name}_seg{self.elements}']")
         body = ET.SubElement(tip_seg, "body", name=f"{self.name}_payload", pos=fmt([self.element_length / 2, 0, 0]))

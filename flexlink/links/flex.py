@@ -126,6 +126,12 @@ class FlexLink(Link):
         self._write_rod(flexcomp)
         return root
 
+    def set_stiffness_damping(self, spec, beta):
+        """MuJoCo's rod elasticity has Rayleigh damping built in: ``elasticity/damping`` [s]
+        scales its bending and twist stiffness into the damping matrix."""
+        spec.flex(self.rod).damping = beta
+        return beta
+
     def attach_tip_body(self, root: ET.Element, mass: float, offset: float, inertia: float) -> None:
         """The payload body carries the tip vertex (mass mu l / 2) and the tip ghost edge; it
         moves on three slides and three hinges at the tip point (slides x, y and hinge z when
