@@ -162,7 +162,7 @@ def test_prr_circle_keeps_the_loops_closed_within_the_slider_limits():
     ctrl = exp.controllers["sliders"]
     h = 1e-5
     t = np.arange(0.0, 0.2, h)
-    v = np.array([ctrl.reference(tk)[1] for tk in t])
+    v = np.array([ctrl.slider_references(tk)[1] for tk in t])
     assert np.abs(v).max() <= 0.1 * (1 + 1e-9)
     assert np.abs(np.diff(v, axis=0) / h).max() <= 50.0 * (1 + 1e-3)
     m, pins, worst = exp.rig.model, exp.rig.arm.pins, []

@@ -73,13 +73,13 @@ class PRRCircle(Controller):
             return 0.5 * self.alpha * t * t, self.alpha * t
         return 0.5 * self.alpha * ramp * ramp + self.omega * (t - ramp), self.omega
 
-    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+    def slider_references(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Slider displacements from home and their rates at time t."""
         theta, rate = self.phase(max(t, 0.0))
         return self.geometry.sliders(self._path(theta)) - self.home, self._rates(theta, rate)
 
     def step(self, t, inputs):
         c = self.config
-        s_ref, v_ref = self.reference(t)
+        s_ref, v_ref = self.slider_references(t)
         u = c.kp * (s_ref - inputs[:3]) + c.kd * (v_ref - inputs[3:])
         return u if c.output_limit is None else np.clip(u, -c.output_limit, c.output_limit)
