@@ -116,19 +116,57 @@ def test_lqr_gains_match_seed000_eq8():
         np.testing.assert_allclose(modal.lqr_gains(w, zeta, beta), (kp, kd), rtol=1e-6)
 
 
-def test_compensator_is_the_tustin_image_of_eq14():
-    """H(e^{j w T}) = C(j (2/T) tan(w T / 2)); at 5 Hz (no warping to speak of) the steady state
-    of eq. 16: gain c2 w / sqrt((1 - r^2)^2 + (2 zeta_c r)^2), phase pi/2 - atan(2 zeta_c r /
-    (1 - r^2)), r = w / omega_c."""
+def test_compensator_is_the_prewarped_tustin_image_of_eq14():
+    """H(e^{j w T}) = C_w(j (2/T) tan(w T / 2)), C_w eq. 14's filter at the prewarped
+    w_c' = (2/T) tan(w_c T / 2): real (phase pi/2 - pi/2) at w_c itself; at 5 Hz (no warping to
+    speak of) the steady state of eq. 16, gain c2 w / sqrt((1 - r^2)^2 + (2 zeta_c r)^2), phase
+    pi/2 - atan(2 zeta_c r / (1 - r^2)), r = w / w_c'."""
     rate, wc, zc, c2 = 1000.0, 2 * math.pi * 300.0, 0.7, 2.0
     T = 1 / rate
     Ad, Bd, Cd, Dd = modal.srf_compensator(wc, zc, rate, c2)
     w = 2 * math.pi * np.array([5.0, 75.0, 235.0, 300.0, 450.0])
     _, h = signal.freqz_zpk(*signal.ss2zpk(Ad, Bd, Cd, Dd), worN=w, fs=2 * math.pi / T)
+    ww = 2 / T * math.tan(wc * T / 2)
     s = 1j * 2 / T * np.tan(w * T / 2)
-    np.testing.assert_allclose(h, c2 * wc**2 * s / (s**2 + 2 * zc * wc * s + wc**2), rtol=1e-9)
-    r = w[0] / wc
+    np.testing.assert_allclose(h, c2 * ww**2 * s / (s**2 + 2 * zc * ww * s + ww**2), rtol=1e-9)
+    assert h[3] == pytest.approx(c2 * ww / (2 * zc), rel=1e-9)
+    r = w[0] / ww
     assert abs(h[0]) == pytest.approx(c2 * w[0] / math.hypot(1 - r**2, 2 * zc * r), rel=1e-3)
     assert np.angle(h[0]) == pytest.approx(math.pi / 2 - math.atan2(2 * zc * r, 1 - r**2), rel=1e-3)
     with pytest.raises(ValueError, match="Nyquist"):
         modal.srf_compensator(2 * math.pi * 600.0, zc, rate)
+
+
+def sdof_plant(hz=75.0, zeta=0.01, k_s=2.0):
+    """One mode, one sensor on it (Psi = 1), one actuator (B = 1)."""
+    return modal.ModalPlant(np.array([2 * math.pi * hz]), np.array([zeta]), np.array([[1.0]]), np.array([[1.0]]),
+                            k_s, 1)
+
+
+def test_closed_loop_of_one_mode_is_the_added_damping_of_eq6():
+    """Slow sampling aside (10 kHz against 5 Hz), rate feedback f = -k_d eta' through a
+    compensator far above the mode adds damping k_d / 2: the closed-loop pole of eq. 6,
+    s^2 + (2 xi w + k_d) s + w^2 = 0, mapped by z = e^{sT}."""
+    rate, w, xi, kd = 1e4, 2 * math.pi * 5.0, 0.01, 3.0
+    plant = modal.ModalPlant(np.array([w]), np.array([xi]), np.array([[1.0]]), np.array([[1.0]]), 1.0, 1)
+    comp = modal.srf_compensator(2 * math.pi * 2000.0, 0.7, rate)
+    z = np.linalg.eigvals(modal.imsc_closed_loop(plant, rate, [comp], [0.0], [kd]))
+    s = np.log(z[np.argsort(-np.abs(z))[:2]]) * rate
+    expected = np.roots([1.0, 2 * xi * w + kd, w**2])
+    np.testing.assert_allclose(np.sort_complex(s), np.sort_complex(expected), rtol=0.01)
+
+
+def test_margin_beta_leaves_the_requested_gain_margin():
+    """At the designed weight the loop is stable with the gains times 10^(6/20) (6 dB) and
+    not much beyond: unstable at 1.1 x that factor."""
+    rate = 1000.0
+    plant = sdof_plant(242.0)
+    comp = [modal.srf_compensator(2 * math.pi * 400.0, 0.7, rate)]
+    beta = modal.margin_beta(plant, rate, comp, "rate", 6.0)
+    kd = modal.lqr_gains(plant.omega[0], plant.zeta[0], beta)[1]
+
+    def radius(factor):
+        return np.max(np.abs(np.linalg.eigvals(modal.imsc_closed_loop(plant, rate, comp, [0.0], [factor * kd]))))
+
+    assert radius(1.0) < 1.0 and radius(10 ** (6 / 20) * 0.999) < 1.0
+    assert radius(10 ** (6 / 20) * 1.1) > 1.0
