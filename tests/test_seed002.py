@@ -12,7 +12,6 @@ from flexlink.analysis import analytic_modes
 from flexlink.beam import anticlastic_rigidity_ratio, searle_parameter
 from flexlink.controllers import estimators
 from flexlink.loop import Experiment
-from flexlink.recording import modal_filter
 
 NU = 0.33
 RUN_S = 5.0  # the PD step and its vibration: the estimators' largest errors come in the first second
@@ -68,14 +67,13 @@ def two_link():
 def _run(name):
     exp = Experiment.from_file(SCENARIOS / f"{name}.toml")
     link = exp.rig.links["outer"]
-    x, P = modal_filter(link, analytic_modes(exp.rig, "outer", 2))
-    modal = link.curvature_operator(x)
+    modal = link.modal_operator(analytic_modes(exp.rig, "outer", 2))
     grid = link.curvature_operator(np.linspace(0.0, link.beam.length, 147))
     samples = {"t": [], "q": [], "kappa": 0.0}
 
     def on_sample(t, data):
         samples["t"].append(t)
-        samples["q"].append(P @ modal(data))
+        samples["q"].append(modal(data))
         samples["kappa"] = max(samples["kappa"], float(np.abs(grid(data)).max()))
 
     result = exp.run(RUN_S, on_sample=on_sample)

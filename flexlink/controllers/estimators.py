@@ -4,8 +4,8 @@ The design model is the rig linearised (``flexlink.lti.jacobians``) between actu
 and sensor channels, truncated to a link's first elastic modes in second-order form (seed 002
 eqs. 8-9 and 13: q_i'' + 2 zeta_i omega_i q_i' + omega_i^2 q_i = b_i u, "no rigid body
 dynamics"), its states expressed as the link's modal coordinates q_i = (1 / omega_i^2)
-int EI phi_i'' w'' dx of the analytic modes (``recording.modal_filter``, what the recording
-shows), then discretised with a zero-order hold at the estimator's rate. The steady-state
+int EI phi_i'' w'' dx of the analytic modes (``Link.modal_operator``, what the recording
+and the ``modal_coordinate`` sensor show), then discretised with a zero-order hold at the estimator's rate. The steady-state
 Kalman filter (``control.dlqe``) treats the commands' disturbances (std ``process_std`` per
 input) as process noise and the sensor noise (std ``measurement_std`` per channel) as
 measurement noise.
@@ -21,7 +21,6 @@ import numpy as np
 
 from flexlink import lti
 from flexlink.analysis import analytic_modes
-from flexlink.recording import modal_filter
 
 ELASTIC_HZ = 1e-3  # modes of the linearisation below this are rigid-body modes
 
@@ -36,13 +35,11 @@ def modal_model(experiment, link: str, inputs: Sequence[str], outputs: Sequence[
     if link not in experiment.rig.links:
         raise lti.LinearizationError(f"no link {link!r} (links: {', '.join(experiment.rig.links)})")
     rig = experiment.rig
-    shape = analytic_modes(rig, link, modes)
-    x, P = modal_filter(rig.links[link], shape)
-    curvature = rig.links[link].curvature_operator(x)
+    project = rig.links[link].modal_operator(analytic_modes(rig, link, modes))
     channels = [lti._channel(experiment, o) for o in outputs]
     readers = [lambda d, s=s, k=k: s.chain_config().gain * np.atleast_1d(s.measure_linear(d))[k]
                for s, k in channels]
-    readers.append(lambda d: P @ curvature(d))
+    readers.append(project)
     A, B, C, D = lti.jacobians(experiment, inputs, readers, state)
     nv = rig.model.nv
     if rig.model.na:
