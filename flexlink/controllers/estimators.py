@@ -15,12 +15,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import control
 import numpy as np
+from pydantic import Field
 
 from flexlink import lti
 from flexlink.analysis import analytic_modes
+from flexlink.controllers.base import Controller, ControllerConfig
 
 ELASTIC_HZ = 1e-3  # modes of the linearisation below this are rigid-body modes
 
@@ -30,13 +33,18 @@ def modal_model(experiment, link: str, inputs: Sequence[str], outputs: Sequence[
     """Continuous model with states [q_1..q_n, q_1'..q_n'] of ``link``'s first ``modes``
     analytic modal coordinates, truncated to the rig's first ``modes`` elastic modes at the
     operating point (``lti.operating_point``; e.g. the LSM at a 70 deg elbow), the sensor
-    channels ``outputs`` through their electrical gains. Outputs are ``outputs`` followed by
+    channels ``outputs`` through their electrical gains (unfiltered channels only: offset,
+    noise and quantisation are left out as in ``lti.linearize``). Outputs are ``outputs`` followed by
     ``<link>:q<i>``."""
     if link not in experiment.rig.links:
         raise lti.LinearizationError(f"no link {link!r} (links: {', '.join(experiment.rig.links)})")
     rig = experiment.rig
     project = rig.links[link].modal_operator(analytic_modes(rig, link, modes))
     channels = [lti._channel(experiment, o) for o in outputs]
+    for name, (sensor, _) in zip(outputs, channels):
+        chain = sensor.chain_config()
+        if chain.highpass_hz is not None or chain.lowpass_hz is not None:
+            raise lti.LinearizationError(f"outputs: channel {name!r} is filtered; the modal model takes its gain only")
     readers = [lambda d, s=s, k=k: s.chain_config().gain * np.atleast_1d(s.measure_linear(d))[k]
                for s, k in channels]
     readers.append(project)
@@ -120,3 +128,65 @@ class KalmanFilter:
         x = self.x_pred + self.design.M @ innovation
         self.x_pred = sys.A @ x + sys.B @ u
         return x
+
+
+class LQEConfig(ControllerConfig):
+    """Seed 002's LQE as a signal-only controller. ``inputs``: the bus slots of the commands of
+    ``actuators`` (e.g. ``elbow_pd.elbow_drive``), in that order, then the measured sensor
+    channels (e.g. the two strain gauges). The design model is linearised between ``actuators``
+    and those channels at ``operating_point`` ({joint: displacement from qpos0 [rad or m]}; the
+    two-link LSM at a 70 deg elbow: ``{ elbow = -0.349 }``), truncated to ``link``'s first
+    ``modes`` modes; ``process_std`` [command units, one or one per actuator] and
+    ``measurement_std`` [channel units, one or one per channel] are the noise levels of the
+    Kalman design. Published signals: ``q<i>`` and ``q<i>_rate``, the estimated modal
+    coordinates of the link's analytic modes and their rates."""
+
+    kind: Literal["lqe"] = "lqe"
+    link: str
+    modes: Annotated[int, Field(ge=1, le=10)] = 2
+    actuators: Annotated[list[str], Field(min_length=1)]
+    operating_point: dict[str, float] = {}
+    process_std: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=1)]
+    measurement_std: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=1)]
+
+
+class LQE(Controller):
+    """Steady-state Kalman filter of a link's modal coordinates (``kalman_design``), designed
+    at bind on the rig's own linearisation; each step is the measurement update and the
+    prediction of ``KalmanFilter``."""
+
+    Config = LQEConfig
+
+    def __init__(self, name, config):
+        super().__init__(name, config)
+        n_u = len(config.actuators)
+        if len(config.inputs) <= n_u:
+            raise ValueError(f"inputs: give the commands of {', '.join(config.actuators)}, then the measured channels")
+        self.measured = list(config.inputs[n_u:])
+        for key, values, count in (("process_std", config.process_std, n_u),
+                                   ("measurement_std", config.measurement_std, len(self.measured))):
+            if len(values) not in (1, count):
+                raise ValueError(f"{key}: give one value or {count}")
+
+    def signal_names(self):
+        q = [f"q{i + 1}" for i in range(self.config.modes)]
+        return q + [f"{n}_rate" for n in q]
+
+    def bind(self, rig):
+        from flexlink.loop import Experiment  # the design drives the rig's instruments, not its controllers
+
+        c = self.config
+        plant = Experiment(rig.scenario.model_copy(update={"controllers": {}}))
+        model = modal_model(plant, c.link, c.actuators, self.measured, c.modes, c.operating_point or None)
+        n_u, n_y = len(c.actuators), len(self.measured)
+        design = kalman_design(model, c.rate, np.broadcast_to(c.process_std, n_u),
+                               np.broadcast_to(c.measurement_std, n_y), measured=n_y)
+        self.filter = KalmanFilter(design)
+        self._n_u = n_u
+
+    def reset(self):
+        if hasattr(self, "filter"):
+            self.filter.reset()
+
+    def step(self, t, inputs):
+        return self.filter.step(inputs[: self._n_u], inputs[self._n_u :])
