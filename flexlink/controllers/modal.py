@@ -31,7 +31,6 @@ from scipy.signal import cont2discrete
 from flexlink.analysis import analytic_modes
 from flexlink.controllers.base import Controller, ControllerConfig
 from flexlink.instruments import piezo
-from flexlink.registry import CONTROLLERS
 
 
 def curvature_matrix(modes, x) -> np.ndarray:
@@ -213,7 +212,6 @@ class IMSCConfig(ControllerConfig):
         return self
 
 
-@CONTROLLERS.register("imsc")
 class IMSC(Controller):
     """Modal filter -> per-mode compensated rate (and position) feedback -> modal synthesizer
     (seed 000 eq. 5-14), designed at bind from the link's analytic modes (the paper's assumed
