@@ -90,6 +90,16 @@ def write_atomic(path: Path, text: str) -> None:
         fail(str(exc))
 
 
+@contextmanager
+def atomic_output(path: Path):
+    """``files.atomic_output``, a failure turned into a one-line error."""
+    try:
+        with files.atomic_output(path) as tmp:
+            yield tmp
+    except OSError as exc:
+        fail(str(exc))
+
+
 # ---- experiments --------------------------------------------------------------------------
 class _Progress(Watcher):
     """A rich progress bar on a terminal, redrawn at most ten times a second."""

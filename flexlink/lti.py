@@ -148,10 +148,13 @@ def output_filter(chain) -> control.TransferFunction:
     return tf
 
 
-def _channel(experiment, name: str):
-    if name not in experiment.channels:
-        raise LinearizationError(f"outputs: no sensor channel {name!r} (channels: {', '.join(experiment.channels)})")
-    return experiment.channels[name]
+def channel(experiment, name: str):
+    """(sensor, index) of a sensor channel of the experiment."""
+    for sensor in experiment.sensors.values():
+        names = sensor.channel_names()
+        if name in names:
+            return sensor, names.index(name)
+    raise LinearizationError(f"outputs: no sensor channel {name!r} (channels: {', '.join(experiment.channels)})")
 
 
 def linearize(experiment, inputs: Sequence[str], outputs: Sequence[str], state=None) -> control.StateSpace:
@@ -163,13 +166,13 @@ def linearize(experiment, inputs: Sequence[str], outputs: Sequence[str], state=N
         raise LinearizationError("give at least one input and one output")
     readers = []
     for name in outputs:
-        sensor, k = _channel(experiment, name)
+        sensor, k = channel(experiment, name)
         readers.append(lambda data, s=sensor, k=k: np.atleast_1d(s.measure_linear(data))[k])
     A, B, C, D = jacobians(experiment, inputs, readers, state)
     names = state_names(experiment.rig.model)
     plant = control.ss(A, B, C, D, inputs=list(inputs), outputs=[f"{o}:transducer" for o in outputs],
                        states=names)
-    filters = [output_filter(_channel(experiment, o)[0].chain_config()) for o in outputs]
+    filters = [output_filter(channel(experiment, o)[0].chain_config()) for o in outputs]
     chain = control.ss(control.append(*[control.ss(f) for f in filters]))
     filter_states = [f"{o}:filter{i}" for o, f in zip(outputs, filters) for i in range(control.ss(f).nstates)]
     A2, B2, C2, D2 = chain.A, chain.B, chain.C, chain.D

@@ -40,7 +40,7 @@ def modal_model(experiment, link: str, inputs: Sequence[str], outputs: Sequence[
         raise lti.LinearizationError(f"no link {link!r} (links: {', '.join(experiment.rig.links)})")
     rig = experiment.rig
     project = rig.links[link].modal_operator(analytic_modes(rig, link, modes))
-    channels = [lti._channel(experiment, o) for o in outputs]
+    channels = [lti.channel(experiment, o) for o in outputs]
     for name, (sensor, _) in zip(outputs, channels):
         chain = sensor.chain_config()
         if chain.highpass_hz is not None or chain.lowpass_hz is not None:
