@@ -8,7 +8,6 @@ import pytest
 from conftest import SCENARIOS
 
 from flexlink import analysis, lti
-from flexlink.analysis import analytic_modes
 from flexlink.beam import anticlastic_rigidity_ratio, searle_parameter
 from flexlink.controllers import estimators
 from flexlink.loop import Experiment
@@ -16,11 +15,6 @@ from flexlink.loop import Experiment
 NU = 0.33
 RUN_S = 5.0  # the PD step and its vibration: the estimators' largest errors come in the first second
 GAUGES = ["gauge_127", "gauge_459"]
-# assumed: 12-bit converter on +-10 V (the LSM's A/D boards; bits not reported): quantisation
-# noise LSB / sqrt(12); the torque disturbance 1 N m (the estimates barely depend on it: the
-# errors are those of the two-mode truncation)
-MEASUREMENT_STD = 20.0 / 2**12 / math.sqrt(12.0)
-PROCESS_STD = 1.0
 
 
 def _rigidity_by_energy(searle: float, nu: float, degree: int = 40) -> float:
@@ -54,8 +48,8 @@ def test_anticlastic_rigidity_goes_from_beam_to_plate_with_searles_parameter():
 
 @pytest.fixture(scope="module")
 def one_link():
-    """The one-link PD experiment (30 deg elbow step) with the true modal coordinates of the
-    outer link and its largest curvature, sampled at every sample instant."""
+    """The one-link PD experiment (30 deg elbow step) with its LQE and the true modal
+    coordinates, and the outer link's largest curvature over the run."""
     return _run("seed002_lsm_one_link_pd_chain")
 
 
@@ -67,24 +61,20 @@ def two_link():
 def _run(name):
     exp = Experiment.from_file(SCENARIOS / f"{name}.toml")
     link = exp.rig.links["outer"]
-    modal = link.modal_operator(analytic_modes(exp.rig, "outer", 2))
     grid = link.curvature_operator(np.linspace(0.0, link.beam.length, 147))
-    samples = {"t": [], "q": [], "kappa": 0.0}
+    largest = [0.0]
 
     def on_sample(t, data):
-        samples["t"].append(t)
-        samples["q"].append(modal(data))
-        samples["kappa"] = max(samples["kappa"], float(np.abs(grid(data)).max()))
+        largest[0] = max(largest[0], float(np.abs(grid(data)).max()))
 
-    result = exp.run(RUN_S, on_sample=on_sample)
-    return exp, result, np.array(samples["t"]), np.array(samples["q"]), samples["kappa"]
+    return exp, exp.run(RUN_S, on_sample=on_sample), largest[0]
 
 
 def test_the_strip_bends_as_a_beam_at_the_experiments_curvatures(one_link):
     """Searle's parameter at the largest curvature of the one-link run (and at the paper's
     ~5 cm tip deflection, about 5/3 of ours) is far below the transition, so the rigidity is EI
     within 0.1 %, not the plate value (+12 %) the paper assumed."""
-    exp, _, _, _, kappa = one_link
+    exp, _, kappa = one_link
     section = exp.rig.links["outer"].beam.section
     beta = searle_parameter(section.width, section.thickness, kappa)
     assert beta < 0.5
@@ -129,33 +119,32 @@ def test_modal_films_select_their_modes(films):
     assert abs(db(2)) < 20.0
 
 
-def _estimate(exp, result, t, q, inputs, state=None):
-    model = estimators.modal_model(exp, "outer", inputs, GAUGES, 2, state=state)
-    design = estimators.kalman_design(model, 100.0, [PROCESS_STD] * len(inputs), [MEASUREMENT_STD] * 2,
-                                      measured=2)
-    tu = result.t(f"actuators/{inputs[0]}")
-    u = np.column_stack([result[f"actuators/{a}"] for a in inputs])
-    tg = result.t(f"sensors/{GAUGES[0]}")
-    y = np.column_stack([result[f"sensors/{g}"][np.searchsorted(tg, tu - 1e-9)] for g in GAUGES])
-    truth = q[np.searchsorted(t, tu - 1e-9)]
-    kf = estimators.KalmanFilter(design)
-    est = np.array([kf.step(uk, yk) for uk, yk in zip(u, y)])[:, :2]
-    return np.abs(est - truth).max(axis=0) / np.abs(truth).max(axis=0)
+def _lqe_errors(result) -> np.ndarray:
+    """Largest |lqe.q_i - q_i| over the run, relative to the largest |q_i|, at the estimator's
+    instants (the true coordinates are sampled at every record instant, these among them)."""
+    errors = []
+    for i in (1, 2):
+        t = result.t(f"controllers/lqe/q{i}")
+        truth_t = result.t(f"sensors/q{i}_true")
+        truth = result[f"sensors/q{i}_true"][np.searchsorted(truth_t, t - 1e-9)]
+        errors.append(np.abs(result[f"controllers/lqe/q{i}"] - truth).max() / np.abs(truth).max())
+    return np.array(errors)
 
 
 def test_lqe_tracks_the_modal_coordinates_in_the_one_link_experiment(one_link):
-    """Fourth-order LQE at 100 Hz from the two gauges (seed 002, "One-Link Case"): maximum
-    error of each estimated modal coordinate <= 15 % of its peak (the paper: 10-15 %)."""
-    exp, result, t, q, _ = one_link
-    errors = _estimate(exp, result, t, q, ["elbow_drive"])
+    """The `lqe` kind of the shipped scenario, a fourth-order LQE at 100 Hz on the two gauges
+    reading the PD's torque from the bus (seed 002, "One-Link Case"): the maximum error of each
+    estimated modal coordinate is <= 15 % of its peak (the paper: 10-15 %)."""
+    _, result, _ = one_link
+    errors = _lqe_errors(result)
     assert errors.max() <= 0.15, errors
 
 
 def test_lqe_linearised_at_70_deg_tracks_the_two_link_experiment(two_link):
     """The two-link slew (-20 / -40 deg from a 90 deg elbow) with the estimator designed on the
     model linearised at a 70 deg elbow, both joints free ("Two-Link Case"): <= 15 %."""
-    exp, result, t, q, _ = two_link
-    errors = _estimate(exp, result, t, q, ["shoulder_drive", "elbow_drive"], state={"elbow": math.radians(-20.0)})
+    _, result, _ = two_link
+    errors = _lqe_errors(result)
     assert errors.max() <= 0.15, errors
 
 
@@ -183,3 +172,24 @@ def test_kalman_gains_agree_with_the_predictor_form():
     design = estimators.kalman_design(plant, 10.0, [1.0], [0.1])
     np.testing.assert_allclose(design.L, design.model.A @ design.M, rtol=1e-10)
     assert np.all(np.abs(design.poles) < 1)
+
+
+def test_lqe_config_errors_name_the_key(tmp_path):
+    from conftest import experiment
+
+    from flexlink.errors import ScenarioError
+
+    table = """
+[controllers.bad]
+kind = "lqe"
+rate = 100.0
+link = "outer"
+actuators = ["elbow_drive"]
+inputs = ["elbow_pd.elbow_drive", "gauge_127"]
+process_std = [1.0, 2.0]
+measurement_std = [1e-3]
+"""
+    with pytest.raises(ScenarioError, match=r"controllers\.bad.*process_std: give one value or 1"):
+        experiment(tmp_path, "seed002_lsm_one_link_pd_chain", table)
+    with pytest.raises(ScenarioError, match=r"controllers\.bad.*give the commands of elbow_drive, then the measured"):
+        experiment(tmp_path, "seed002_lsm_one_link_pd_chain", table.replace(', "gauge_127"', "").replace("1.0, 2.0", "1.0"))
