@@ -161,7 +161,8 @@ def linearize(experiment, inputs: Sequence[str], outputs: Sequence[str], state=N
     """The rig between actuator commands ``inputs`` and sensor channels ``outputs`` about qpos0
     at rest (or ``state``, see ``operating_point``), as a continuous-time ``control.StateSpace``
     with labelled inputs, outputs and states; the electrical chains' gain and filters in series
-    (see the module docstring for what is left out)."""
+    (see the module docstring for what is left out). Open loop: the experiment's controllers
+    are not part of it (close loops on the result with python-control)."""
     if not inputs or not outputs:
         raise LinearizationError("give at least one input and one output")
     readers = []
@@ -190,7 +191,9 @@ def reduce(sys: control.StateSpace, order: int) -> control.StateSpace:
     unstable part). Modes that are not asymptotically stable -- the rigid-body modes, whose
     poles at 0 differentiation leaves at +-1e-8 or so, and elastic modes without damping -- are
     kept whole, so ``order`` must be at least their number (give the modes to remove damping
-    ratios); labels of inputs and outputs are kept."""
+    ratios); labels of inputs and outputs are kept. The Hankel singular values depend on the
+    outputs' units (rad, m, V): scale channels comparably before reducing a mixed set; and
+    truncation keeps the fit at high frequency, not the DC gain."""
     poles = sys.poles()
     marginal = int(np.sum(poles.real > -MARGINAL * np.maximum(np.abs(poles), 1.0)))
     if not marginal <= order <= sys.nstates:
