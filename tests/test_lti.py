@@ -209,3 +209,20 @@ def test_cli_lti_json_plot_and_errors(tmp_path):
     out = subprocess.run([exe, "lti", str(extra), "--inputs", "torque", "--outputs", "nope", "--plot", str(bad)],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and "no sensor channel 'nope'" in out.stderr and not bad.exists()
+
+
+def test_operating_point_equals_building_the_arm_there():
+    """The two-link LSM linearised at elbow = -20 deg from its 90 deg start has the modes of the
+    arm built at 70 deg and linearised at qpos0 (the configuration changes the coupled mass
+    matrix: the elastic modes shift from those at 90 deg)."""
+    name = SCENARIOS / "seed002_lsm_two_link_pd_chain.toml"
+    shifted = lti.linearize(Experiment.from_file(name), ["elbow_drive"], ["gauge_127"], state={"elbow": np.radians(-20)})
+    built = lti.linearize(Experiment.from_file(name, ["arm.elbow_deg=70"]), ["elbow_drive"], ["gauge_127"])
+    at_90 = lti.linearize(Experiment.from_file(name), ["elbow_drive"], ["gauge_127"])
+
+    def elastic(sys):
+        s = lti.summary(sys)
+        return np.array([f for f, z in zip(s["poles_hz"], s["damping"]) if f > 1.0 and z < 0.5][:3])
+
+    np.testing.assert_allclose(elastic(shifted), elastic(built), rtol=1e-6)
+    assert np.abs(elastic(at_90) / elastic(built) - 1).max() > 1e-4
