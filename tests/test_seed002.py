@@ -193,3 +193,21 @@ measurement_std = [1e-3]
         experiment(tmp_path, "seed002_lsm_one_link_pd_chain", table)
     with pytest.raises(ScenarioError, match=r"controllers\.bad.*give the commands of elbow_drive, then the measured"):
         experiment(tmp_path, "seed002_lsm_one_link_pd_chain", table.replace(', "gauge_127"', "").replace("1.0, 2.0", "1.0"))
+
+
+def test_other_controllers_read_the_estimates_from_the_bus(tmp_path):
+    """A proportional law on lqe.q1 (u = -K q1, the paper's motivation: feedback of the
+    flexible states) gets the estimate of the same tick: the estimator runs first."""
+    from conftest import experiment
+
+    exp = experiment(tmp_path, "seed002_lsm_one_link_pd_chain", """
+[controllers.modal_p]
+kind = "pid"
+rate = 100.0
+inputs = ["lqe.q1"]
+outputs = ["elbow_drive"]
+kp = 2.0
+""")
+    result = exp.run(0.5)
+    np.testing.assert_allclose(result["controllers/modal_p/elbow_drive"], -2.0 * result["controllers/lqe/q1"], atol=1e-15)
+    assert np.abs(result["controllers/lqe/q1"]).max() > 0
