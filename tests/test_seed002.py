@@ -3,13 +3,15 @@ films' transfer functions and the Kalman estimators of the one- and two-link exp
 
 import math
 
+import control
 import numpy as np
 import pytest
-from conftest import SCENARIOS
+from conftest import SCENARIOS, experiment
 
 from flexlink import analysis, lti
 from flexlink.beam import anticlastic_rigidity_ratio, searle_parameter
 from flexlink.controllers import estimators
+from flexlink.errors import ScenarioError
 from flexlink.loop import Experiment
 
 NU = 0.33
@@ -166,8 +168,6 @@ def test_modal_model_is_the_linearisation_restricted_to_two_modes(films):
 def test_kalman_gains_agree_with_the_predictor_form():
     """On a textbook plant (double integrator at 10 Hz, position measured): python-control's
     predictor gain L equals A M of the measurement update."""
-    import control
-
     plant = control.ss([[0, 1], [0, 0]], [[0], [1]], [[1, 0]], 0)
     design = estimators.kalman_design(plant, 10.0, [1.0], [0.1])
     np.testing.assert_allclose(design.L, design.model.A @ design.M, rtol=1e-10)
@@ -175,10 +175,6 @@ def test_kalman_gains_agree_with_the_predictor_form():
 
 
 def test_lqe_config_errors_name_the_key(tmp_path):
-    from conftest import experiment
-
-    from flexlink.errors import ScenarioError
-
     table = """
 [controllers.bad]
 kind = "lqe"
@@ -198,8 +194,6 @@ measurement_std = [1e-3]
 def test_other_controllers_read_the_estimates_from_the_bus(tmp_path):
     """A proportional law on lqe.q1 (u = -K q1, the paper's motivation: feedback of the
     flexible states) gets the estimate of the same tick: the estimator runs first."""
-    from conftest import experiment
-
     exp = experiment(tmp_path, "seed002_lsm_one_link_pd_chain", """
 [controllers.modal_p]
 kind = "pid"
