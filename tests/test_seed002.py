@@ -189,6 +189,8 @@ measurement_std = [1e-3]
         experiment(tmp_path, "seed002_lsm_one_link_pd_chain", table)
     with pytest.raises(ScenarioError, match=r"controllers\.bad.*give the commands of elbow_drive, then the measured"):
         experiment(tmp_path, "seed002_lsm_one_link_pd_chain", table.replace(', "gauge_127"', "").replace("1.0, 2.0", "1.0"))
+    with pytest.raises(ScenarioError, match=r"controllers\.bad: inputs\[1\]: 'gauge_999' is no sensor channel"):
+        experiment(tmp_path, "seed002_lsm_one_link_pd_chain", table.replace("gauge_127", "gauge_999").replace("1.0, 2.0", "1.0"))
 
 
 def test_other_controllers_read_the_estimates_from_the_bus(tmp_path):

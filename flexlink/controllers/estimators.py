@@ -177,6 +177,12 @@ class LQE(Controller):
 
         c = self.config
         plant = Experiment(rig.scenario.model_copy(update={"controllers": {}}))
+        for k, name in enumerate(c.actuators):
+            if name not in plant.actuators:
+                raise ValueError(f"actuators[{k}]: no actuator {name!r}")
+        for k, name in enumerate(self.measured, start=len(c.actuators)):
+            if name not in plant.channels:
+                raise ValueError(f"inputs[{k}]: {name!r} is no sensor channel (the measured channels follow the commands)")
         model = modal_model(plant, c.link, c.actuators, self.measured, c.modes, c.operating_point or None)
         n_u, n_y = len(c.actuators), len(self.measured)
         design = kalman_design(model, c.rate, np.broadcast_to(c.process_std, n_u),
