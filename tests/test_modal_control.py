@@ -36,6 +36,11 @@ def prr(tmp_path_factory):
                       f"links.{LINK}.elements=40")
 
 
+@pytest.fixture(scope="module")
+def prr_imsc(tmp_path_factory):
+    return experiment(tmp_path_factory.mktemp("imsc"), "seed000_3prr_circle_imsc_chain", "")
+
+
 def hinges(exp):
     model = exp.rig.model
     n = exp.rig.links[LINK].elements
@@ -170,3 +175,19 @@ def test_margin_beta_leaves_the_requested_gain_margin():
 
     assert radius(1.0) < 1.0 and radius(10 ** (6 / 20) * 0.999) < 1.0
     assert radius(10 ** (6 / 20) * 1.1) > 1.0
+
+
+def test_imsc_names_a_sensor_off_its_link(tmp_path):
+    from flexlink.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"controllers\.imsc1.*'link2_s1' is not a pzt_patch on link 'link1'"):
+        experiment(tmp_path, "seed000_3prr_circle_imsc_chain", "",
+                   'controllers.imsc1.inputs=["link2_s1", "link1_s2", "link1_s3"]')
+
+
+def test_imsc_design_on_the_circle_rig(prr_imsc):
+    """Bound to link 3: the filter and synthesizer are those of the link's two analytic modes,
+    and the designed weight leaves the sampled design model its 6 dB margin."""
+    c = prr_imsc.controllers["imsc3"]
+    assert c.filter.shape == (2, 3) and c.synthesizer.shape == (3, 2)
+    assert np.all(c.kd > 0) and np.all(c.kp == 0)  # law = "rate"

@@ -163,7 +163,7 @@ def margin_beta(plant: ModalPlant, rate: float, compensators, law: str, margin_d
     lo, hi = -12.0, 4.0  # log10 beta: unstable at lo (huge gains), stable at hi
     if stable(10.0**lo) or not stable(10.0**hi):
         raise ValueError("margin_beta: no weight between 1e-12 and 1e4 meets the gain margin")
-    for _ in range(50):
+    while hi - lo > 1e-4:  # 0.02 % in beta
         mid = (lo + hi) / 2.0
         lo, hi = (lo, mid) if stable(10.0**mid) else (mid, hi)
     return 10.0**hi
