@@ -28,8 +28,9 @@ import mujoco
 import numpy as np
 
 from flexlink import modal
-from flexlink.arms import ARMS, Arm
+from flexlink.arms import Arm
 from flexlink.links import DISCRETIZATIONS, Link
+from flexlink.registry import ARMS
 from flexlink.scenario import Scenario
 
 DT_MARGIN = 0.9  # dt <= DT_MARGIN x the stability limit of semi-implicit Euler (stability_limit)
@@ -114,7 +115,8 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
     structure stands (instruments: motors' reflected inertia and friction, probe sites), so that
     the dampers and the timestep are designed for the rig as it will run."""
     config = scenario.arm or ARMS.get("bench").Config()
-    arm = ARMS.get(config.kind)(config, scenario)
+    arm = ARMS.get(config.kind)(config, scenario.links, name=scenario.name, gravity=scenario.simulation.gravity,
+                                source=scenario.source)
     mj = arm.document()
     links: dict[str, Link] = {}
     for name, ls in scenario.links.items():

@@ -31,7 +31,6 @@ from scipy.signal import cont2discrete
 from flexlink.analysis import analytic_modes
 from flexlink.controllers.base import Controller, ControllerConfig
 from flexlink.instruments import piezo
-from flexlink.registry import CONTROLLERS
 
 
 def curvature_matrix(modes, x) -> np.ndarray:
@@ -213,7 +212,6 @@ class IMSCConfig(ControllerConfig):
         return self
 
 
-@CONTROLLERS.register("imsc")
 class IMSC(Controller):
     """Modal filter -> per-mode compensated rate (and position) feedback -> modal synthesizer
     (seed 000 eq. 5-14), designed at bind from the link's analytic modes (the paper's assumed
@@ -226,7 +224,7 @@ class IMSC(Controller):
         if c.link not in rig.links:
             raise ValueError(f"link: no link {c.link!r} (links: {', '.join(rig.links)})")
         beam = rig.links[c.link].beam
-        sensors = [self._instrument(rig, "sensors", name, "pzt_patch", c.link) for name in c.inputs]
+        sensors = [self._instrument(rig, "sensors", name, "pzt_patch", c.link) for name in self.inputs]
         actuators = [self._instrument(rig, "actuators", name, "pzt_actuator", c.link) for name in c.outputs]
         gains = np.array([patch_sensor_gain(s, beam) for s in sensors])
         if np.ptp(gains) > 1e-9 * np.abs(gains).max():
@@ -263,6 +261,10 @@ class IMSC(Controller):
             raise ValueError(f"{key}: {name!r} is not a {kind} on link {link!r}")
         return config
 
+    def signal_names(self) -> list[str]:
+        """The modal filter's estimates eta_1 ... eta_n (eq. 9), published as ``<name>.eta<i>``."""
+        return [f"eta{i + 1}" for i in range(self.config.modes)]
+
     def reset(self) -> None:
         self.state = np.zeros((self.config.modes, 2))
 
@@ -272,4 +274,4 @@ class IMSC(Controller):
         self.state = np.einsum("ijk,ik->ij", self.A, self.state) + self.B * eta[:, None]
         u = self.synthesizer @ (-self.kp * eta - self.kd * rate)
         limit = self.config.output_limit
-        return u if limit is None else np.clip(u, -limit, limit)
+        return np.concatenate([u if limit is None else np.clip(u, -limit, limit), eta])
