@@ -250,7 +250,7 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
     result = _checked(path, lambda: compare.compare(loaded, save))
     report = result.to_json()
     if plot is not None:
-        with atomic_output(plot) as tmp:
+        with files.atomic_output(plot) as tmp:
             _checked(path, lambda: compare.plot(loaded, result, tmp))
     if save is not None:
         write_atomic(save / f"{result.reproduction}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
