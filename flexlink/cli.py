@@ -181,9 +181,9 @@ def run(path: ScenarioArg,
         record = run_one(path, set_ or [], duration, watch=watch)
         if not record.ok:
             fail(record.error)
-        report = record.report()
-        report["metrics"], report["undefined"] = metrics.jsonable(record.metrics)
-        json_tmp.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
+        json_tmp.write_text(json.dumps(record.report(), indent=2, allow_nan=False) + "\n")
+    for warning in record.warnings:
+        print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
     rows = metrics.comparison(record.metrics, record.paper)
     if rows:
         _print_metrics(rows)
@@ -250,8 +250,11 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
     result = _checked(path, lambda: compare.compare(loaded, save))
     report = result.to_json()
     if plot is not None:
-        with files.atomic_output(plot) as tmp:
-            _checked(path, lambda: compare.plot(loaded, result, tmp))
+        try:
+            with files.atomic_output(plot) as tmp:
+                _checked(path, lambda: compare.plot(loaded, result, tmp))
+        except OSError as exc:
+            fail(str(exc))
     if save is not None:
         write_atomic(save / f"{result.reproduction}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
     if json_out:

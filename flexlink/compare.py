@@ -57,9 +57,8 @@ is undefined for the run fails, with the reason in the notes.
 from __future__ import annotations
 
 import os
-import time
-import tomllib
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal, Union
@@ -67,9 +66,10 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, model_validator
 
-from flexlink import metrics
+from flexlink import files, metrics
+from flexlink.errors import ScenarioError, keyed
 from flexlink.metrics import Undefined
-from flexlink.scenario import ScenarioError, _validation_message
+from flexlink.scenario import _validation_message, read_toml
 
 WORKERS = 2
 
@@ -310,12 +310,7 @@ def load(path: str | Path) -> Loaded:
     """Read and validate a reproduction file; errors are one line naming the file and key."""
     path = Path(path)
     source = str(path)
-    if not path.is_file():
-        raise ScenarioError(f"{source}: no such reproduction file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
+    data = read_toml(path, "reproduction")
     data.setdefault("name", path.stem)
     try:
         rep = Reproduction.model_validate(data)
@@ -326,7 +321,7 @@ def load(path: str | Path) -> Loaded:
     loaded = Loaded(rep, source, path.parent)
     for name in rep.runs:
         if not loaded.scenario_path(name).is_file():
-            raise ScenarioError(f"{source}: runs.{name}.scenario: no such file {str(loaded.scenario_path(name))!r}")
+            raise keyed(source, f"runs.{name}.scenario", f"no such file {str(loaded.scenario_path(name))!r}")
     return loaded
 
 
@@ -365,39 +360,39 @@ class Task:
     overrides: list[str]
     duration: float | None
     seed: int | None
-    modes: int  # how many model modes of each link the rows may ask for
+    modes: int  # how many model modes of each link the rows ask for (0: none, skip the modal analysis)
+    source: str  # the reproduction file, for errors
     save: Path | None = None
 
 
 def execute(task: Task) -> RunData:
-    """Run one scenario and keep what the rows need (one process per call from ``compare``)."""
-    from flexlink.loop import Experiment
+    """Run one scenario (``runner.run_one``) and keep what the rows need; with ``task.save``,
+    its recording is written there (one process per call from ``compare``)."""
+    from flexlink.runner import run_one
 
-    start = time.perf_counter()
-    overrides = list(task.overrides) + ([f"simulation.seed={task.seed}"] if task.seed is not None else [])
-    exp = Experiment.from_file(task.scenario, overrides)
-    duration = task.duration or exp.scenario.simulation.duration
-    if task.save is not None:
+    built = {}
+
+    @contextmanager
+    def watch(exp):
+        built["exp"] = exp
+        if task.save is None:
+            yield None
+            return
         from flexlink import recording
 
-        tmp = task.save.with_name(f".{task.save.name}.tmp")
-        try:
-            with recording.record(exp, save=tmp) as rec:
-                result = exp.run(duration, rec.on_sample, rec.on_series)
-                rec.finish(result, metrics.evaluate(exp, result))
-            os.replace(tmp, task.save)
-        finally:
-            tmp.unlink(missing_ok=True)
-    else:
-        result = exp.run(duration)
-    named = metrics.evaluate(exp, result)
+        with files.atomic_output(task.save) as tmp, recording.record(exp, save=tmp) as recorder:
+            yield recorder
+
+    record = run_one(task.scenario, task.overrides, task.duration, task.seed, watch=watch)
+    if not record.ok:
+        raise keyed(task.source, f"runs.{task.name}", record.error)
+    exp = built["exp"]
     modes = {}
-    for link in exp.rig.links:
+    for link in exp.rig.links if task.modes else ():
         m, bending = exp.rig.bending_modes(link)
         modes[link] = m.hz[bending[: max(task.modes, exp.scenario.links[link].modes)]].tolist()
     default = next(iter(exp.rig.links)) if len(exp.rig.links) == 1 else None
-    return RunData(task.name, result, named, modes, default, time.perf_counter() - start,
-                   metrics.resolution_warnings(exp, duration))
+    return RunData(task.name, record.result, record.metrics, modes, default, record.wall_s, record.warnings)
 
 
 @dataclass
@@ -422,19 +417,19 @@ class Comparison:
                 "failed": self.failed, "notes": self.notes}
 
 
-def _single(run: RunData, spec, key: str):
+def _single(run: RunData, spec, source: str, key: str):
     if isinstance(spec, str):
         if spec not in run.named:
-            raise ScenarioError(f"{key}: no metric {spec!r} in run {run.name}")
+            raise keyed(source, key, f"no metric {spec!r} in run {run.name}")
         value = run.named[spec]
         return value if isinstance(value, (int, float, Undefined)) else Undefined(f"{spec} is not a number")
     try:
         return spec.evaluate(run)
     except KeyError as exc:
-        raise ScenarioError(f"{key}: {exc.args[0]}") from None
+        raise keyed(source, key, exc.args[0]) from None
 
 
-def _row_value(rep: Reproduction, row: Row, runs: dict[str, RunData], key: str):
+def _row_value(rep: Reproduction, row: Row, runs: dict[str, RunData], source: str, key: str):
     m = row.metric
     minus = None
     if isinstance(m, DifferenceMetric):
@@ -443,8 +438,8 @@ def _row_value(rep: Reproduction, row: Row, runs: dict[str, RunData], key: str):
     def value(run: str):
         if isinstance(m, ReductionMetric):
             base = m.baseline or rep.baseline
-            return metrics.reduction_pct(_single(runs[run], m.of, f"{key}.of"), _single(runs[base], m.of, f"{key}.of"))
-        return _single(runs[run], m, key)
+            return metrics.reduction_pct(*(_single(runs[r], m.of, source, f"{key}.of") for r in (run, base)))
+        return _single(runs[run], m, source, key)
 
     ours = value(row.run)
     if minus is None:
@@ -459,12 +454,19 @@ def _row_value(rep: Reproduction, row: Row, runs: dict[str, RunData], key: str):
 def compare(loaded: Loaded, save: Path | None = None, workers: int = WORKERS) -> Comparison:
     """Run every run of the reproduction (``workers`` processes) and evaluate its rows."""
     rep = loaded.reproduction
-    modes = max([r.metric.mode for r in rep.rows if isinstance(r.metric, SpectralMetric)] + [1])
-    tasks = [Task(name, loaded.scenario_path(name), list(spec.set), spec.duration, spec.seed, modes,
+    modes = max([leaf.mode for r in rep.rows for leaf in _leaves(r.metric)
+                 if isinstance(leaf, SpectralMetric) and leaf.frequencies_hz is None] + [0])
+    tasks = [Task(name, loaded.scenario_path(name), list(spec.set), spec.duration, spec.seed, modes, loaded.source,
                   save / f"{name}.rrd" if save else None) for name, spec in rep.runs.items()]
     if workers > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=min(workers, len(tasks), os.cpu_count() or 1)) as pool:
-            done = list(pool.map(execute, tasks))
+            futures = [pool.submit(execute, task) for task in tasks]
+            try:
+                done = [f.result() for f in futures]
+            except BaseException:  # a bad run (or ^C): the runs not started yet are not started
+                for f in futures:
+                    f.cancel()
+                raise
     else:
         done = [execute(t) for t in tasks]
     runs = {d.name: d for d in done}
@@ -472,7 +474,7 @@ def compare(loaded: Loaded, save: Path | None = None, workers: int = WORKERS) ->
     for name in runs:
         notes += [f"{name}: {w}" for w in runs[name].warnings]
     for i, row in enumerate(rep.rows):
-        value = _row_value(rep, row, runs, f"{loaded.source}: rows[{i}].metric")
+        value = _row_value(rep, row, runs, loaded.source, f"rows[{i}].metric")
         label = rep.label(row)
         if isinstance(value, Undefined):
             notes.append(f"rows[{i}] {row.run} {label}: {value.reason}")
@@ -500,9 +502,9 @@ def plot(loaded: Loaded, comparison: Comparison, path: Path) -> None:
     rep = loaded.reproduction
     spec = rep.plot
     names = (spec.runs if spec and spec.runs else list(rep.runs))
-    series = spec.series if spec else sorted({s for r in rep.rows for s in _series_of(r.metric)})
+    series = spec.series if spec else sorted({leaf.series for r in rep.rows for leaf in _leaves(r.metric)})
     if not series:
-        raise ScenarioError(f"{loaded.source}: plot.series: nothing to plot (give [plot] series = [...])")
+        raise keyed(loaded.source, "plot.series", "nothing to plot (give [plot] series = [...])")
     fig, axes = plt.subplots(len(series), len(names), figsize=(3.2 * len(names), 2.4 * len(series)),
                              sharex=True, sharey="row", squeeze=False)
     for j, name in enumerate(names):
@@ -512,7 +514,7 @@ def plot(loaded: Loaded, comparison: Comparison, path: Path) -> None:
             try:
                 t, y = run.series(key)
             except KeyError as exc:
-                raise ScenarioError(f"{loaded.source}: plot.series[{i}]: {exc.args[0]}") from None
+                raise keyed(loaded.source, f"plot.series[{i}]", exc.args[0]) from None
             ax.plot(t, y, lw=0.6)
             ax.grid(alpha=0.3)
             if i == 0:
@@ -527,9 +529,9 @@ def plot(loaded: Loaded, comparison: Comparison, path: Path) -> None:
     plt.close(fig)
 
 
-def _series_of(m) -> list[str]:
+def _leaves(m):
+    """The window and spectral metric tables inside a row's metric."""
     if isinstance(m, (WindowMetric, SpectralMetric)):
-        return [m.series]
-    if isinstance(m, (AttenuationMetric, ReductionMetric, DifferenceMetric)):
-        return _series_of(m.of)
-    return []
+        yield m
+    elif isinstance(m, (AttenuationMetric, ReductionMetric, DifferenceMetric)):
+        yield from _leaves(m.of)
