@@ -41,20 +41,27 @@ def prr_imsc(tmp_path_factory):
     return experiment(tmp_path_factory.mktemp("imsc"), "seed000_3prr_circle_imsc_chain", "")
 
 
-def hinges(exp):
-    model = exp.rig.model
-    n = exp.rig.links[LINK].elements
-    return np.array([model.joint(f"{LINK}_hinge{j}").qposadr[0] for j in range(n)])
+def mode_realisation(exp, modes) -> tuple[np.ndarray, np.ndarray]:
+    """(qpos addresses of link 3's joints, J) with q = J eta the joint angles whose curvature
+    best fits sum_i eta_i phi_i'' on a fine grid: the link's curvature, linear in its joint
+    angles, read through the link interface for each unit angle, then least squares."""
+    model, link = exp.rig.model, exp.rig.links[LINK]
+    adr = model.jnt_qposadr[model.dof_jntid[link.dofs]]
+    x = np.linspace(0.0, link.beam.length, 401)[1:-1]
+    W = np.empty((len(x), len(adr)))
+    for k, a in enumerate(adr):
+        data = mujoco.MjData(model)
+        data.qpos[a] = 1.0
+        mujoco.mj_kinematics(model, data)
+        W[:, k] = link.curvature(data, x)
+    return adr, np.linalg.lstsq(W, modes.ddphi(x).T, rcond=None)[0]
 
 
 def bend(exp, modes, eta) -> mujoco.MjData:
-    """Deflect link 3 into w = sum eta_i phi_i: chain hinge j turns by the slope change over its
-    element, sum_i eta_i (phi_i'((j+1) l) - phi_i'(j l))."""
-    link = exp.rig.links[LINK]
-    edges = np.linspace(0.0, link.beam.length, link.elements + 1)
-    slope = np.asarray(eta) @ modes.dphi(edges)
+    """Deflect link 3 into w = sum eta_i phi_i (``mode_realisation``)."""
+    adr, J = mode_realisation(exp, modes)
     data = mujoco.MjData(exp.rig.model)
-    data.qpos[hinges(exp)] = np.diff(slope)
+    data.qpos[adr] = J @ np.asarray(eta)
     mujoco.mj_kinematics(exp.rig.model, data)
     return data
 
@@ -93,24 +100,21 @@ def test_modal_filter_needs_enough_sensors():
 
 
 def test_synthesizer_excites_the_intended_mode(prr):
-    """u = B^+ e_j through the link's own moment pairs: the generalised hinge forces, projected
-    on the modes (hinge j moves by phi_i'((j+1) l) - phi_i'(j l) per unit eta_i), give modal
-    force 1 on mode j and 0 on the other controlled mode."""
+    """u = B^+ e_j through the link's own moment pairs: the generalised joint forces, projected
+    on the modes (q = J eta, ``mode_realisation``: f = J^T Q), give modal force 1 on mode j and
+    0 on the other controlled mode."""
     modes = analytic_modes(prr.rig, LINK, 2)
     link = prr.rig.links[LINK]
     acts = [prr.actuators[a] for a in ACTUATORS]
     spans = [(a.config.x1, a.config.x2) for a in acts]
     per_command = [a.config.gain * a.moment_per_volt for a in acts]
     S = modal.modal_synthesizer(modal.modal_input_matrix(modes, spans, per_command))
-    edges = np.linspace(0.0, link.beam.length, link.elements + 1)
-    shape = np.diff(modes.dphi(edges), axis=1)  # (n, hinges)
+    _, J = mode_realisation(prr, modes)
     data = mujoco.MjData(prr.rig.model)
-    dofs = link.dofs
     for j in range(2):
         u = S[:, j]
         qfrc = sum(link.moment_pair_qfrc(data, x1, x2, k * uk) for (x1, x2), k, uk in zip(spans, per_command, u))
-        force = shape @ qfrc[dofs]
-        np.testing.assert_allclose(force, np.eye(2)[j], atol=0.01)
+        np.testing.assert_allclose(J.T @ qfrc[link.dofs], np.eye(2)[j], atol=0.01)
 
 
 def test_lqr_gains_match_seed000_eq8():

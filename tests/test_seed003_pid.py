@@ -63,9 +63,14 @@ def loop_radius(exp, factor: float) -> float:
 
 
 def test_conditioning_leaves_a_6db_gain_margin():
-    """The assumed sensor conditioning (scenario comment): stable with the loop gain doubled,
-    unstable at 2.3 x."""
+    """The assumed sensor conditioning (scenario comment) is half the loop's stability limit,
+    within 2 %; the failure message gives the value the rule asks for on the model as built."""
     exp = Experiment.from_file(SCENARIOS / "seed003_tube_pid_chain.toml", [])
     assert loop_radius(exp, 1.0) < 1.0
-    assert loop_radius(exp, 1.99) < 1.0
-    assert loop_radius(exp, 2.3) > 1.0
+    lo, hi = 1.0, 100.0  # gain factors: stable, unstable
+    assert loop_radius(exp, hi) > 1.0
+    while hi / lo > 1.001:
+        mid = (lo * hi) ** 0.5
+        lo, hi = (mid, hi) if loop_radius(exp, mid) < 1.0 else (lo, mid)
+    gain = exp.sensors["mfc2"].config.electrical.gain
+    assert lo == pytest.approx(2.0, rel=0.02), f"6 dB rule: sensors.mfc2.electrical.gain = {gain * lo / 2:.4g}"
