@@ -1,4 +1,5 @@
-"""Independent modal space control (IMSC) of a smart link: design-time helpers (seed 000).
+"""Independent modal space control (IMSC) of a smart link (seed 000): the ``imsc`` kind and
+its design-time helpers.
 
 A link carries m strain sensors (PZT patches read as V_k = K_s w''(x_k)) and p PZT actuators
 (moment pairs over [x1_k, x2_k]). In mass-normalised modal coordinates eta the link obeys
@@ -17,10 +18,8 @@ IMSC closes one loop per mode (eq. 5-6):
 from __future__ import annotations
 
 import math
-
-from typing import Annotated, Literal
-
 from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import control
 import numpy as np
@@ -208,7 +207,8 @@ class IMSCConfig(ControllerConfig):
     @model_validator(mode="after")
     def _one_compensator_per_mode(self):
         if len(self.compensator_hz) != self.modes:
-            raise ValueError(f"compensator_hz: give one frequency per mode ({self.modes}), got {len(self.compensator_hz)}")
+            raise ValueError(f"compensator_hz: give one frequency per mode ({self.modes}), "
+                             f"got {len(self.compensator_hz)}")
         return self
 
 
@@ -247,10 +247,11 @@ class IMSC(Controller):
         gains = [lqr_gains(w, z, self.beta) for w, z in zip(plant.omega[:n], plant.zeta[:n])]
         self.kp = np.array([g[0] for g in gains]) if c.law == "lqr" else np.zeros(n)
         self.kd = np.array([g[1] for g in gains])
-        self.A = np.array([p[0] for p in parts])
-        self.B = np.array([p[1][:, 0] for p in parts])
-        self.C = np.array([p[2][0] for p in parts])
-        self.D = np.array([p[3][0, 0] for p in parts])
+        # the compensators, one per mode, stacked: x_i+ = A_i x_i + B_i eta_i, eta_c,i = C_i x_i + D_i eta_i
+        self.comp_A = np.array([p[0] for p in parts])
+        self.comp_B = np.array([p[1][:, 0] for p in parts])
+        self.comp_C = np.array([p[2][0] for p in parts])
+        self.comp_D = np.array([p[3][0, 0] for p in parts])
         self.reset()
 
     @staticmethod
@@ -270,8 +271,8 @@ class IMSC(Controller):
 
     def step(self, t, inputs):
         eta = self.filter @ np.asarray(inputs, dtype=float)
-        rate = np.einsum("ij,ij->i", self.C, self.state) + self.D * eta
-        self.state = np.einsum("ijk,ik->ij", self.A, self.state) + self.B * eta[:, None]
+        rate = np.einsum("ij,ij->i", self.comp_C, self.state) + self.comp_D * eta
+        self.state = np.einsum("ijk,ik->ij", self.comp_A, self.state) + self.comp_B * eta[:, None]
         u = self.synthesizer @ (-self.kp * eta - self.kd * rate)
         limit = self.config.output_limit
         return np.concatenate([u if limit is None else np.clip(u, -limit, limit), eta])
