@@ -1,4 +1,5 @@
-"""Independent modal space control (IMSC) of a smart link: design-time helpers (seed 000).
+"""Independent modal space control (IMSC) of a smart link (seed 000): the ``imsc`` kind and
+its design-time helpers.
 
 A link carries m strain sensors (PZT patches read as V_k = K_s w''(x_k)) and p PZT actuators
 (moment pairs over [x1_k, x2_k]). In mass-normalised modal coordinates eta the link obeys
@@ -17,10 +18,8 @@ IMSC closes one loop per mode (eq. 5-6):
 from __future__ import annotations
 
 import math
-
-from typing import Annotated, Literal
-
 from dataclasses import dataclass
+from typing import Annotated, Literal
 
 import control
 import numpy as np
@@ -162,7 +161,7 @@ def margin_beta(plant: ModalPlant, rate: float, compensators, law: str, margin_d
     lo, hi = -12.0, 4.0  # log10 beta: unstable at lo (huge gains), stable at hi
     if stable(10.0**lo) or not stable(10.0**hi):
         raise ValueError("margin_beta: no weight between 1e-12 and 1e4 meets the gain margin")
-    for _ in range(50):
+    while hi - lo > 1e-4:  # 0.02 % in beta
         mid = (lo + hi) / 2.0
         lo, hi = (lo, mid) if stable(10.0**mid) else (mid, hi)
     return 10.0**hi
@@ -208,7 +207,8 @@ class IMSCConfig(ControllerConfig):
     @model_validator(mode="after")
     def _one_compensator_per_mode(self):
         if len(self.compensator_hz) != self.modes:
-            raise ValueError(f"compensator_hz: give one frequency per mode ({self.modes}), got {len(self.compensator_hz)}")
+            raise ValueError(f"compensator_hz: give one frequency per mode ({self.modes}), "
+                             f"got {len(self.compensator_hz)}")
         return self
 
 
@@ -224,7 +224,7 @@ class IMSC(Controller):
         if c.link not in rig.links:
             raise ValueError(f"link: no link {c.link!r} (links: {', '.join(rig.links)})")
         beam = rig.links[c.link].beam
-        sensors = [self._instrument(rig, "sensors", name, "pzt_patch", c.link) for name in c.inputs]
+        sensors = [self._instrument(rig, "sensors", name, "pzt_patch", c.link) for name in self.inputs]
         actuators = [self._instrument(rig, "actuators", name, "pzt_actuator", c.link) for name in c.outputs]
         gains = np.array([patch_sensor_gain(s, beam) for s in sensors])
         if np.ptp(gains) > 1e-9 * np.abs(gains).max():
@@ -247,10 +247,11 @@ class IMSC(Controller):
         gains = [lqr_gains(w, z, self.beta) for w, z in zip(plant.omega[:n], plant.zeta[:n])]
         self.kp = np.array([g[0] for g in gains]) if c.law == "lqr" else np.zeros(n)
         self.kd = np.array([g[1] for g in gains])
-        self.A = np.array([p[0] for p in parts])
-        self.B = np.array([p[1][:, 0] for p in parts])
-        self.C = np.array([p[2][0] for p in parts])
-        self.D = np.array([p[3][0, 0] for p in parts])
+        # the compensators, one per mode, stacked: x_i+ = A_i x_i + B_i eta_i, eta_c,i = C_i x_i + D_i eta_i
+        self.comp_A = np.array([p[0] for p in parts])
+        self.comp_B = np.array([p[1][:, 0] for p in parts])
+        self.comp_C = np.array([p[2][0] for p in parts])
+        self.comp_D = np.array([p[3][0, 0] for p in parts])
         self.reset()
 
     @staticmethod
@@ -261,13 +262,17 @@ class IMSC(Controller):
             raise ValueError(f"{key}: {name!r} is not a {kind} on link {link!r}")
         return config
 
+    def signal_names(self) -> list[str]:
+        """The modal filter's estimates eta_1 ... eta_n (eq. 9), published as ``<name>.eta<i>``."""
+        return [f"eta{i + 1}" for i in range(self.config.modes)]
+
     def reset(self) -> None:
         self.state = np.zeros((self.config.modes, 2))
 
     def step(self, t, inputs):
         eta = self.filter @ np.asarray(inputs, dtype=float)
-        rate = np.einsum("ij,ij->i", self.C, self.state) + self.D * eta
-        self.state = np.einsum("ijk,ik->ij", self.A, self.state) + self.B * eta[:, None]
+        rate = np.einsum("ij,ij->i", self.comp_C, self.state) + self.comp_D * eta
+        self.state = np.einsum("ijk,ik->ij", self.comp_A, self.state) + self.comp_B * eta[:, None]
         u = self.synthesizer @ (-self.kp * eta - self.kd * rate)
         limit = self.config.output_limit
-        return u if limit is None else np.clip(u, -limit, limit)
+        return np.concatenate([u if limit is None else np.clip(u, -limit, limit), eta])
