@@ -462,67 +462,33 @@ def closed_loop_stable(plant: control.StateSpace, K: control.StateSpace) -> bool
 
 # ---- from a rig ----------------------------------------------------------------------------
 def link_plant(experiment, actuator: str, sensor: str, scale: float = 1.0) -> control.StateSpace:
-    """The linear SISO plant from an actuator command on a link to a sensor's transducer output
-    (times ``scale``), about qpos0 at rest: the link's system (its dofs and free mount joints,
-    ``Rig.linearise``) with every ``pid`` controller that drives a motor on one of those joints
-    closed as the torsional spring N K_p and damper N K_d it is for small motions (its K_i and
-    the motor's current loop, far above the modes, are left out). B is d qfrc / d command
-    through the actuator's own ``apply``; C is d measure / d q by central differences."""
-    import mujoco
+    """The linear SISO plant from an actuator command to a sensor channel (times ``scale``)
+    about qpos0 at rest (``flexlink.lti.linearize``: the motor's current loop and the sensor's
+    electrical chain included), with every ``pid`` controller of the experiment closed around
+    it as the PD u = -(K_p y + K_d y_rate) it is for small motions (its K_i, slow against the
+    modes, left out; its rate port must be connected)."""
+    from flexlink import lti
 
-    rig = experiment.rig
     if actuator not in experiment.actuators:
         raise ValueError(f"--input: no actuator {actuator!r} (actuators: {', '.join(experiment.actuators)})")
-    sensors = {ch: s for s in experiment.sensors.values() for ch in s.channel_names()}
-    if sensor not in sensors:
-        raise ValueError(f"--output: no sensor channel {sensor!r} (channels: {', '.join(sensors)})")
-    act = experiment.actuators[actuator]
-    link = getattr(act.config, "link", None)
-    if link is None:
-        raise ValueError(f"--input: actuator {actuator!r} does not act on a link")
-    lin = rig.linearise(link)
-    dofs = list(lin.dofs)
-    K, C = lin.K.copy(), lin.C.copy()
-    for ctrl in experiment.controllers.values():
-        c = ctrl.config
-        if c.kind != "pid":
-            continue
-        for out in c.outputs:
-            motor = experiment.actuators[out]
-            joint = getattr(motor.config, "joint", None)
-            if motor.kind != "motor" or joint is None:
-                continue
-            dof = rig.model.joint(joint).dofadr[0]
-            if dof in dofs:
-                k = dofs.index(dof)
-                K[k, k] += motor.config.gear_ratio * c.kp
-                C[k, k] += motor.config.gear_ratio * c.kd
-    model = rig.model
-    data = mujoco.MjData(model)
-    data.qpos[:] = model.qpos0
-    mujoco.mj_forward(model, data)
-    qfrc = np.zeros(model.nv)
-    act.apply(data, 1.0, qfrc)
-    b = qfrc[dofs]
-    probe = sensors[sensor]
-    channel = probe.channel_names().index(sensor)
-    c_row = np.zeros(len(dofs))
-    eps = 1e-7
-    for k, dof in enumerate(dofs):
-        adr = model.jnt_qposadr[model.dof_jntid[dof]]
-        values = []
-        for sign in (1.0, -1.0):
-            data.qpos[:] = model.qpos0
-            data.qpos[adr] += sign * eps
-            mujoco.mj_forward(model, data)
-            values.append(np.atleast_1d(probe.measure(data))[channel])
-        c_row[k] = (values[0] - values[1]) / (2 * eps)
-    n = len(dofs)
-    Minv = np.linalg.inv(lin.M)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
-    Bs = np.concatenate([np.zeros(n), Minv @ b])[:, None]
-    Cs = scale * np.concatenate([c_row, np.zeros(n)])[None, :]
-    return control.ss(A, Bs, Cs, 0.0, inputs=[actuator], outputs=[sensor])
+    loops = [c for c in experiment.controllers.values() if c.config.kind == "pid"]
+    for c in loops:
+        if len(c.inputs) != 2:
+            raise ValueError(f"controllers.{c.name}: closing a pid in the design model needs its rate input")
+    drives = [c.config.outputs[0] for c in loops]
+    channels = [ch for c in loops for ch in c.inputs]
+    try:
+        P = lti.linearize(experiment, [*drives, actuator], [*channels, sensor])
+    except lti.LinearizationError as exc:
+        raise ValueError(str(exc).replace("inputs:", "--input:").replace("outputs:", "--output-channel:")) from None
+    n_in, n_out = len(drives) + 1, len(channels) + 1
+    F = np.zeros((n_in, n_out))
+    for k, c in enumerate(loops):
+        F[k, 2 * k] = -c.config.kp
+        F[k, 2 * k + 1] = -c.config.kd
+    closed = control.feedback(P, _static(F), sign=+1)
+    return control.ss(closed.A, closed.B[:, -1:], scale * closed.C[-1:], scale * closed.D[-1:, -1:],
+                      inputs=[actuator], outputs=[sensor])
 
 
 @dataclass
