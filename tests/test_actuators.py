@@ -92,15 +92,20 @@ def test_pzt_patch_bends_the_clamped_beam_like_a_uniform_moment(tmp_path, scenar
 ])
 def test_exciter_point_force_gives_the_cantilever_deflection(tmp_path, x, gain, force_limit, command):
     """Clamped beam, transverse force F = 0.01 N at a: w'(L) = F a^2 / (2 EI),
-    w(L) = F a^2 (3 L - a) / (6 EI). The chain's hinge rotations integrate the bending moment by
-    the midpoint rule: w'(L) is exact, w(L) is low by l^2 / (2 a (3 L - a)) <= 0.1 %."""
+    w(L) = F a^2 (3 L - a) / (6 EI). Hinge j carries the exact moment F (a - x_j) (statics of the
+    rigid pieces), so w'(L) = sum_j F (a - x_j)+ c_j / EI over the hinge cells c_j (checked to
+    1e-6), within O(l^2) of the analytic slope: the midpoint rule on every cell but the clamp
+    closure's (its hinge 0.046 l before the cell centre) and the one holding a."""
     keys = dict(kind="exciter", link="beam", x=x, gain=gain)
     if force_limit:
         keys["force_limit"] = force_limit
     exp = experiment(tmp_path, "seed004_clamped_chain", table("actuators", "shaker", **keys))
     force = 0.01
     w, slope = static_tip(exp, "shaker", command)
-    assert slope == pytest.approx(force * x**2 / (2 * EI), rel=1e-6)
+    link = exp.rig.links["beam"]
+    hinge_moments = force * np.clip(x - link.hinge_x, 0.0, None)
+    assert slope == pytest.approx(np.sum(hinge_moments / link.hinge_stiffness), rel=1e-6)
+    assert slope == pytest.approx(force * x**2 / (2 * EI), rel=2 * (link.spacing / x) ** 2)
     assert w == pytest.approx(force * x**2 * (3 * L - x) / (6 * EI), rel=2e-3)
 
 

@@ -72,11 +72,10 @@ def set_hinges(exp: Experiment, angles: np.ndarray) -> None:
     exp.rig.data.qpos[m.jnt_qposadr[m.dof_jntid[link.dofs]]] = angles
 
 
-def modal_hinges(j: int, elements: int = 20) -> np.ndarray:
-    """Chain hinge k lumps element k: q_k = int phi_j'' over [k l, (k + 1) l]."""
+def modal_hinges(j: int, link) -> np.ndarray:
+    """Chain hinge k lumps its cell [b_k, b_k+1]: q_k = int phi_j'' over it."""
     d1, _ = clamped_free(j)
-    edges = np.linspace(0.0, L, elements + 1)
-    return d1(edges[1:]) - d1(edges[:-1])
+    return np.diff(d1(link.cell_bounds))
 
 
 # ---- static tip load ----------------------------------------------------------------------
@@ -250,7 +249,7 @@ def test_pvdf_modal_gain_and_spillover(modal_experiment, i, fraction):
     expected = -amplitude * (C_HALF + PVDF_T / 2) * PVDF_D31 * PVDF_E * integral / (C_FILM + C_INPUT)
     out = {}
     for j in (1, 2, 3):
-        set_hinges(exp, amplitude * modal_hinges(j))
+        set_hinges(exp, amplitude * modal_hinges(j, exp.rig.links["beam"]))
         out[j] = sensor.measure(exp.rig.data)
     assert out[i] == pytest.approx(expected, rel=0.02)
     for j in {1, 2, 3} - {i}:
@@ -267,7 +266,7 @@ def test_pvdf_follower_corner(modal_experiment):
     fc = 1.0 / (2 * math.pi * R_IN * (C_FILM + C_INPUT))
     fs, n = 1000.0, 3000
     sensor.realise(fs, np.random.default_rng(0))
-    shape = 1e-3 * modal_hinges(1)
+    shape = 1e-3 * modal_hinges(1, exp.rig.links["beam"])
     t = np.arange(n) / fs
     raw, out = np.empty(n), np.empty(n)
     for k in range(n):

@@ -195,8 +195,8 @@ class PiezoSensor(LinkSensor):
         raise NotImplementedError
 
     def _panels(self, x1: float, x2: float) -> np.ndarray:
-        half = self.link.element_length / 2.0
-        inner = half * np.arange(math.floor(x1 / half) + 1, math.ceil(x2 / half))
+        breaks = self.link.panel_breaks()
+        inner = breaks[(breaks > x1) & (breaks < x2)]
         return np.unique(np.concatenate([[x1], inner, [x2]]))
 
     def bind(self, rig):

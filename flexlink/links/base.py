@@ -130,6 +130,11 @@ class Link(ABC):
         Crawley & de Luis); the resulting static curvature there is M / EI.
         """
 
+    def panel_breaks(self) -> np.ndarray:
+        """Points where the curvature reconstruction may have a kink (quadrature panels of film
+        sensors end there): every half element."""
+        return self.element_length / 2.0 * np.arange(2 * self.elements + 1)
+
     def check_x(self, x) -> np.ndarray:
         x = np.atleast_1d(np.asarray(x, dtype=float))
         if np.any(x < -1e-12) or np.any(x > self.beam.length + 1e-12):

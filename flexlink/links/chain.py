@@ -1,8 +1,24 @@
 """Rigid-finite-element chain (Wittbrodt, Adamiec-Wojcik & Wojciech, *Dynamics of Flexible
-Multibody Systems*, 2006): the beam is cut into n elements of length l; each element's
-flexibility is lumped into a hinge of stiffness EI / l at its midpoint, so the rigid pieces
-are a half element at each end and n - 1 full elements between. Planar bending about the
-root frame's z axis; the modes converge with second order in l.
+Multibody Systems*, 2006): the beam is cut into n cells; each cell's flexibility is lumped into
+a hinge of stiffness EI / (cell length), so the rigid pieces run from hinge to hinge. Planar
+bending about the root frame's z axis.
+
+Order of accuracy. Inside the beam (hinges l apart, pieces of mass mu l with the rotary
+inertia m l^2 / 12 about their centre) a wave e^{i kappa x} has
+omega^2 = (EI / mu l^4) 16 s^4 / (1 + (4c - 1) s^2), s = sin(kappa l / 2), c = J / (m l^2): the
+error against EI kappa^4 / mu is -(1/6 + (4c - 1) / 4) (kappa l)^2 + O(l^4), zero for c = 1/12,
+so the interior is fourth order and the error comes from the ends. An end whose bending
+moment vanishes (free, pinned, a point mass) keeps that order with a half piece (the first
+hinge l / 2 from the end, stiffness EI / l). An end clamped into a rigid body (a fixed clamp,
+a hub) does not: with a half piece its modes converge with second order (seed 004 at 20
+elements: +0.06, +0.20, +0.33 %). Its *clamp closure* puts the first hinge at
+x_1 = GAMMA_CLAMP l with the stiffness of its cell [0, x_1 + l / 2], EI / ((GAMMA_CLAMP + 1/2) l);
+GAMMA_CLAMP is the root of the leading (l^2) error coefficient of the first mode of the
+clamped-pinned beam (computed once from the chain's own equations, Richardson-extrapolated
+from 40 and 80 elements), and with it the l^2 coefficients of the higher modes, of
+clamped-free and of hubs with any inertia and offset drop 20-100x (tests/test_chain.py
+checks the convergence on cases it was not derived on). Bending moments at hinges are exact in
+statics, so curvature is read from hinge moments, w''(x_j) = k_j q_j / EI.
 """
 
 from __future__ import annotations
@@ -15,9 +31,31 @@ import numpy as np
 from flexlink.links.base import Link, Probe, fmt
 
 
+GAMMA_CLAMP = 0.40733  # first hinge at GAMMA_CLAMP x the hinge spacing from a clamped end
+
+
 class ChainLink(Link):
     discretization = "chain"
     default_elements = 20
+
+    def __init__(self, name, beam, elements=None, clamped_root: bool = False):
+        super().__init__(name, beam, elements)
+        n = self.elements
+        gamma = GAMMA_CLAMP if clamped_root else 0.5
+        l = beam.length / (n - 0.5 + gamma)
+        self.spacing = l
+        self.hinge_x = gamma * l + l * np.arange(n)
+        # cell j = [bounds_j, bounds_j+1] holds the flexibility of hinge j
+        self.cell_bounds = np.concatenate([[0.0], self.hinge_x[:-1] + l / 2, [beam.length]])
+        self.hinge_stiffness = beam.EI / np.diff(self.cell_bounds)
+
+    @classmethod
+    def from_spec(cls, name, spec):
+        """The clamp closure where the root is clamped into a body: the ground or a hub."""
+        return cls(name, spec.beam(), spec.elements, spec.root.kind in ("clamped", "hub"))
+
+    def panel_breaks(self):
+        return np.unique(np.concatenate([self.hinge_x, self.cell_bounds]))
 
     def _inertial(self, body: ET.Element, length: float) -> None:
         """Mass mu*length at the piece's centre with the Euler–Bernoulli rotary inertia
@@ -34,19 +72,17 @@ class ChainLink(Link):
                       rgba="0.75 0.6 0.3 1")
 
     def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
-        n, l = self.elements, self.element_length
-        k = self.beam.EI / l
+        n, x, L = self.elements, self.hinge_x, self.beam.length
         root = ET.Element("body", name=self.root_body, pos=fmt(pos), quat=fmt(quat))
-        self._inertial(root, l / 2)
-        parent, offset = root, l / 2
+        self._inertial(root, x[0])
+        parent, start = root, 0.0
         for j in range(n):
-            seg = ET.SubElement(parent, "body", name=f"{self.name}_seg{j + 1}", pos=fmt([offset, 0, 0]))
+            seg = ET.SubElement(parent, "body", name=f"{self.name}_seg{j + 1}", pos=fmt([x[j] - start, 0, 0]))
             ET.SubElement(seg, "joint", name=f"{self.name}_hinge{j}", type="hinge", axis="0 0 1",
-                          stiffness=f"{k:.12g}")
-            length = l / 2 if j == n - 1 else l
-            self._inertial(seg, length)
-            parent, offset = seg, l
-        ET.SubElement(parent, "site", name=f"{self.name}_tip", pos=fmt([l / 2, 0, 0]))
+                          stiffness=f"{self.hinge_stiffness[j]:.12g}")
+            self._inertial(seg, (x[j + 1] if j < n - 1 else L) - x[j])
+            parent, start = seg, x[j]
+        ET.SubElement(parent, "site", name=f"{self.name}_tip", pos=fmt([L - x[-1], 0, 0]))
         return root
 
     def set_stiffness_damping(self, spec, beta):
@@ -59,7 +95,7 @@ class ChainLink(Link):
 
     def attach_tip_body(self, root: ET.Element, mass: float, offset: float, inertia: float) -> None:
         tip_seg = root.find(f".//body[@name='{self.name}_seg{self.elements}']")
-        body = ET.SubElement(tip_seg, "body", name=f"{self.name}_payload", pos=fmt([self.element_length / 2, 0, 0]))
+        body = ET.SubElement(tip_seg, "body", name=f"{self.name}_payload", pos=fmt([self.beam.length - self.hinge_x[-1], 0, 0]))
         icm = max(inertia - mass * offset**2, 1e-12)
         ET.SubElement(body, "inertial", pos=fmt([offset, 0, 0]), mass=f"{mass:.12g}", diaginertia=fmt([icm] * 3))
 
@@ -74,13 +110,12 @@ class ChainLink(Link):
 
     def bind(self, model: mujoco.MjModel) -> None:
         super().bind(model)
-        n, l = self.elements, self.element_length
+        n = self.elements
         self._hinge_dof = np.array([model.joint(f"{self.name}_hinge{j}").dofadr[0] for j in range(n)])
         self._hinge_qpos = np.array([model.joint(f"{self.name}_hinge{j}").qposadr[0] for j in range(n)])
         self._bodies = np.array([self.root_id] + [model.body(f"{self.name}_seg{j + 1}").id for j in range(n)])
         # piece j spans [start_j, end_j]; its frame origin is at start_j
-        self._piece_start = np.concatenate([[0.0], (np.arange(n) + 0.5) * l])
-        self._hinge_x = (np.arange(n) + 0.5) * l
+        self._piece_start = np.concatenate([[0.0], self.hinge_x])
 
     @property
     def dofs(self) -> np.ndarray:
@@ -115,11 +150,13 @@ class ChainLink(Link):
         return np.arctan2(axis[:, 1], axis[:, 0])
 
     def curvature(self, data, x):
-        """Hinge j's angle q_j is the curvature integrated over element j = [j l, (j + 1) l]. On
-        each element the curvature is the line with mean q_j / l and the slope of the neighbouring
-        means (central differences, one-sided at the ends): exact for linear moments, and it keeps
-        the lumping, int_j w'' dx = q_j, so integrals int b w'' dx (film sensors) err by O(l^4)
-        for smooth b and w, where interpolating the means as midpoint values errs by O(l^2)."""
+        """Hinge j carries the bending moment k_j q_j, exact in statics, so w''(x_j) = k_j q_j / EI
+        (the cell mean q_j / c_j as well). On each cell the curvature is the line through
+        w''(x_j) with the slope of the neighbouring hinges (central differences, one-sided at
+        the ends): exact for linear moments, and where the hinge sits at its cell's centre it
+        keeps the lumping, int_cell w'' dx = q_j, so integrals int b w'' dx (film sensors) err by
+        O(l^4) for smooth b and w. The clamp closure's cell, whose hinge is off centre, reads
+        its mean as a constant (keeping the lumping there; a line would shift it by O(l))."""
         return self._curvature_matrix(self.check_x(x)) @ data.qpos[self._hinge_qpos]
 
     def curvature_operator(self, x):
@@ -129,15 +166,15 @@ class ChainLink(Link):
 
     def _curvature_matrix(self, x: np.ndarray) -> np.ndarray:
         """W with w''(x) = W q (q: hinge angles)."""
-        l = self.element_length
-        mean = np.eye(self.elements) / l
-        j = np.clip((x // l).astype(int), 0, self.elements - 1)
-        return mean[j] + np.gradient(mean, l, axis=0)[j] * (x - self._hinge_x[j])[:, None]
+        nodal = np.diag(self.hinge_stiffness / self.beam.EI)
+        j = np.clip(np.searchsorted(self.cell_bounds, x, side="right") - 1, 0, self.elements - 1)
+        slope = np.gradient(nodal, self.hinge_x, axis=0)
+        if self.hinge_x[0] != self.cell_bounds[1] / 2:
+            slope[0] = 0.0  # a hinge off its cell's centre: the cell mean, kept as a constant
+        return nodal[j] + slope[j] * (x - self.hinge_x[j])[:, None]
 
     def moment_pair_qfrc(self, data, x1, x2, moment):
-        l = self.element_length
-        lo = np.arange(self.elements) * l
-        frac = self.region_overlap(lo, lo + l, x1, x2)
+        frac = self.region_overlap(self.cell_bounds[:-1], self.cell_bounds[1:], x1, x2)
         qfrc = np.zeros(self.model.nv)
         qfrc[self._hinge_dof] = moment * frac
         return qfrc
