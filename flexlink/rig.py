@@ -226,6 +226,10 @@ def _choose_integration(rig: Rig) -> None:
     sim = rig.scenario.simulation
     integrator = "Euler" if sim.integrator == "auto" else sim.integrator
     rig.spec.option.integrator = INTEGRATORS[integrator]
+    # Without equality constraints (pins, flex edges) the constraints are box constraints on
+    # single dofs (a drive's Coulomb friction, joint limits), which projected Gauss-Seidel
+    # solves in a sweep or two, cheaper than Newton's factorisation (seed 004 PD: ~1.3x per step)
+    rig.spec.option.solver = mujoco.mjtSolver.mjSOL_PGS if rig.model.neq == 0 else mujoco.mjtSolver.mjSOL_NEWTON
     if sim.dt == "auto":
         rig.model.opt.integrator = INTEGRATORS[integrator]
         limit = min(modal_stability_limit(rig, n) for n in rig.links)

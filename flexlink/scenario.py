@@ -136,6 +136,9 @@ class LinkSpec(Strict):
     discretization: Literal["chain", "flex"] = "chain"
     # flex only: the rod's vertices move in the bending plane (MuJoCo dof="2d")
     planar: bool = False
+    # chain only: the clamp closure at a clamped or hub root (flexlink/links/chain.py); false:
+    # uniform hinges with a half piece at each end
+    clamp_closure: bool = True
     elements: Annotated[int, Field(ge=2, le=400)] | None = None
     root: Root = ClampedRoot(kind="clamped")
     tip: Tip = FreeTip(kind="free")
@@ -147,6 +150,8 @@ class LinkSpec(Strict):
     def _planar_flex(self):
         if self.planar and self.discretization != "flex":
             raise ValueError("planar applies to the flex discretization (the chain is planar)")
+        if not self.clamp_closure and self.discretization != "chain":
+            raise ValueError("clamp_closure applies to the chain discretization")
         return self
 
     def beam(self) -> Beam:

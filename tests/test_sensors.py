@@ -73,9 +73,12 @@ def set_hinges(exp: Experiment, angles: np.ndarray) -> None:
 
 
 def modal_hinges(j: int, link) -> np.ndarray:
-    """Chain hinge k lumps its cell [b_k, b_k+1]: q_k = int phi_j'' over it."""
-    d1, _ = clamped_free(j)
-    return np.diff(d1(link.cell_bounds))
+    """Chain hinge k lumps its cell [b_k, b_k+1]: q_k = int phi_j'' over it; the clamp closure's
+    hinge, off its cell's centre, carries the moment at its point: q_0 = phi_j''(x_0) EI / k_0."""
+    d1, d2 = clamped_free(j)
+    q = np.diff(d1(link.cell_bounds))
+    q[0] = d2(link.hinge_x[0]) * link.beam.EI / link.hinge_stiffness[0]
+    return q
 
 
 # ---- static tip load ----------------------------------------------------------------------

@@ -52,7 +52,7 @@ class ChainLink(Link):
     @classmethod
     def from_spec(cls, name, spec):
         """The clamp closure where the root is clamped into a body: the ground or a hub."""
-        return cls(name, spec.beam(), spec.elements, spec.root.kind in ("clamped", "hub"))
+        return cls(name, spec.beam(), spec.elements, spec.clamp_closure and spec.root.kind in ("clamped", "hub"))
 
     def panel_breaks(self):
         return np.unique(np.concatenate([self.hinge_x, self.cell_bounds]))
@@ -153,10 +153,10 @@ class ChainLink(Link):
         """Hinge j carries the bending moment k_j q_j, exact in statics, so w''(x_j) = k_j q_j / EI
         (the cell mean q_j / c_j as well). On each cell the curvature is the line through
         w''(x_j) with the slope of the neighbouring hinges (central differences, one-sided at
-        the ends): exact for linear moments, and where the hinge sits at its cell's centre it
-        keeps the lumping, int_cell w'' dx = q_j, so integrals int b w'' dx (film sensors) err by
-        O(l^4) for smooth b and w. The clamp closure's cell, whose hinge is off centre, reads
-        its mean as a constant (keeping the lumping there; a line would shift it by O(l))."""
+        the ends): exact for linear moments, everywhere, and where the hinge sits at its cell's
+        centre it keeps the lumping, int_cell w'' dx = q_j, so integrals int b w'' dx (film
+        sensors) err by O(l^4) for smooth b and w, where interpolating hinge values linearly errs
+        by O(l^2). (The clamp closure's hinge sits 0.046 l before its cell's centre.)"""
         return self._curvature_matrix(self.check_x(x)) @ data.qpos[self._hinge_qpos]
 
     def curvature_operator(self, x):
@@ -168,10 +168,7 @@ class ChainLink(Link):
         """W with w''(x) = W q (q: hinge angles)."""
         nodal = np.diag(self.hinge_stiffness / self.beam.EI)
         j = np.clip(np.searchsorted(self.cell_bounds, x, side="right") - 1, 0, self.elements - 1)
-        slope = np.gradient(nodal, self.hinge_x, axis=0)
-        if self.hinge_x[0] != self.cell_bounds[1] / 2:
-            slope[0] = 0.0  # a hinge off its cell's centre: the cell mean, kept as a constant
-        return nodal[j] + slope[j] * (x - self.hinge_x[j])[:, None]
+        return nodal[j] + np.gradient(nodal, self.hinge_x, axis=0)[j] * (x - self.hinge_x[j])[:, None]
 
     def moment_pair_qfrc(self, data, x1, x2, moment):
         frac = self.region_overlap(self.cell_bounds[:-1], self.cell_bounds[1:], x1, x2)
