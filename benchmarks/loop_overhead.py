@@ -1,23 +1,24 @@
-"""Overhead of the experiment loop over bare MuJoCo stepping.
+"""Cost of the experiment loop per sample instant, and its overhead over bare MuJoCo stepping.
 
-Seed 004's beam (scenarios/seed004_clamped_chain.toml, default chain elements) on a hub driven
-by a 50:1 motor under seed 004's collocated PD (K_p = 0.22, K_v = 0.001 on the motor torque;
-encoder + tachometer) at 1 kHz, 45 degree step; strain gauges at 4.5, 18 and 32 cm and a tip
-accelerometer recorded at 1 kHz. Times ``Experiment.run`` against one
-``mujoco.mj_step(model, data, nstep)`` call on the same compiled model for the same simulated
-time (continuing from the state the run left), best of ``--repeat``; target overhead <= 15 %.
-Also splits one run into time inside ``mj_step`` and Python, and times each instrument.
+The seed-004 PD experiment (scenarios/seed004_single_link_pd_chain.toml: the beam on the hub of
+a 50:1 drive with Coulomb friction, a 1 kHz collocated PD, encoder, tachometer, three strain
+gauges and a tip accelerometer), ``--duration`` simulated seconds. Times ``Experiment.run``
+against one ``mujoco.mj_step(model, data, nstep)`` call on the same compiled model for the same
+simulated time (continuing from the state the run left), best of ``--repeat``, interleaved.
+The headline figure is Python's cost per sample instant: the run's CPU time (robust to other
+load on the machine) over bare stepping, per instant, less the one piece of MuJoCo work the
+loop adds, the acceleration stage an accelerometer needs (the loop otherwise splits the step
+at an instant into mj_step1 / mj_step2, so no forward pass is repeated); target <= 10 us. Also the MuJoCo work the loop adds (the accelerometer's acceleration stage) and the
+cost of each instrument and controller.
 
-    python benchmarks/loop_overhead.py [--duration 10] [--repeat 3] [--profile]
+    python benchmarks/loop_overhead.py [--duration 10] [--repeat 3] [--set KEY=VALUE ...] [--profile]
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
-import math
 import pstats
-import tempfile
 import time
 from pathlib import Path
 
@@ -27,55 +28,11 @@ import numpy as np
 from flexlink.loop import Experiment
 
 ROOT = Path(__file__).resolve().parents[1]
-HUB = "beam_hub_joint"
-TABLES = f"""
-[sensors.encoder]
-kind = "encoder"
-joint = "{HUB}"
-[sensors.tacho]
-kind = "tachometer"
-joint = "{HUB}"
-[sensors.gauge1]
-kind = "strain_gauge"
-link = "beam"
-x = 0.045
-K_s = 1.0
-[sensors.gauge2]
-kind = "strain_gauge"
-link = "beam"
-x = 0.18
-K_s = 1.0
-[sensors.gauge3]
-kind = "strain_gauge"
-link = "beam"
-x = 0.32
-K_s = 1.0
-[sensors.tip]
-kind = "accelerometer"
-link = "beam"
-[actuators.motor]
-kind = "motor"
-joint = "{HUB}"
-gear_ratio = 50
-rotor_inertia = 3.3e-6
-[controllers.pd]
-kind = "pid"
-rate = 1000
-inputs = ["encoder", "tacho"]
-outputs = ["motor"]
-kp = 0.22
-kd = 0.001
-reference = {{ kind = "step", amplitude = {math.radians(45)} }}
-"""
-HUB_ROOT = 'links.beam.root={ kind = "hub", inertia = 0.01 }'  # hub inertia assumed
+SCENARIO = ROOT / "scenarios/seed004_single_link_pd_chain.toml"
 
 
-def experiment(duration: float) -> Experiment:
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "seed004_hub_pd.toml"
-        path.write_text((ROOT / "scenarios/seed004_clamped_chain.toml").read_text() + TABLES
-                        + f"[simulation]\nduration = {duration}\n")
-        return Experiment.from_file(path, [HUB_ROOT])
+def experiment(duration: float, overrides: list[str]) -> Experiment:
+    return Experiment.from_file(SCENARIO, [f"simulation.duration={duration}", *overrides])
 
 
 def timed(fn) -> tuple[float, float]:
@@ -92,23 +49,17 @@ def bare(exp: Experiment, steps: int) -> None:
     mujoco.mj_step(exp.rig.model, exp.rig.data, nstep=steps)
 
 
-def split(exp: Experiment) -> tuple[float, float]:
-    """(whole, inside mj_step) wall seconds of one Experiment.run: the rest is Python."""
-    inside = 0.0
-    step = mujoco.mj_step
-
-    def timed_step(m, d, nstep=1):
-        nonlocal inside
-        start = time.perf_counter()
-        step(m, d, nstep=nstep)
-        inside += time.perf_counter() - start
-
-    mujoco.mj_step = timed_step
-    try:
-        whole = timed(exp.run)[0]
-    finally:
-        mujoco.mj_step = step
-    return whole, inside
+def acceleration_stage_us(exp: Experiment) -> float:
+    """CPU microseconds of the acceleration stage the loop adds at a sample instant where an
+    accelerometer is read (``mj_forwardSkip`` from the velocity stage), on the state the last
+    run left."""
+    m, d = exp.rig.model, exp.rig.data
+    mujoco.mj_step1(m, d)
+    calls = 5000
+    start = time.process_time()
+    for _ in range(calls):
+        mujoco.mj_forwardSkip(m, d, mujoco.mjtStage.mjSTAGE_VEL, 0)
+    return (time.process_time() - start) / calls * 1e6
 
 
 def per_call_us(fn, calls: int = 5000) -> float:
@@ -133,27 +84,29 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
     parser.add_argument("--profile", action="store_true", help="cProfile one Experiment.run")
     args = parser.parse_args()
 
-    exp = experiment(args.duration)
+    exp = experiment(args.duration, args.set)
     steps = round(args.duration / exp.dt)
-    samples = sum(steps // c.period + 1 for c in exp.clocks)
+    instants = len({k for c in exp.clocks for k in range(0, steps + 1, c.period)})
     loop, base = [], []
     for _ in range(args.repeat):  # interleaved, so that a change of machine load hits both
         loop.append(timed(exp.run))
         base.append(timed(lambda: bare(exp, steps)))
-    print(f"model: nv = {exp.rig.model.nv}, dt = {exp.dt:g} s, {steps} steps, "
+    print(f"model: nv = {exp.rig.model.nv}, dt = {exp.dt:g} s, {steps} steps, {instants} sample instants, "
           f"{len(exp.sensors)} sensors, clocks {[c.rate for c in exp.clocks]} Hz; best of {args.repeat}")
+    extra = acceleration_stage_us(exp) if exp._acc_sensors else 0.0
+    overhead = (min(t[1] for t in loop) - min(t[1] for t in base)) / instants * 1e6
+    print(f"Python per sample instant: {overhead - extra:.1f} us CPU (target <= 10 us): the run's CPU time over "
+          f"bare mj_step, {overhead:.1f} us per instant, less the acceleration stage an accelerometer needs, "
+          f"{extra:.1f} us")
     for k, clock in enumerate(("wall", "CPU")):
         t_loop, t_bare = min(t[k] for t in loop), min(t[k] for t in base)
         print(f"{clock:4s}  bare mj_step {t_bare:7.3f} s ({t_bare / steps * 1e6:.2f} us/step), "
-              f"Experiment.run {t_loop:7.3f} s ({(t_loop - t_bare) / samples * 1e6:+.1f} us per sample instant): "
-              f"overhead {100 * (t_loop / t_bare - 1):+.1f} % (target <= 15 %), "
-              f"real-time factor {args.duration / t_loop:.2f} (bare {args.duration / t_bare:.2f})")
-    whole, inside = split(exp)
-    print(f"one run split: {inside:.3f} s in mj_step, {whole - inside:.3f} s Python "
-          f"({(whole - inside) / samples * 1e6:.1f} us per sample instant, {100 * (whole / inside - 1):.1f} % of physics)")
+              f"Experiment.run {t_loop:7.3f} s ({(t_loop - t_bare) / instants * 1e6:+.1f} us per sample instant), "
+              f"real-time factor {args.duration / t_loop:.1f} (bare {args.duration / t_bare:.1f})")
     for name, us in breakdown(exp).items():
         print(f"  {name:24s} {us:6.1f} us/call")
     if args.profile:

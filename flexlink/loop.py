@@ -199,6 +199,14 @@ class Experiment:
         self._periods = [c.period for c in self.clocks]
         self._hyperperiod = lcm(*self._periods)
         self._schedule: dict[int, tuple] = {}
+        m = self.rig.model
+        self._acc_sensors = bool(np.any(m.sensor_needstage == mujoco.mjtStage.mjSTAGE_ACC))
+        # mj_step = mj_step1 + mj_step2 for these integrators (mj_step2 integrates by Euler)
+        self._split = m.opt.integrator in (mujoco.mjtIntegrator.mjINT_EULER, mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                                           mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
+        self._open = False  # mj_step1 done at the current state, mj_step2 pending
+        self._actuator_list = list(self.actuators.values())
+        self._adds_qfrc = any(act.adds_qfrc for act in self._actuator_list)
 
     def _dependency_order(self) -> list:
         """Controllers in an order where each follows those whose signals it reads; within
@@ -227,11 +235,13 @@ class Experiment:
         if phase not in self._schedule:
             k = [i for i, p in enumerate(self._periods) if phase % p == 0]
             clocks = [self.clocks[i] for i in k]
-            readers = [(self.sensor_slots[s.name], s.sample) for c in clocks for s in c.sensors]
+            batches, readers = _readers([s for c in clocks for s in c.sensors], self.sensor_slots)
             members = {id(c) for clk in clocks for c in clk.controllers}
             gap = min(p - phase % p for p in self._periods)
-            self._schedule[phase] = (readers, [c for c in self.order if id(c) in members], gap,
-                                     [log for log in self._logs if phase % log.clock.period == 0])
+            # a sensor read from sensordata may need the acceleration stage (accelerometers)
+            accelerations = bool(readers) and self._acc_sensors
+            self._schedule[phase] = (batches, readers, [c for c in self.order if id(c) in members], gap,
+                                     [log for log in self._logs if phase % log.clock.period == 0], accelerations)
         return self._schedule[phase]
 
     # ---- the run state --------------------------------------------------------------------
@@ -290,21 +300,40 @@ class Experiment:
             log.reserve(target)
         m, d = self.rig.model, self.rig.data
         while self._step < target:
-            gap = self._due(self._step)[2]
+            gap = self._due(self._step)[3]
             n = min(gap, target - self._step)
-            mujoco.mj_step(m, d, nstep=n)
+            rest = n
+            if self._open:  # the sample instant's step1 stands: finish its step
+                mujoco.mj_step2(m, d)
+                self._open = False
+                rest -= 1
+            if rest:
+                mujoco.mj_step(m, d, nstep=rest)
             self._step += n
             if n == gap:
                 self._instant()
 
     def _instant(self) -> None:
         """Sample the due sensors, step the due controllers, apply the summed commands, log."""
-        step, d, bus = self._step, self.rig.data, self.bus
+        step, m, d, bus = self._step, self.rig.model, self.rig.data, self.bus
         t = step * self.dt
-        readers, controllers, _, logs = self._due(step)
+        batches, readers, controllers, _, logs, accelerations = self._due(step)
         # positions, site frames and sensordata of the state at t (mj_step leaves those of
-        # the last substep's start)
-        mujoco.mj_forward(self.rig.model, d)
+        # the last substep's start). mj_step1 computes them once for the sample and for the
+        # step that follows (mj_step2 in ``advance``, with the new commands); an accelerometer
+        # reads the acceleration under the commands held until t, as mj_forward gives it
+        if self._split:
+            mujoco.mj_step1(m, d)
+            self._open = True
+            if accelerations:
+                mujoco.mj_forwardSkip(m, d, mujoco.mjtStage.mjSTAGE_VEL, 0)
+        else:
+            mujoco.mj_forward(m, d)
+        qpos = d.qpos
+        for slots, W, adr, chains in batches:
+            bus[slots] = W @ qpos[adr]
+            for slot, chain in chains:
+                bus[slot] = chain(bus[slot])
         for slot, sample in readers:
             bus[slot] = sample(d)
         for ctrl in controllers:
@@ -335,11 +364,13 @@ class Experiment:
         else:
             self.commands = np.bincount(self._route_actuator, weights=self.bus[self._route_slot],
                                         minlength=len(self.actuators)) + self._external
-        d, qfrc = self.rig.data, self._qfrc
-        qfrc[:] = 0.0
-        for i, act in enumerate(self.actuators.values()):
-            act.apply(d, self.commands[i], qfrc)
-        d.qfrc_applied[:] = qfrc
+        d, qfrc, commands = self.rig.data, self._qfrc, self.commands
+        if self._adds_qfrc:
+            qfrc[:] = 0.0
+        for i, act in enumerate(self._actuator_list):
+            act.apply(d, commands[i], qfrc)
+        if self._adds_qfrc:
+            d.qfrc_applied[:] = qfrc
 
     def inject(self, commands: dict[str, float]) -> None:
         """External command contributions by actuator name (a learning agent's action), held
@@ -383,6 +414,31 @@ class Experiment:
         return self.result()
 
 
+def _readers(sensors: list, sensor_slots: dict) -> tuple[list, list]:
+    """The due sensors as (batches, readers): the linear link sensors (``linear_readout``) of
+    each link as one matrix product (slots, gain x W, qpos addresses, [(slot, electrical chain)]
+    for the chains that are not neutral), and the others as (slot, sample)."""
+    groups: dict[tuple, list] = {}
+    readers = []
+    for sensor in sensors:
+        linear = sensor.linear_readout()
+        slot = sensor_slots[sensor.name]
+        if linear is None:
+            readers.append((slot, sensor.sample))
+        else:
+            groups.setdefault(tuple(linear[2]), []).append((slot, sensor, linear))
+    batches = []
+    for adr, members in groups.items():
+        slots = np.concatenate([np.arange(sl.start, sl.stop) for sl, _, _ in members])
+        chains = [(sl, sensor.chain) for sl, sensor, _ in members if not sensor.chain.neutral]
+        W = np.vstack([gain[:, None] * W for _, _, (gain, W, _) in members])
+        adr = np.array(adr)
+        if np.all(np.diff(adr) == 1):  # contiguous (a chain's hinges): a view, not a copy
+            adr = slice(int(adr[0]), int(adr[-1]) + 1)
+        batches.append((slots, W, adr, chains))
+    return batches, readers
+
+
 class _ClockLog:
     """Rows of one clock's sensor channels, its controllers' outputs and the commands of the
     actuators it drives fastest; grown as the run goes."""
@@ -393,9 +449,11 @@ class _ClockLog:
         self.sensor_cols = [i for s in clock.sensors for i in range(slots[s.name].start, slots[s.name].stop)]
         self.cols = np.array(self.sensor_cols + [i for c in clock.controllers for i in c.output_slots], dtype=int)
         self.acts = np.array(exp._logged_actuators[id(clock)], dtype=int)
+        # whole rows of the bus and the commands (a contiguous copy per instant); the columns
+        # are picked when the series are read
         self.t = np.empty(0)
-        self.y = np.empty((0, len(self.cols)))
-        self.u = np.empty((0, len(self.acts)))
+        self.y = np.empty((0, len(exp.slots) + 1))
+        self.u = np.empty((0, len(exp.actuators)))
         self.k = 0
         self.sent = 0
 
@@ -415,8 +473,8 @@ class _ClockLog:
             self.reserve((self.k + 1) * self.clock.period)
         k = self.k
         self.t[k] = t
-        self.y[k] = self.exp.bus[self.cols]
-        self.u[k] = self.exp.commands[self.acts]
+        self.y[k] = self.exp.bus
+        self.u[k] = self.exp.commands
         self.k = k + 1
 
     def series(self, start: int = 0) -> dict[str, Series]:
@@ -425,9 +483,9 @@ class _ClockLog:
         t = self.t[rows].copy()
         keys, names = self.exp.slot_keys, list(self.exp.actuators)
         n = len(self.sensor_cols)
-        out = {keys[i]: Series(t, self.y[rows, j].copy()) for j, i in enumerate(self.cols[:n])}
-        out.update({f"actuators/{names[i]}": Series(t, self.u[rows, j].copy()) for j, i in enumerate(self.acts)})
-        out.update({keys[i]: Series(t, self.y[rows, n + j].copy()) for j, i in enumerate(self.cols[n:])})
+        out = {keys[i]: Series(t, self.y[rows, i].copy()) for i in self.cols[:n]}
+        out.update({f"actuators/{names[i]}": Series(t, self.u[rows, i].copy()) for i in self.acts})
+        out.update({keys[i]: Series(t, self.y[rows, i].copy()) for i in self.cols[n:]})
         return out
 
     def fresh(self) -> dict[str, Series]:

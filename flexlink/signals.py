@@ -8,7 +8,8 @@ Each signal is a frozen pydantic model tagged by ``kind``; calling it with a tim
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Union
+from collections.abc import Callable
+from typing import Annotated, ClassVar, Literal, Union
 
 import numpy as np
 import scipy.signal
@@ -23,11 +24,16 @@ class _Signal(BaseModel):
 
     def __call__(self, t):
         """Value at time(s) ``t``: a float for a scalar time, an array for an array of times."""
+        if type(t) is float and self._scalar is not None:  # the loop's per-sample call
+            return self._scalar(t)
         y = self._evaluate(np.asarray(t, dtype=float))
         return float(y) if y.ndim == 0 else y
 
     def _evaluate(self, t: np.ndarray) -> np.ndarray:
         raise NotImplementedError
+
+    # the same arithmetic as ``_evaluate`` on one float, without numpy's overhead (optional)
+    _scalar: ClassVar[Callable[[float], float] | None] = None
 
 
 class Constant(_Signal):
@@ -39,6 +45,9 @@ class Constant(_Signal):
     def _evaluate(self, t):
         return np.full_like(t, self.value)
 
+    def _scalar(self, t):
+        return self.value
+
 
 class Step(_Signal):
     """y = amplitude for t >= t0, else 0."""
@@ -49,6 +58,9 @@ class Step(_Signal):
 
     def _evaluate(self, t):
         return np.where(t >= self.t0, self.amplitude, 0.0)
+
+    def _scalar(self, t):
+        return self.amplitude if t >= self.t0 else 0.0
 
 
 class Ramp(_Signal):

@@ -1,5 +1,6 @@
 from pathlib import Path
 
+import mujoco
 import pytest
 
 from flexlink import rig, scenario
@@ -27,3 +28,21 @@ def experiment(tmp_path: Path, name: str, tables: str, *overrides: str) -> Exper
 @pytest.fixture(scope="session")
 def seed004_chain() -> rig.Rig:
     return build("seed004_clamped_chain")
+
+
+def log_physics_steps(monkeypatch, record) -> None:
+    """Call ``record(data)`` as every physics step starts: the loop steps with ``mj_step`` and
+    finishes a sample instant's step (``mj_step1`` ran there) with ``mj_step2``."""
+    step, step2 = mujoco.mj_step, mujoco.mj_step2
+
+    def logged_step(m, d, nstep=1):
+        for _ in range(nstep):
+            record(d)
+            step(m, d)
+
+    def logged_step2(m, d):
+        record(d)
+        step2(m, d)
+
+    monkeypatch.setattr(mujoco, "mj_step", logged_step)
+    monkeypatch.setattr(mujoco, "mj_step2", logged_step2)

@@ -2,10 +2,9 @@
 
 from typing import Literal
 
-import mujoco
 import numpy as np
 import pytest
-from conftest import experiment
+from conftest import experiment, log_physics_steps
 
 from flexlink.controllers import Controller, ControllerConfig
 from flexlink.registry import CONTROLLERS
@@ -61,16 +60,9 @@ outputs = ["force"]
 def run_logged(exp, monkeypatch):
     """Run, logging (t, motor ctrl, hinge-1 qfrc_applied) as every physics step starts."""
     log = []
-    step = mujoco.mj_step
     motor = exp.rig.model.actuator("motor_motor").id
     dof = exp.rig.model.joint("beam_hinge1").dofadr[0]
-
-    def logged_step(m, d, nstep=1):
-        for _ in range(nstep):
-            log.append((d.time, d.ctrl[motor], d.qfrc_applied[dof]))
-            step(m, d)
-
-    monkeypatch.setattr(mujoco, "mj_step", logged_step)
+    log_physics_steps(monkeypatch, lambda d: log.append((d.time, d.ctrl[motor], d.qfrc_applied[dof])))
     result = exp.run()
     t, ctrl, qfrc = map(np.array, zip(*log))
     return result, t, ctrl, qfrc

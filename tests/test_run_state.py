@@ -4,10 +4,9 @@ read in the same tick, summed commands, dependency order and its one-sample dela
 import time
 from typing import Literal
 
-import mujoco
 import numpy as np
 import pytest
-from conftest import experiment
+from conftest import experiment, log_physics_steps
 
 from flexlink.controllers import Controller, ControllerConfig
 from flexlink.registry import CONTROLLERS
@@ -74,15 +73,8 @@ def bus_exp(tmp_path, tables: str):
 def applied_force(exp, monkeypatch):
     """Run, logging (t, qfrc_applied on hinge 1) as every physics step starts."""
     log = []
-    step = mujoco.mj_step
     dof = exp.rig.model.joint("beam_hinge1").dofadr[0]
-
-    def logged_step(m, d, nstep=1):
-        for _ in range(nstep):
-            log.append((d.time, d.qfrc_applied[dof]))
-            step(m, d)
-
-    monkeypatch.setattr(mujoco, "mj_step", logged_step)
+    log_physics_steps(monkeypatch, lambda d: log.append((d.time, d.qfrc_applied[dof])))
     result = exp.run()
     t, qfrc = map(np.array, zip(*log))
     return result, t, qfrc

@@ -40,13 +40,13 @@ class PID(Controller):
 
     def step(self, t, inputs):
         c = self.config
-        y = inputs[0]
+        y = float(inputs[0])
         if len(inputs) == 2:  # the rate port is connected
-            rate = inputs[1]
+            rate = float(inputs[1])
         else:
             rate = 0.0 if self.previous is None else (y - self.previous) / self.dt
             self.previous = y
-        error = float(c.reference(t)) - y
+        error = c.reference(t) - y
         u = c.kp * error + c.ki * (self.integral + error * self.dt) - c.kd * rate
         limit = c.output_limit
         if limit is None or abs(u) < limit:

@@ -63,6 +63,7 @@ class Motor(Actuator):
     damping and frictionloss."""
 
     Config = MotorConfig
+    adds_qfrc = False
 
     def attach(self, rig):
         c = self.config

@@ -112,8 +112,19 @@ class Sensor(Instrument):
     def measure(self, data: mujoco.MjData) -> np.ndarray:
         raise NotImplementedError
 
+    def linear_readout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(gain (channels,), W (channels, k), qpos addresses (k,)) where ``measure`` is
+        gain * (W @ data.qpos[addresses]), so that the loop reads all such sensors of a link in
+        one matrix product; None otherwise."""
+        return None
+
     def realise(self, fs: float, rng: np.random.Generator) -> None:
         self._chain = self.config.electrical.realise(fs, rng)
+
+    @property
+    def chain(self):
+        """The electrical chain as realised for the run (``electrical.RealisedChain``)."""
+        return self._chain
 
     def sample(self, data: mujoco.MjData):
         """One sample (a float, or an array for several channels)."""
@@ -123,6 +134,9 @@ class Sensor(Instrument):
 class Actuator(Instrument):
     """Turns a held command into generalised forces (``apply`` adds to ``qfrc``) or native
     MuJoCo controls (``apply`` writes ``data.ctrl``). Called at every sample instant."""
+
+    # False for an actuator that only writes data.ctrl: the loop then skips the qfrc buffer
+    adds_qfrc: ClassVar[bool] = True
 
     def apply(self, data: mujoco.MjData, command: float, qfrc: np.ndarray) -> None:
         raise NotImplementedError

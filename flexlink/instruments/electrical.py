@@ -94,7 +94,7 @@ class RealisedChain:
             for fc, highpass in ((config.highpass_hz, True), (config.lowpass_hz, False))
             if fc is not None
         ]
-        self._neutral = config == ElectricalChain()
+        self.neutral = config == ElectricalChain()
         if config.adc_bits is not None:
             lo, hi = config.adc_range
             self.lsb = (hi - lo) / 2**config.adc_bits
@@ -106,7 +106,7 @@ class RealisedChain:
 
     def __call__(self, x):
         c = self.config
-        if self._neutral:  # the loop calls every chain at every sample: skip the no-op stages
+        if self.neutral:  # the loop calls every chain at every sample: skip the no-op stages
             return x
         scalar = np.ndim(x) == 0
         y = c.gain * np.asarray(x, dtype=float)

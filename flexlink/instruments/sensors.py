@@ -145,6 +145,10 @@ class StrainGauge(LinkSensor):
     def measure(self, data):
         return self._gain * self._curvature(data)[0]
 
+    def linear_readout(self):
+        linear = self.link.curvature_matrix([self.config.x])
+        return None if linear is None else (np.array([self._gain]), *linear)
+
 
 GAUSS_ORDER = 6  # Gauss–Legendre points per half element
 
@@ -353,8 +357,14 @@ class Accelerometer(LinkSensor):
         super().bind(rig)
         self._adr = [rig.model.sensor(p.site).adr[0] for p in self._probes]
         self._axes = np.array(["xy".index(a) for a in self.config.axes])
+        # probes that all turn with the link: a weighted sum of sensordata entries
+        self._turning = all(p.turns for p in self._probes)
+        self._index = np.array([[adr + a for a in self._axes] for adr in self._adr])
+        self._weights = self.config.K_a * np.array([p.weight for p in self._probes])
 
     def measure(self, data):
+        if self._turning:
+            return self._weights @ data.sensordata[self._index]
         acc = np.zeros(2)
         slope = None
         for probe, adr in zip(self._probes, self._adr):

@@ -116,6 +116,11 @@ class Link(ABC):
     def curvature(self, data: mujoco.MjData, x) -> np.ndarray:
         """Bending curvature w''(x) [1/m]."""
 
+    def curvature_matrix(self, x) -> tuple[np.ndarray, np.ndarray] | None:
+        """(W, qpos addresses) with w''(x) = W qpos[addresses] where the curvature is linear in
+        the coordinates (so the loop can read all such sensors in one product); else None."""
+        return None
+
     def curvature_operator(self, x) -> Callable[[mujoco.MjData], np.ndarray]:
         """A reader of w'' at the fixed points x, for instruments sampled in the loop; a
         discretization may precompute it (the chain's is one matrix product)."""

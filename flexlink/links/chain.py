@@ -159,9 +159,13 @@ class ChainLink(Link):
         by O(l^2). (The clamp closure's hinge sits 0.046 l before its cell's centre.)"""
         return self._curvature_matrix(self.check_x(x)) @ data.qpos[self._hinge_qpos]
 
+    def curvature_matrix(self, x):
+        """The curvature is linear in the hinge angles."""
+        return self._curvature_matrix(self.check_x(x)), self._hinge_qpos
+
     def curvature_operator(self, x):
-        """The curvature is linear in the hinge angles: one precomputed matrix product."""
-        W, adr = self._curvature_matrix(self.check_x(x)), self._hinge_qpos
+        """One precomputed matrix product."""
+        W, adr = self.curvature_matrix(x)
         return lambda data: W @ data.qpos[adr]
 
     def _curvature_matrix(self, x: np.ndarray) -> np.ndarray:
