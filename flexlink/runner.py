@@ -36,15 +36,20 @@ class RunRecord:
     paper: dict[str, Any] = field(default_factory=dict)
     result: Result | None = None
     wall_s: float = 0.0
+    warnings: list[str] = field(default_factory=list)  # e.g. too short to resolve the modes
 
     @property
     def ok(self) -> bool:
         return self.status == "ok"
 
     def report(self) -> dict:
-        """The content of ``metrics.json``."""
+        """The content of ``metrics.json``: strict JSON, undefined metrics ``null`` with their
+        reasons under ``undefined`` (``metrics.jsonable``)."""
+        from flexlink.metrics import jsonable
+
+        defined, undefined = jsonable(self.metrics)
         return {"scenario": self.scenario, "source": self.source, "duration": self.duration,
-                "metrics": self.metrics, "paper": self.paper}
+                "metrics": defined, "undefined": undefined, "warnings": self.warnings, "paper": self.paper}
 
 
 class Watcher:
@@ -106,6 +111,7 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
         hooks = {} if watcher is None else {"on_sample": watcher.on_sample, "on_series": watcher.on_series}
         record.result = exp.run(record.duration, seed=record.seed, **hooks)
         record.metrics = metrics.evaluate(exp, record.result)
+        record.warnings = metrics.resolution_warnings(exp, record.duration)
         if watcher is not None:
             watcher.finish(record.result, record.metrics)
     record.wall_s = time.perf_counter() - start

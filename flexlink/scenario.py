@@ -256,16 +256,21 @@ def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
     return data
 
 
+def read_toml(path: Path, what: str) -> dict:
+    """The tables of the TOML file ``path`` (a ``what``: scenario, reproduction); a missing or
+    broken file is a one-line error naming it."""
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such {what} file")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
+
+
 def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     path = Path(path)
     source = str(path)
-    if not path.is_file():
-        raise ScenarioError(f"{source}: no such scenario file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
-    data = apply_overrides(data, overrides or [], source)
+    data = apply_overrides(read_toml(path, "scenario"), overrides or [], source)
     try:
         scenario = Scenario.model_validate(data)
         configs = {section: _instrument_configs(data, section, source) for section in INSTRUMENT_SECTIONS}
