@@ -112,6 +112,12 @@ class Sensor(Instrument):
     def measure(self, data: mujoco.MjData) -> np.ndarray:
         raise NotImplementedError
 
+    def linear_readout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(gain (channels,), W (channels, k), qpos addresses (k,)) where ``measure`` is
+        gain * (W @ data.qpos[addresses]), so that the loop reads all such sensors of a link in
+        one matrix product; None otherwise."""
+        return None
+
     def measure_linear(self, data: mujoco.MjData) -> np.ndarray:
         """The transducer output without quantisation (an encoder's counts), for
         ``flexlink.lti``; the same as ``measure`` for every other kind."""
@@ -124,6 +130,11 @@ class Sensor(Instrument):
     def realise(self, fs: float, rng: np.random.Generator) -> None:
         self._chain = self.chain_config().realise(fs, rng)
 
+    @property
+    def chain(self):
+        """The electrical chain as realised for the run (``electrical.RealisedChain``)."""
+        return self._chain
+
     def sample(self, data: mujoco.MjData):
         """One sample (a float, or an array for several channels)."""
         return self._chain(self.measure(data))
@@ -132,6 +143,9 @@ class Sensor(Instrument):
 class Actuator(Instrument):
     """Turns a held command into generalised forces (``apply`` adds to ``qfrc``) or native
     MuJoCo controls (``apply`` writes ``data.ctrl``). Called at every sample instant."""
+
+    # False for an actuator that only writes data.ctrl: the loop then skips the qfrc buffer
+    adds_qfrc: ClassVar[bool] = True
 
     def apply(self, data: mujoco.MjData, command: float, qfrc: np.ndarray) -> None:
         raise NotImplementedError

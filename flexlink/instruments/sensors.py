@@ -149,6 +149,10 @@ class StrainGauge(LinkSensor):
     def measure(self, data):
         return self._gain * self._curvature(data)[0]
 
+    def linear_readout(self):
+        linear = self.link.curvature_matrix([self.config.x])
+        return None if linear is None else (np.array([self._gain]), *linear)
+
 
 GAUSS_ORDER = 6  # Gauss–Legendre points per half element
 
@@ -199,8 +203,8 @@ class PiezoSensor(LinkSensor):
         raise NotImplementedError
 
     def _panels(self, x1: float, x2: float) -> np.ndarray:
-        half = self.link.element_length / 2.0
-        inner = half * np.arange(math.floor(x1 / half) + 1, math.ceil(x2 / half))
+        breaks = self.link.panel_breaks()
+        inner = breaks[(breaks > x1) & (breaks < x2)]
         return np.unique(np.concatenate([[x1], inner, [x2]]))
 
     def bind(self, rig):
@@ -358,8 +362,14 @@ class Accelerometer(LinkSensor):
         super().bind(rig)
         self._adr = [rig.model.sensor(p.site).adr[0] for p in self._probes]
         self._axes = np.array(["xy".index(a) for a in self.config.axes])
+        # probes that all turn with the link: a weighted sum of sensordata entries
+        self._turning = all(p.turns for p in self._probes)
+        self._index = np.array([[adr + a for a in self._axes] for adr in self._adr])
+        self._weights = self.config.K_a * np.array([p.weight for p in self._probes])
 
     def measure(self, data):
+        if self._turning:
+            return self._weights @ data.sensordata[self._index]
         acc = np.zeros(2)
         slope = None
         for probe, adr in zip(self._probes, self._adr):

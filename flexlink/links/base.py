@@ -116,6 +116,11 @@ class Link(ABC):
     def curvature(self, data: mujoco.MjData, x) -> np.ndarray:
         """Bending curvature w''(x) [1/m]."""
 
+    def curvature_matrix(self, x) -> tuple[np.ndarray, np.ndarray] | None:
+        """(W, qpos addresses) with w''(x) = W qpos[addresses] where the curvature is linear in
+        the coordinates (so the loop can read all such sensors in one product); else None."""
+        return None
+
     def curvature_operator(self, x) -> Callable[[mujoco.MjData], np.ndarray]:
         """A reader of w'' at the fixed points x, for instruments sampled in the loop; a
         discretization may precompute it (the chain's is one matrix product)."""
@@ -135,6 +140,11 @@ class Link(ABC):
         Inside [x1, x2] the beam carries the bending moment M (a PZT patch pair's effect,
         Crawley & de Luis); the resulting static curvature there is M / EI.
         """
+
+    def panel_breaks(self) -> np.ndarray:
+        """Points where the curvature reconstruction may have a kink (quadrature panels of film
+        sensors end there): every half element."""
+        return self.element_length / 2.0 * np.arange(2 * self.elements + 1)
 
     def check_x(self, x) -> np.ndarray:
         x = np.atleast_1d(np.asarray(x, dtype=float))
