@@ -435,7 +435,8 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
             table.add_column(col, justify="right" if col in ("simulated", "paper") else "left", overflow="fold")
         for row in report["rows"]:
             table.add_row(row["run"], row["metric"], metrics.text(row["simulated"]), metrics.text(row["paper"]),
-                          compare.tolerance_text(row["tolerance"]), "pass" if row["pass"] else "FAIL", row["source"])
+                          compare.tolerance_text(row["tolerance"]),
+                          {True: "pass", False: "FAIL", None: "-"}[row["pass"]], row["source"])
         console.print(table)
         for note in report["notes"]:
             print(f"note: {note}")

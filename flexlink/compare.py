@@ -50,8 +50,10 @@ by ``kind``:
 * ``difference``: the metric ``of`` of this run minus that of the run ``minus``.
 
 Tolerances (``tolerance``, every bound given must hold): ``rel`` (|sim - paper| <= rel |paper|),
-``abs`` (|sim - paper| <= abs), ``min`` (sim >= min), ``max`` (sim <= max). A row whose metric
-is undefined for the run fails, with the reason in the notes.
+``abs`` (|sim - paper| <= abs), ``min`` (sim >= min), ``max`` (sim <= max). A row without a
+tolerance is reported beside the paper and not gated (``"pass": null``, counted in neither
+``passed`` nor ``failed``), for figures that follow from values the paper does not give. A row
+whose metric is undefined for the run fails, with the reason in the notes.
 """
 
 from __future__ import annotations
@@ -248,7 +250,7 @@ class Row(_Strict):
     run: str
     metric: RowMetric
     paper: float
-    tolerance: Tolerance
+    tolerance: Tolerance | None = None  # None: the row is reported beside the paper, not gated
     source: str
     label: str | None = None  # shown instead of the metric's own label
 
@@ -406,11 +408,11 @@ class Comparison:
 
     @property
     def passed(self) -> int:
-        return sum(r["pass"] for r in self.rows)
+        return sum(r["pass"] is True for r in self.rows)
 
     @property
     def failed(self) -> int:
-        return len(self.rows) - self.passed
+        return sum(r["pass"] is False for r in self.rows)
 
     def to_json(self) -> dict:
         return {"reproduction": self.reproduction, "rows": self.rows, "passed": self.passed,
@@ -480,14 +482,15 @@ def compare(loaded: Loaded, save: Path | None = None, workers: int = WORKERS) ->
             notes.append(f"rows[{i}] {row.run} {label}: {value.reason}")
         simulated = None if isinstance(value, Undefined) else float(value)
         rows.append({"run": row.run, "metric": label, "simulated": simulated, "paper": row.paper,
-                     "tolerance": row.tolerance.model_dump(exclude_none=True),
-                     "pass": row.tolerance.passes(simulated, row.paper), "source": row.source})
+                     "tolerance": None if row.tolerance is None else row.tolerance.model_dump(exclude_none=True),
+                     "pass": None if row.tolerance is None else row.tolerance.passes(simulated, row.paper),
+                     "source": row.source})
     return Comparison(rep.name, rows, notes, runs)
 
 
-def tolerance_text(tolerance: dict) -> str:
-    """A row's tolerance as a table shows it (``±30 %``, ``>= 90``)."""
-    return Tolerance.model_validate(tolerance).text()
+def tolerance_text(tolerance: dict | None) -> str:
+    """A row's tolerance as a table shows it (``±30 %``, ``>= 90``; ``reported``: not gated)."""
+    return "reported" if tolerance is None else Tolerance.model_validate(tolerance).text()
 
 
 # ---- the paper's figures, side by side ----------------------------------------------------

@@ -78,10 +78,29 @@ def test_a_wrong_paper_value_fails_its_row_and_strict_exits_1(tmp_path):
     assert strict.exit_code == 1 and "2 passed, 1 failed" in strict.stdout and "FAIL" in strict.stdout
 
 
+def test_a_row_without_tolerance_is_reported_and_neither_passes_nor_fails(tmp_path):
+    """Figures that follow from values the paper omits (seed 001's efforts) are set beside the
+    paper's number, not gated: --strict does not fail on them."""
+    row = f"""
+[[rows]]
+run = "pd"
+metric = {{ kind = "window", series = "actuators/drive", stat = "peak", t0 = 0.0, t1 = 0.0 }}
+paper = {3 * KP * STEP}
+source = "reported only"
+"""
+    path = reproduction(tmp_path, row)
+    report = json.loads(invoke("compare", path, "--json").stdout)
+    (only,) = report["rows"]
+    assert only["pass"] is None and only["tolerance"] is None and only["simulated"] == pytest.approx(KP * STEP)
+    assert (report["passed"], report["failed"]) == (0, 0)
+    strict = invoke("compare", path, "--strict")
+    assert strict.exit_code == 0 and "reported" in strict.stdout
+
+
 @pytest.mark.parametrize("rows, key", [
     ('[[rows]]\nrun = "nope"\nmetric = "effort.drive.rms"\npaper = 1\ntolerance = { rel = 0.1 }\nsource = "x"',
      "rows[0].run: no run 'nope'"),
-    ('[[rows]]\nrun = "pd"\nmetric = "effort.drive.rms"\npaper = 1\nsource = "x"', "rows[0].tolerance: Field required"),
+    ('[[rows]]\nrun = "pd"\nmetric = "effort.drive.rms"\npaper = 1\ntolerance = { rel = 0.1 }', "rows[0].source: Field required"),
     ('[[rows]]\nrun = "pd"\nmetric = "effort.drive.rms"\npaper = 1\ntolerance = {}\nsource = "x"', "rows[0].tolerance: give at least one"),
     ('[[rows]]\nrun = "pd"\nmetric = { kind = "window", series = "x", stat = "median" }\npaper = 1\ntolerance = { rel = 0.1 }\nsource = "x"',
      "rows[0].metric.stat"),
