@@ -259,6 +259,71 @@ def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]
     raise typer.Exit(subprocess.call([exe, str(path)]))
 
 
+# ---- sweeps -------------------------------------------------------------------------------
+@app.command()
+def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with --plot, a results .parquet).")],
+          output: Annotated[Optional[Path], typer.Option(
+              "--output", "-o", help="Results table (default: SWEEP.parquet here); with --plot the figure.")] = None,
+          workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = os.cpu_count() or 1,
+          dask: Annotated[Optional[str], typer.Option(
+              "--dask", help="Run on dask.distributed: 'local' (a LocalCluster) or a scheduler address.")] = None,
+          retry_failed: Annotated[bool, typer.Option("--retry-failed", help="Rerun the rows that failed.")] = False,
+          plot: Annotated[Optional[str], typer.Option("--plot", help="Plot METRIC:PARAM from the results table.")] = None,
+          by: Annotated[Optional[str], typer.Option("--by", help="With --plot: one line per value of this column.")] = None) -> None:
+    """Run a parameter sweep of a scenario into a Parquet table (resumable), or plot one."""
+    from flexlink import sweep as sweep_mod
+
+    with _failing_on(ScenarioError):
+        if plot is not None:
+            _plot_sweep(sweep_mod, path, plot, by, output)
+            return
+        if by is not None:
+            fail("--by: goes with --plot")
+        spec = sweep_mod.load(path)
+        sweep_mod.check(spec)
+        out = output or Path(f"{path.stem}.parquet")
+        with _sweep_progress() as (on_start, on_row):
+            outcome = sweep_mod.run_sweep(spec, out, sweep_mod.backend_for(workers, dask), retry_failed, on_start, on_row)
+    print(f"{outcome.done} runs done, {outcome.reused} already in the table, {outcome.failed} failed"
+          + (f", {outcome.dropped} rows of other points or code versions dropped" if outcome.dropped else "")
+          + f"; wrote {out}")
+
+
+def _plot_sweep(sweep_mod, path: Path, plot: str, by: str | None, output: Path | None) -> None:
+    if output is None:
+        fail("--plot: give the figure with -o FIG.png")
+    metric, sep, param = plot.rpartition(":")
+    if not sep or not metric or not param:
+        fail(f"--plot {plot}: expected METRIC:PARAM")
+    table = path if path.suffix == ".parquet" else Path(f"{path.stem}.parquet")
+    if not table.is_file():
+        fail(f"{table}: no results table (run the sweep first)")
+    sweep_mod.plot(sweep_mod.read_table(table), metric, param, by, output, title=table.stem)
+    print(f"wrote {output}")
+
+
+@contextmanager
+def _sweep_progress():
+    """(on_start, on_row) callbacks driving a rich progress bar of the runs on a terminal."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    console = Console(stderr=True)
+    if not console.is_terminal:
+        yield None, None
+        return
+    with Progress(TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[failed]} failed"),
+                  TimeRemainingColumn(), console=console, transient=True) as bar:
+        task = bar.add_task("sweep", total=None, failed=0)
+        failed = 0
+
+        def on_row(row):
+            nonlocal failed
+            failed += row["status"] != "ok"
+            bar.update(task, advance=1, failed=failed)
+
+        yield (lambda n: bar.update(task, total=n)), on_row
+
+
 def main() -> None:
     app()
 

@@ -1,0 +1,546 @@
+"""Front end: parameter sweeps of a scenario, one Parquet row per run.
+
+A sweep file (TOML, paths relative to it)::
+
+    description = "..."
+    scenario = "../scenarios/seed004_single_link_pd_chain.toml"
+    duration = 1.0                 # optional: the scenario's
+    seed = 0                       # optional: the scenario's simulation.seed
+    set = ["controllers.hub_pd.kd=0.06"]          # fixed overrides of every run
+    metrics = ["step.hub_pd.settling_time", "vibration.tip_accel.y.residual_rms"]
+
+    [[variants]]                   # optional: named cases, each its own scenario and/or overrides
+    name = "zvdd"
+    set = ["controllers.hub_pd.reference.shaper=\\"zvdd\\""]
+
+    [parameters]                   # the Cartesian product of these
+    "controllers.hub_pd.kp" = [1.0, 2.0, 4.0]                  # a list
+    "links.beam.tip.mass" = { start = 0.1, stop = 0.4, num = 4 }   # a grid, both ends included
+    "simulation.seed" = { start = 0, stop = 9, step = 1 }        # a range, both ends included
+
+    [random]                       # seeded random samples, crossed with the grid
+    samples = 20
+    seed = 1
+    parameters = { "controllers.hub_pd.kd" = { uniform = [0.02, 0.1] } }   # or normal = [mean, std], loguniform
+
+Each run is ``flexlink.runner.run_one(scenario, overrides, duration, seed)`` on a worker; its
+row holds the run's index, a ``run_id``, the variant, the parameters, the kept metrics, status,
+error text, wall time, git commit and code version. The ``run_id`` is a SHA-256 of the scenario
+file's text, the overrides, duration, seed, the kept metrics and the code version (a hash of the
+package's sources and the arms' models), so rerunning a sweep into the same table runs only the
+rows it lacks. A failed run is a row (status "error" or "invalid", the message in ``error``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import logging
+import math
+import os
+import subprocess
+import tempfile
+import tomllib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Annotated, Any, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from flexlink import scenario as scenario_mod
+from flexlink.scenario import ScenarioError
+
+Scalar = Union[bool, int, float, str]
+FIXED_COLUMNS = ("index", "run_id", "variant", "scenario")
+TRAILING_COLUMNS = ("status", "error", "wall_s", "git_commit", "code_version", "duration", "seed")
+
+
+class SweepError(ScenarioError):
+    """A sweep file that cannot be used; one line naming file and key."""
+
+
+# ---- the sweep file ---------------------------------------------------------------------------
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Grid(_Strict):
+    """``num`` evenly spaced values from ``start`` to ``stop`` (numpy.linspace)."""
+
+    start: float
+    stop: float
+    num: Annotated[int, Field(ge=1)]
+
+    def values(self) -> list:
+        return [float(v) for v in np.linspace(self.start, self.stop, self.num)]
+
+
+class Range(_Strict):
+    """``start``, ``start + step``, ... up to ``stop`` included (within 1e-9 step); integers if
+    all three are."""
+
+    start: int | float
+    stop: int | float
+    step: Annotated[int | float, Field(gt=0)]
+
+    def values(self) -> list:
+        n = math.floor((self.stop - self.start) / self.step + 1e-9) + 1
+        if n < 1:
+            raise ValueError("stop must be >= start")
+        if all(isinstance(v, int) for v in (self.start, self.stop, self.step)):
+            return [self.start + k * self.step for k in range(n)]
+        return [float(self.start + k * self.step) for k in range(n)]
+
+
+class Distribution(_Strict):
+    """One random parameter: exactly one of ``uniform = [low, high]``, ``normal = [mean, std]``,
+    ``loguniform = [low, high]`` (low > 0)."""
+
+    uniform: tuple[float, float] | None = None
+    normal: tuple[float, float] | None = None
+    loguniform: tuple[Annotated[float, Field(gt=0)], Annotated[float, Field(gt=0)]] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        given = [k for k in ("uniform", "normal", "loguniform") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of uniform, normal, loguniform")
+        return self
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        if self.uniform is not None:
+            return rng.uniform(*self.uniform, n)
+        if self.normal is not None:
+            return rng.normal(*self.normal, n)
+        return np.exp(rng.uniform(*np.log(self.loguniform), n))
+
+
+class RandomSpec(_Strict):
+    samples: Annotated[int, Field(ge=1)]
+    seed: Annotated[int, Field(ge=0)] = 0
+    parameters: Annotated[dict[str, Distribution], Field(min_length=1)]
+
+
+class Variant(_Strict):
+    name: Annotated[str, Field(min_length=1)]
+    scenario: str | None = None
+    set: list[str] = []
+
+
+ParameterSpec = Union[Annotated[list[Any], Field(min_length=1)], Grid, Range]
+
+
+class SweepSpec(_Strict):
+    description: str = ""
+    scenario: str | None = None
+    duration: Annotated[float, Field(gt=0)] | None = None
+    seed: Annotated[int, Field(ge=0)] | None = None
+    set: list[str] = []
+    metrics: Annotated[list[str], Field(min_length=1)]
+    variants: list[Variant] = []
+    parameters: dict[str, ParameterSpec] = {}
+    random: RandomSpec | None = None
+
+    @model_validator(mode="after")
+    def _scenarios(self):
+        if self.scenario is None and (not self.variants or any(v.scenario is None for v in self.variants)):
+            raise ValueError("give a scenario (top level, or one in every variant)")
+        names = [v.name for v in self.variants]
+        if len(set(names)) != len(names):
+            raise ValueError("variant names must differ")
+        return self
+
+
+@dataclass(frozen=True)
+class Run:
+    """One point of a sweep: what a worker needs to run it and what its row records."""
+
+    index: int
+    run_id: str
+    variant: str
+    scenario: str          # as written in the sweep file (resolved against it)
+    path: str              # absolute, for the worker
+    overrides: tuple[str, ...]
+    params: dict
+    duration: float | None
+    seed: int | None
+    metrics: tuple[str, ...]
+
+
+@dataclass
+class Sweep:
+    source: Path
+    spec: SweepSpec
+    runs: list[Run]
+
+    @property
+    def parameter_names(self) -> list[str]:
+        names = list(self.spec.parameters)
+        return names + (list(self.spec.random.parameters) if self.spec.random else [])
+
+
+def toml_value(value: Any) -> str:
+    """``value`` as TOML value text (what ``--set key=...`` parses back to the same value)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{json.dumps(str(k))} = {toml_value(v)}" for k, v in value.items()) + "}"
+    raise TypeError(f"{value!r} has no TOML form")
+
+
+def _column_value(value: Any) -> Scalar:
+    """A parameter value as it appears in the table: scalars as they are, others as TOML text."""
+    return value if isinstance(value, bool | int | float | str) else toml_value(value)
+
+
+@cache
+def code_version() -> str:
+    """SHA-256 (16 hex digits) of the package's Python sources and the arms' model files: a run's
+    result can change when either does."""
+    from flexlink.arms.base import MODELS
+
+    package = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for root in (package, MODELS):
+        for f in sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in (".py", ".xml", ".stl", ".obj", ".msh")):
+            digest.update(str(f.relative_to(root.parent)).encode() + b"\0" + f.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+@cache
+def git_commit() -> str:
+    """The commit of the checkout the package runs from, with "-dirty" for local changes; "" if
+    it is not a git checkout."""
+    folder = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "-C", str(folder), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+    return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+
+
+def _validation_message(source: Path, data: Any, exc: ValidationError) -> str:
+    err = exc.errors()[0]
+    key = ".".join(str(p) for p in err["loc"] if not str(p).startswith(("list[", "Grid", "Range", "function-"))) or "(top level)"
+    more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
+    return f"{source}: {key}: {err['msg'].removeprefix('Value error, ')}{more}"
+
+
+def load(path: str | Path) -> Sweep:
+    """Read and expand a sweep file; errors name the file and the key."""
+    source = Path(path)
+    if not source.is_file():
+        raise SweepError(f"{source}: no such sweep file")
+    try:
+        data = tomllib.loads(source.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError(f"{source}: invalid TOML: {exc}") from None
+    try:
+        spec = SweepSpec.model_validate(data)
+    except ValidationError as exc:
+        raise SweepError(_validation_message(source, data, exc)) from None
+    return Sweep(source, spec, _expand(source, spec))
+
+
+def _axes(source: Path, spec: SweepSpec) -> list[tuple[str, list]]:
+    axes = []
+    for key, p in spec.parameters.items():
+        try:
+            values = p if isinstance(p, list) else p.values()
+        except ValueError as exc:
+            raise SweepError(f"{source}: parameters.{key}: {exc}") from None
+        kinds = {"boolean" if isinstance(v, bool) else "number" if isinstance(v, int | float) else "string"
+                 for v in map(_column_value, values)}
+        if len(kinds) > 1:
+            raise SweepError(f"{source}: parameters.{key}: values must all be numbers, all booleans or all strings/tables")
+        axes.append((key, values))
+    return axes
+
+
+def _random_points(spec: SweepSpec) -> list[dict]:
+    if spec.random is None:
+        return [{}]
+    rng = np.random.default_rng(spec.random.seed)
+    columns = {k: d.sample(rng, spec.random.samples) for k, d in spec.random.parameters.items()}
+    return [{k: float(v[i]) for k, v in columns.items()} for i in range(spec.random.samples)]
+
+
+def check(sweep: Sweep) -> None:
+    """Validate every point's scenario (no rig is built); a sweep none of whose points is a
+    valid scenario is an error of the sweep file, otherwise invalid points become rows."""
+    first = None
+    for run in sweep.runs:
+        try:
+            scenario_mod.load(run.path, list(run.overrides))
+            return
+        except ScenarioError as exc:
+            first = first or exc
+    if first is not None:
+        raise SweepError(f"{sweep.source}: no point is a valid scenario; the first: {first}") from None
+
+
+def _expand(source: Path, spec: SweepSpec) -> list[Run]:
+    axes = _axes(source, spec)
+    clash = set(spec.parameters) & set(spec.random.parameters if spec.random else ())
+    if clash:
+        raise SweepError(f"{source}: random.parameters.{sorted(clash)[0]}: already a grid parameter")
+    columns = set(spec.metrics) | {k for k, _ in axes} | set(spec.random.parameters if spec.random else ())
+    reserved = columns & set(FIXED_COLUMNS + TRAILING_COLUMNS)
+    if reserved:
+        raise SweepError(f"{source}: {sorted(reserved)[0]}: the name of one of the table's own columns")
+    variants = spec.variants or [Variant(name="default")]
+    metrics = tuple(spec.metrics)
+    runs = []
+    texts: dict[Path, str] = {}
+    for variant in variants:
+        written = variant.scenario or spec.scenario
+        path = (source.parent / written).resolve()
+        if path not in texts:
+            if not path.is_file():
+                key = f"variants[{variants.index(variant)}].scenario" if variant.scenario else "scenario"
+                raise SweepError(f"{source}: {key}: no such scenario file {written!r}")
+            texts[path] = path.read_text()
+        for grid in itertools.product(*(values for _, values in axes)):
+            for sample in _random_points(spec):
+                params = dict(zip((k for k, _ in axes), grid)) | sample
+                overrides = (*spec.set, *variant.set, *(f"{k}={toml_value(v)}" for k, v in params.items()))
+                identity = {"scenario": hashlib.sha256(texts[path].encode()).hexdigest(), "overrides": overrides,
+                            "duration": spec.duration, "seed": spec.seed, "metrics": metrics, "code": code_version()}
+                run_id = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:20]
+                runs.append(Run(len(runs), run_id, variant.name, written, str(path), overrides,
+                                {k: _column_value(v) for k, v in params.items()}, spec.duration, spec.seed, metrics))
+    return runs
+
+
+# ---- running one point (on a worker) -----------------------------------------------------------
+def execute(run: Run) -> dict:
+    """Run one point and return its row; never raises (a failure is a row)."""
+    from flexlink._runner_standin import run_one
+
+    metrics: dict[str, Any] = dict.fromkeys(run.metrics)
+    try:
+        record = run_one(run.path, run.overrides, run.duration, run.seed)
+        status, error, wall = record.status, record.error, record.wall_s
+        if status == "ok":
+            missing = [m for m in run.metrics if m not in record.metrics]
+            if missing:
+                status, error = "error", f"metric {missing[0]!r} is not one this run computes"
+            metrics = {m: _metric_value(record.metrics.get(m)) for m in run.metrics}
+    except Exception as exc:  # noqa: BLE001  (the worker must hand back a row)
+        status, error, wall = "error", f"{type(exc).__name__}: {exc}", float("nan")
+    return row(run, metrics, status, error, wall)
+
+
+def _metric_value(value: Any) -> Any:
+    if isinstance(value, list | tuple):
+        return [float(v) for v in value]
+    return None if value is None else float(value)
+
+
+def row(run: Run, metrics: dict, status: str, error: str | None, wall_s: float) -> dict:
+    return {"index": run.index, "run_id": run.run_id, "variant": run.variant, "scenario": run.scenario,
+            **run.params, **metrics, "status": status, "error": error, "wall_s": wall_s,
+            "git_commit": git_commit(), "code_version": code_version(), "duration": run.duration, "seed": run.seed}
+
+
+# ---- backends: run points, yield rows as they finish ----------------------------------------------
+def _warm() -> None:
+    """Worker start: import the loop once, not in the first run."""
+    import flexlink.loop  # noqa: F401
+
+
+def local_pool(workers: int) -> Callable[[list[Run]], Iterator[dict]]:
+    """A process pool of ``workers`` processes (forkserver, the loop imported once per worker)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    def backend(runs: list[Run]) -> Iterator[dict]:
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(["flexlink.loop", "flexlink.sweep"])
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_warm) as pool:
+            futures = {pool.submit(execute, r): r for r in runs}
+            for future in as_completed(futures):
+                try:
+                    yield future.result()
+                except BrokenProcessPool as exc:
+                    yield row(futures[future], dict.fromkeys(futures[future].metrics), "error",
+                              f"worker process died: {exc}", float("nan"))
+    return backend
+
+
+def dask_cluster(address: str, workers: int) -> Callable[[list[Run]], Iterator[dict]]:
+    """dask.distributed: a ``LocalCluster`` of ``workers`` single-threaded processes for
+    ``address == "local"``, else the scheduler at ``address`` (its workers need flexlink
+    installed and the scenario files at the same absolute paths)."""
+
+    def backend(runs: list[Run]) -> Iterator[dict]:
+        from dask.distributed import Client, LocalCluster, as_completed
+
+        if address == "local":
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", silence_logs=logging.ERROR)
+        else:
+            cluster = address
+        try:
+            with Client(cluster) as client:
+                client.run(_warm)
+                futures = client.map(execute, runs, pure=False)
+                for future in as_completed(futures):
+                    yield future.result()
+        finally:
+            if address == "local":
+                cluster.close()
+    return backend
+
+
+# ---- the results table ------------------------------------------------------------------------
+def read_table(path: Path) -> list[dict]:
+    """The rows of a results table, [] if there is none yet."""
+    import pyarrow.parquet as pq
+
+    if not path.exists():
+        return []
+    try:
+        return pq.read_table(path).to_pylist()
+    except Exception as exc:  # noqa: BLE001  (pyarrow raises several kinds for a bad file)
+        raise SweepError(f"{path}: not a results table: {exc}") from None
+
+
+def write_table(path: Path, rows: list[dict], columns: list[str]) -> None:
+    """Write ``rows`` (ordered by ``index``) atomically: a temporary file renamed over ``path``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = sorted(rows, key=lambda r: r["index"])
+    known = {"index": pa.int64(), "run_id": pa.string(), "variant": pa.string(), "scenario": pa.string(),
+             "status": pa.string(), "error": pa.string(), "wall_s": pa.float64(), "git_commit": pa.string(),
+             "code_version": pa.string(), "duration": pa.float64(), "seed": pa.int64()}
+    table = pa.table({c: pa.array([r.get(c) for r in rows], type=known.get(c)) for c in columns})
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        pq.write_table(table, name)
+        os.chmod(name, 0o666 & ~_umask())
+        os.replace(name, path)
+    finally:
+        Path(name).unlink(missing_ok=True)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@dataclass
+class Outcome:
+    done: int        # rows run now
+    reused: int      # rows found in the table
+    failed: int      # rows (of either) with a status other than "ok"
+    dropped: int     # rows of the table that are not this sweep's (another code version, other points)
+
+
+def run_sweep(sweep: Sweep, out: Path, backend: Callable[[list[Run]], Iterator[dict]],
+              retry_failed: bool = False, on_start: Callable[[int], None] | None = None,
+              on_row: Callable[[dict], None] | None = None) -> Outcome:
+    """Run the sweep's points that ``out`` lacks on ``backend``, rewriting ``out`` after each
+    finished row (so an interrupted sweep keeps what it finished). ``on_start(n)`` is told how
+    many runs are to go, ``on_row(row)`` gets each finished row."""
+    if not out.parent.is_dir():
+        raise SweepError(f"{out}: output folder does not exist")
+    wanted = {r.run_id: r for r in sweep.runs}
+    old = read_table(out)
+    kept = {}
+    for r in old:
+        if r.get("run_id") in wanted and (r.get("status") == "ok" or not retry_failed):
+            kept[r["run_id"]] = {**r, "index": wanted[r["run_id"]].index}
+    todo = [r for r in sweep.runs if r.run_id not in kept]
+    columns = list(FIXED_COLUMNS) + sweep.parameter_names + list(sweep.spec.metrics) + list(TRAILING_COLUMNS)
+    rows = dict(kept)
+    if len(rows) != len(old):
+        write_table(out, list(rows.values()), columns)
+    done = 0
+    if on_start is not None:
+        on_start(len(todo))
+    if todo:
+        for finished in backend(todo):
+            rows[finished["run_id"]] = finished
+            done += 1
+            write_table(out, list(rows.values()), columns)
+            if on_row is not None:
+                on_row(finished)
+    elif not out.exists():
+        write_table(out, [], columns)
+    failed = sum(r["status"] != "ok" for r in rows.values())
+    return Outcome(done, len(kept), failed, len(old) - len(kept))
+
+
+# ---- plots ------------------------------------------------------------------------------------
+def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, title: str = "") -> None:
+    """``metric`` against ``param`` (one line per value of ``by``), through the mean of the rows
+    at each ``param`` value, every row a dot; failed runs and null metrics are left out."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not rows:
+        raise SweepError(f"{out}: no rows to plot")
+    for name in (metric, param, by):
+        if name is not None and name not in rows[0]:
+            raise SweepError(f"--plot: no column {name!r} (columns: {', '.join(rows[0])})")
+    good = [r for r in rows if r["status"] == "ok" and r[metric] is not None]
+    if any(isinstance(r[metric], list) for r in good):
+        raise SweepError(f"--plot: {metric} is not a scalar metric")
+    if not good:
+        raise SweepError(f"--plot: no successful run has {metric}")
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), layout="constrained")
+    groups: dict[Any, list[dict]] = {}
+    for r in good:
+        groups.setdefault(r[by] if by else None, []).append(r)
+    numeric = all(isinstance(r[param], int | float) and not isinstance(r[param], bool) for r in good)
+    order = sorted({r[param] for r in good}, key=lambda v: v if numeric else str(v))
+    position = (lambda v: v) if numeric else {v: i for i, v in enumerate(order)}.__getitem__
+    for label, members in groups.items():
+        xs = [x for x in order if any(r[param] == x for r in members)]
+        means = [np.mean([r[metric] for r in members if r[param] == x]) for x in xs]
+        line, = ax.plot([position(x) for x in xs], means, marker="o", label=None if by is None else f"{by} = {label}")
+        ax.scatter([position(r[param]) for r in members], [r[metric] for r in members], s=10, color=line.get_color(), alpha=0.5)
+    if not numeric:
+        ax.set_xticks(range(len(order)), [str(v) for v in order])
+    ax.set_xlabel(param)
+    ax.set_ylabel(metric)
+    ax.grid(True, alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=10)
+    if by is not None:
+        ax.legend()
+    fd, name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=out.suffix)
+    os.close(fd)
+    try:
+        fig.savefig(name, dpi=120)
+        os.chmod(name, 0o666 & ~_umask())
+        os.replace(name, out)
+    finally:
+        plt.close(fig)
+        Path(name).unlink(missing_ok=True)
+
+
+def backend_for(workers: int, dask: str | None) -> Callable[[list[Run]], Iterator[dict]]:
+    return local_pool(workers) if dask is None else dask_cluster(dask, workers)
+

@@ -1,0 +1,255 @@
+"""``flexlink sweep``: expansion of grids, lists and seeded samples, run ids that change with what
+a run depends on, resuming after an interrupt, failures as rows, the same rows from the process
+pool and a Dask LocalCluster, plots and the command line."""
+
+import math
+import tomllib
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from conftest import SCENARIOS
+from typer.testing import CliRunner
+
+from flexlink import cli, sweep
+from flexlink.scenario import apply_overrides
+
+PD = SCENARIOS / "seed004_single_link_pd_chain.toml"
+# a 20 ms hub step: long enough for the PD to move the hub and the beam to ring
+TINY = f"""
+scenario = "{PD}"
+duration = 0.02
+metrics = ["vibration.tip_accel.y.rms", "effort.drive.peak", "vibration.tip_accel.y.peaks_hz"]
+[parameters]
+"controllers.hub_pd.kp" = [1.0, 2.0]
+"links.beam.elements" = [10, 1]          # 1: below the minimum of 2, an invalid point
+"""
+
+
+def write(tmp_path, text, name="s.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def without_wall(rows):
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+
+# ---- expansion --------------------------------------------------------------------------------
+def test_grids_ranges_lists_and_variants_expand_to_their_cartesian_product(tmp_path):
+    path = write(tmp_path, f"""
+scenario = "{PD}"
+metrics = ["effort.drive.peak"]
+set = ["simulation.record_rate=500"]
+[[variants]]
+name = "slow"
+set = ["controllers.hub_pd.kd=0.1"]
+[[variants]]
+name = "fast"
+[parameters]
+"controllers.hub_pd.kp" = {{ start = 1.0, stop = 2.0, num = 3 }}
+"simulation.seed" = {{ start = 0, stop = 4, step = 2 }}
+"controllers.hub_pd.reference" = [{{ kind = "step", amplitude = 0.5 }}]
+""")
+    s = sweep.load(path)
+    assert len(s.runs) == 2 * 3 * 3 * 1
+    first = s.runs[0]
+    assert first.variant == "slow" and first.params["controllers.hub_pd.kp"] == 1.0
+    assert [r.params["simulation.seed"] for r in s.runs[:3]] == [0, 2, 4]  # integers stay integers
+    assert {r.params["controllers.hub_pd.kp"] for r in s.runs} == {1.0, 1.5, 2.0}
+    assert first.params["controllers.hub_pd.reference"] == '{"kind" = "step", "amplitude" = 0.5}'
+    assert first.overrides[:2] == ("simulation.record_rate=500", "controllers.hub_pd.kd=0.1")
+    assert s.runs[-1].variant == "fast" and len(s.runs[-1].overrides) == 4
+    assert len({r.run_id for r in s.runs}) == len(s.runs)
+
+
+def test_random_samples_follow_their_seed_and_distribution(tmp_path):
+    text = f"""
+scenario = "{PD}"
+metrics = ["effort.drive.peak"]
+[parameters]
+"controllers.hub_pd.kd" = [0.03, 0.06]
+[random]
+samples = 400
+seed = 7
+parameters = {{ "controllers.hub_pd.kp" = {{ uniform = [1.0, 3.0] }}, "links.beam.tip.mass" = {{ loguniform = [0.01, 1.0] }} }}
+"""
+    a, b = sweep.load(write(tmp_path, text)), sweep.load(write(tmp_path, text, "t.toml"))
+    assert len(a.runs) == 800 and [r.params for r in a.runs] == [r.params for r in b.runs]
+    kp = np.array([r.params["controllers.hub_pd.kp"] for r in a.runs[:400]])
+    assert kp.min() >= 1.0 and kp.max() < 3.0
+    # uniform on [1, 3]: mean 2, std 2/sqrt(12); 400 samples put the mean within 4 sigma/sqrt(n)
+    assert abs(kp.mean() - 2.0) < 4 * (2 / math.sqrt(12)) / math.sqrt(400)
+    mass = np.log10([r.params["links.beam.tip.mass"] for r in a.runs[:400]])
+    assert abs(mass.mean() + 1.0) < 4 * (2 / math.sqrt(12)) / math.sqrt(400)  # log-uniform on [-2, 0]
+    # the grid is crossed with the same samples
+    assert [r.params["controllers.hub_pd.kp"] for r in a.runs[400:]] == kp.tolist()
+
+
+@pytest.mark.parametrize("value", [0.1, 1e-5, -3, 1.0 / 3.0, True, "flex", [0.01, 2], {"kind": "step", "t0": 0.5},
+                                   float("inf")])
+def test_a_parameter_value_reaches_the_scenario_unchanged(value):
+    data = apply_overrides({"a": {}}, [f"a.b={sweep.toml_value(value)}"], "x.toml")
+    assert data["a"]["b"] == value
+
+
+def test_run_ids_change_with_the_scenario_the_parameters_and_the_code(tmp_path, monkeypatch):
+    scenario = write(tmp_path, PD.read_text(), "pd.toml")
+    text = TINY.replace(str(PD), "pd.toml")
+    ids = [r.run_id for r in sweep.load(write(tmp_path, text)).runs]
+    assert ids == [r.run_id for r in sweep.load(write(tmp_path, text)).runs]
+    assert set(ids).isdisjoint(r.run_id for r in sweep.load(write(tmp_path, text.replace("2.0]", "3.0]"))).runs[2:])
+    scenario.write_text(PD.read_text() + "\n# edited\n")
+    assert set(ids).isdisjoint(r.run_id for r in sweep.load(write(tmp_path, text)).runs)
+    scenario.write_text(PD.read_text())
+    monkeypatch.setattr(sweep, "code_version", lambda: "another")
+    assert set(ids).isdisjoint(r.run_id for r in sweep.load(write(tmp_path, text)).runs)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("metrics = ['x']", "s.toml: (top level): give a scenario"),
+    (f"scenario = '{PD}'", "s.toml: metrics: Field required"),
+    (f"scenario = '{PD}'\nmetrics = ['x']\n[parameters]\n'a.b' = {{ start = 0, stop = 1 }}", "s.toml: parameters.a.b"),
+    (f"scenario = '{PD}'\nmetrics = ['x']\n[parameters]\n'a.b' = {{ start = 1, stop = 0, step = 1 }}",
+     "s.toml: parameters.a.b: stop must be >= start"),
+    (f"scenario = '{PD}'\nmetrics = ['x']\n[parameters]\n'a.b' = [1, 'z']", "s.toml: parameters.a.b: values must"),
+    ("scenario = 'nowhere.toml'\nmetrics = ['x']", "s.toml: scenario: no such scenario file 'nowhere.toml'"),
+    (f"scenario = '{PD}'\nmetrics = ['status']", "s.toml: status: the name of one of the table's own columns"),
+    (f"scenario = '{PD}'\nmetrics = ['x']\n[random]\nsamples = 2\nparameters = {{ 'a.b' = {{ uniform = [0, 1], normal = [0, 1] }} }}",
+     "s.toml: random.parameters.a.b: give exactly one of"),
+])
+def test_a_bad_sweep_file_is_one_line_naming_its_key(tmp_path, text, message):
+    with pytest.raises(sweep.SweepError) as err:
+        sweep.load(write(tmp_path, text))
+    assert str(err.value).startswith(str(tmp_path / message.split(": ", 1)[0]) + ": " + message.split(": ", 1)[1])
+    assert "\n" not in str(err.value)
+
+
+# ---- running ----------------------------------------------------------------------------------
+def in_process(runs):
+    for r in runs:
+        yield sweep.execute(r)
+
+
+@pytest.fixture(scope="module")
+def tiny_rows(tmp_path_factory):
+    """The tiny sweep run in this process: the reference rows."""
+    folder = tmp_path_factory.mktemp("tiny")
+    s = sweep.load(write(folder, TINY))
+    out = folder / "r.parquet"
+    outcome = sweep.run_sweep(s, out, in_process)
+    assert (outcome.done, outcome.reused) == (4, 0)
+    return pq.read_table(out).to_pylist()
+
+
+def test_each_run_is_a_row_and_a_failed_run_is_a_row_too(tiny_rows):
+    assert [r["index"] for r in tiny_rows] == [0, 1, 2, 3]
+    assert [r["status"] for r in tiny_rows] == ["ok", "invalid", "ok", "invalid"]
+    bad = tiny_rows[1]
+    assert "links.beam.elements" in bad["error"] and bad["vibration.tip_accel.y.rms"] is None
+    good = tiny_rows[0]
+    assert good["error"] is None and good["wall_s"] > 0 and good["controllers.hub_pd.kp"] == 1.0
+    assert good["links.beam.elements"] == 10 and good["git_commit"] and len(good["code_version"]) == 16
+    # the kept metrics are the run's own: the motor's command peak is kp times the 45 deg step
+    # (the hub starts at rest on the reference's zero)
+    assert good["effort.drive.peak"] == pytest.approx(1.0 * math.pi / 4, rel=1e-12)
+    assert tiny_rows[2]["effort.drive.peak"] == pytest.approx(2.0 * math.pi / 4, rel=1e-12)
+    assert isinstance(good["vibration.tip_accel.y.peaks_hz"], list)
+
+
+def test_a_metric_no_run_computes_makes_error_rows(tmp_path):
+    s = sweep.load(write(tmp_path, TINY.replace('"effort.drive.peak"', '"effort.nothing.peak"')))
+    rows = [sweep.execute(r) for r in s.runs[:1]]
+    assert rows[0]["status"] == "error" and "'effort.nothing.peak'" in rows[0]["error"]
+
+
+def test_an_interrupted_sweep_reruns_only_the_missing_rows(tmp_path, tiny_rows):
+    s = sweep.load(write(tmp_path, TINY))
+    out = tmp_path / "r.parquet"
+
+    def interrupted(runs):
+        for k, r in enumerate(runs):
+            if k == 2:
+                raise KeyboardInterrupt
+            yield sweep.execute(r)
+
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_sweep(s, out, interrupted)
+    assert [r["index"] for r in pq.read_table(out).to_pylist()] == [0, 1]  # what finished is kept
+    ran = []
+
+    def counting(runs):
+        ran.extend(r.index for r in runs)
+        return in_process(runs)
+
+    outcome = sweep.run_sweep(s, out, counting)
+    assert ran == [2, 3] and (outcome.done, outcome.reused, outcome.failed) == (2, 2, 2)
+    assert without_wall(pq.read_table(out).to_pylist()) == without_wall(tiny_rows)
+    ran.clear()
+    assert sweep.run_sweep(s, out, counting).done == 0 and ran == []
+    sweep.run_sweep(s, out, counting, retry_failed=True)
+    assert ran == [1, 3]
+
+
+def test_the_process_pool_and_a_dask_local_cluster_give_the_same_rows(tmp_path, tiny_rows):
+    s = sweep.load(write(tmp_path, TINY))
+    pool, cluster = tmp_path / "pool.parquet", tmp_path / "dask.parquet"
+    sweep.run_sweep(s, pool, sweep.local_pool(2))
+    sweep.run_sweep(s, cluster, sweep.dask_cluster("local", 2))
+    assert without_wall(pq.read_table(pool).to_pylist()) == without_wall(tiny_rows)
+    assert without_wall(pq.read_table(cluster).to_pylist()) == without_wall(tiny_rows)
+    assert pq.read_table(pool).schema == pq.read_table(cluster).schema
+
+
+def test_rows_of_other_points_are_dropped_from_the_table(tmp_path, tiny_rows):
+    s = sweep.load(write(tmp_path, TINY.replace("[10, 1]", "[10]")))
+    out = tmp_path / "r.parquet"
+    import pyarrow as pa
+
+    pq.write_table(pa.Table.from_pylist(tiny_rows), out)
+    outcome = sweep.run_sweep(s, out, in_process)
+    # the points with 10 elements are the same runs (a run id does not depend on its index)
+    assert (outcome.done, outcome.reused, outcome.dropped) == (0, 2, 2)
+    rows = pq.read_table(out).to_pylist()
+    assert [r["index"] for r in rows] == [0, 1]
+    assert [r["run_id"] for r in rows] == [tiny_rows[0]["run_id"], tiny_rows[2]["run_id"]]
+
+
+# ---- plots and the command line ------------------------------------------------------------------
+def test_plot_writes_a_figure_of_a_metric_against_a_parameter(tmp_path, tiny_rows):
+    fig = tmp_path / "f.png"
+    sweep.plot(tiny_rows, "effort.drive.peak", "controllers.hub_pd.kp", "variant", fig)
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(sweep.SweepError, match="not a scalar metric"):
+        sweep.plot(tiny_rows, "vibration.tip_accel.y.peaks_hz", "controllers.hub_pd.kp", None, fig)
+    with pytest.raises(sweep.SweepError, match="no column 'nope'"):
+        sweep.plot(tiny_rows, "nope", "controllers.hub_pd.kp", None, fig)
+
+
+def test_the_sweep_command_runs_resumes_and_plots(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    write(tmp_path, TINY.replace("[10, 1]", "[10]"), "tiny.toml")
+    cli_run = CliRunner().invoke
+    out = cli_run(cli.app, ["sweep", "tiny.toml", "--workers", "1"])
+    assert out.exit_code == 0, out.stderr or out.exception
+    assert "2 runs done, 0 already in the table, 0 failed; wrote tiny.parquet" in out.stdout
+    out = cli_run(cli.app, ["sweep", "tiny.toml"])
+    assert "0 runs done, 2 already in the table" in out.stdout
+    out = cli_run(cli.app, ["sweep", "tiny.parquet", "--plot", "effort.drive.peak:controllers.hub_pd.kp", "-o", "f.png"])
+    assert out.exit_code == 0 and (tmp_path / "f.png").is_file(), out.stderr
+
+
+def test_the_sweep_command_rejects_bad_input_with_one_line(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    write(tmp_path, TINY.replace("kp", "kq").replace("[10, 1]", "[10]"), "bad.toml")
+    out = CliRunner().invoke(cli.app, ["sweep", "bad.toml"])
+    assert out.exit_code == 2 and "no point is a valid scenario" in out.stderr and "controllers.hub_pd.kq" in out.stderr
+    assert not (tmp_path / "bad.parquet").exists()
+    assert CliRunner().invoke(cli.app, ["sweep", "bad.toml", "--plot", "x"]).exit_code == 2
+
+
+def test_shipped_sweeps_load(tmp_path):
+    for path in sorted((SCENARIOS.parent / "sweeps").glob("*.toml")):
+        assert sweep.load(path).runs, path
+        assert tomllib.loads(path.read_text())["metrics"]
