@@ -68,20 +68,26 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+def _decimal(value: float) -> float:
+    """A grid value without the rounding noise of its arithmetic."""
+    return float(f"{value:.12g}")
+
+
 class Grid(_Strict):
-    """``num`` evenly spaced values from ``start`` to ``stop`` (numpy.linspace)."""
+    """``num`` evenly spaced values from ``start`` to ``stop`` (numpy.linspace), to 12
+    significant digits (0.1, not 0.09999999999999998)."""
 
     start: float
     stop: float
     num: Annotated[int, Field(ge=1)]
 
     def values(self) -> list:
-        return [float(v) for v in np.linspace(self.start, self.stop, self.num)]
+        return [_decimal(v) for v in np.linspace(self.start, self.stop, self.num)]
 
 
 class Range(_Strict):
     """``start``, ``start + step``, ... up to ``stop`` included (within 1e-9 step); integers if
-    all three are."""
+    all three are, else floats to 12 significant digits."""
 
     start: int | float
     stop: int | float
@@ -93,7 +99,7 @@ class Range(_Strict):
             raise ValueError("stop must be >= start")
         if all(isinstance(v, int) for v in (self.start, self.stop, self.step)):
             return [self.start + k * self.step for k in range(n)]
-        return [float(self.start + k * self.step) for k in range(n)]
+        return [_decimal(self.start + k * self.step) for k in range(n)]
 
 
 class Distribution(_Strict):
@@ -346,9 +352,10 @@ def execute(run: Run) -> dict:
 
 
 def _metric_value(value: Any) -> Any:
+    """Numbers as floats, lists as lists of floats, a metric without a value as null."""
     if isinstance(value, list | tuple):
         return [float(v) for v in value]
-    return None if value is None else float(value)
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
 
 
 def row(run: Run, metrics: dict, status: str, error: str | None, wall_s: float) -> dict:

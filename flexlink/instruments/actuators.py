@@ -82,10 +82,10 @@ class Motor(Actuator):
         per_unit = c.torque_constant if c.command == "current" else 1.0  # motor torque per command unit
         act = rig.spec.add_actuator(name=f"{self.name}_motor", target=c.joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.gear[0] = c.gear_ratio * per_unit
-        limits = [lim for lim in (c.current_limit, c.torque_limit and c.torque_limit / per_unit) if lim]
-        if limits:
+        low, high = self.command_range()
+        if math.isfinite(high):
             act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            act.ctrlrange = [-min(limits), min(limits)]
+            act.ctrlrange = [low, high]
         if c.current_bandwidth_hz:
             act.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
             act.dynprm[0] = 1.0 / (2 * math.pi * c.current_bandwidth_hz)
@@ -95,6 +95,12 @@ class Motor(Actuator):
 
     def apply(self, data, command, qfrc):
         data.ctrl[self._id] = command
+
+    def command_range(self):
+        c = self.config
+        per_unit = c.torque_constant if c.command == "current" else 1.0
+        limits = [lim for lim in (c.current_limit, c.torque_limit and c.torque_limit / per_unit) if lim]
+        return (-min(limits), min(limits)) if limits else super().command_range()
 
 
 class JointForceConfig(InstrumentConfig):
@@ -115,6 +121,10 @@ class JointForce(Actuator):
 
     def apply(self, data, command, qfrc):
         qfrc[self._dof] += saturate(command, self.config.limit)
+
+    def command_range(self):
+        limit = self.config.limit
+        return (-limit, limit) if limit else super().command_range()
 
 
 class PZTActuatorConfig(PiezoLayerConfig):
@@ -178,6 +188,12 @@ class PZTActuator(Actuator):
         limits = self.config.voltage_limits
         return v if limits is None else min(max(v, limits[0]), limits[1])
 
+    def command_range(self):
+        limits, gain = self.config.voltage_limits, self.config.gain
+        if limits is None or gain == 0:
+            return super().command_range()
+        return tuple(sorted((limits[0] / gain, limits[1] / gain)))
+
     def apply(self, data, command, qfrc):
         moment = self.moment_per_volt * self.patch_voltage(command)
         qfrc += self._link.moment_pair_qfrc(data, self.config.x1, self.config.x2, moment)
@@ -218,6 +234,12 @@ class Exciter(Actuator):
         self._sites = [(rig.model.site(p.site).id, p.weight) for p in self._probes]
         self._bodies = [int(rig.model.site_bodyid[site]) for site, _ in self._sites]
         self._torque = np.zeros(3)
+
+    def command_range(self):
+        c = self.config
+        if c.force_limit is None or c.gain == 0:
+            return super().command_range()
+        return (-c.force_limit / abs(c.gain), c.force_limit / abs(c.gain))
 
     def apply(self, data, command, qfrc):
         force = saturate(self.config.gain * command, self.config.force_limit)

@@ -119,6 +119,11 @@ class Sensor(Instrument):
         """One sample (a float, or an array for several channels)."""
         return self._chain(self.measure(data))
 
+    def output_range(self) -> tuple[float, float]:
+        """(min, max) of every channel's samples: the ADC's range, else unbounded."""
+        adc = self.config.electrical.adc_range
+        return (float(adc[0]), float(adc[1])) if adc is not None else (-np.inf, np.inf)
+
 
 class Actuator(Instrument):
     """Turns a held command into generalised forces (``apply`` adds to ``qfrc``) or native
@@ -126,3 +131,8 @@ class Actuator(Instrument):
 
     def apply(self, data: mujoco.MjData, command: float, qfrc: np.ndarray) -> None:
         raise NotImplementedError
+
+    def command_range(self) -> tuple[float, float]:
+        """(min, max) of the commands that act: beyond it the actuator saturates (default:
+        unbounded)."""
+        return (-np.inf, np.inf)
