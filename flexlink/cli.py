@@ -287,6 +287,8 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
     print(f"{outcome.done} runs done, {outcome.reused} already in the table, {outcome.failed} failed"
           + (f", {outcome.dropped} rows of other points or code versions dropped" if outcome.dropped else "")
           + f"; wrote {out}")
+    for metric in outcome.empty:
+        print(f"flexlink: warning: {path}: metrics: no successful run has a value for {metric!r}", file=sys.stderr)
 
 
 def _plot_sweep(sweep_mod, path: Path, plot: str, by: str | None, output: Path | None) -> None:

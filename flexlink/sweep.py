@@ -341,10 +341,7 @@ def execute(run: Run) -> dict:
     try:
         record = run_one(run.path, run.overrides, run.duration, run.seed)
         status, error, wall = record.status, record.error, record.wall_s
-        if status == "ok":
-            missing = [m for m in run.metrics if m not in record.metrics]
-            if missing:
-                status, error = "error", f"metric {missing[0]!r} is not one this run computes"
+        if status == "ok":  # a metric the run has no value for (or does not compute) is null
             metrics = {m: _metric_value(record.metrics.get(m)) for m in run.metrics}
     except Exception as exc:  # noqa: BLE001  (the worker must hand back a row)
         status, error, wall = "error", f"{type(exc).__name__}: {exc}", float("nan")
@@ -460,6 +457,7 @@ class Outcome:
     reused: int      # rows found in the table
     failed: int      # rows (of either) with a status other than "ok"
     dropped: int     # rows of the table that are not this sweep's (another code version, other points)
+    empty: list[str]  # kept metrics that no successful row has a value for (misspelt?)
 
 
 def run_sweep(sweep: Sweep, out: Path, backend: Callable[[list[Run]], Iterator[dict]],
@@ -493,8 +491,9 @@ def run_sweep(sweep: Sweep, out: Path, backend: Callable[[list[Run]], Iterator[d
                 on_row(finished)
     elif not out.exists():
         write_table(out, [], columns)
-    failed = sum(r["status"] != "ok" for r in rows.values())
-    return Outcome(done, len(kept), failed, len(old) - len(kept))
+    ok = [r for r in rows.values() if r["status"] == "ok"]
+    empty = [m for m in sweep.spec.metrics if ok and all(r.get(m) is None for r in ok)]
+    return Outcome(done, len(kept), len(rows) - len(ok), len(old) - len(kept), empty)
 
 
 # ---- plots ------------------------------------------------------------------------------------

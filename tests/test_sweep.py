@@ -158,10 +158,12 @@ def test_each_run_is_a_row_and_a_failed_run_is_a_row_too(tiny_rows):
     assert isinstance(good["vibration.tip_accel.y.peaks_hz"], list)
 
 
-def test_a_metric_no_run_computes_makes_error_rows(tmp_path):
-    s = sweep.load(write(tmp_path, TINY.replace('"effort.drive.peak"', '"effort.nothing.peak"')))
-    rows = [sweep.execute(r) for r in s.runs[:1]]
-    assert rows[0]["status"] == "error" and "'effort.nothing.peak'" in rows[0]["error"]
+def test_a_metric_no_run_computes_is_null_and_named_at_the_end(tmp_path):
+    s = sweep.load(write(tmp_path, TINY.replace('"effort.drive.peak"', '"effort.nothing.peak"').replace("[10, 1]", "[10]")))
+    outcome = sweep.run_sweep(s, tmp_path / "r.parquet", in_process)
+    rows = pq.read_table(tmp_path / "r.parquet").to_pylist()
+    assert [r["status"] for r in rows] == ["ok", "ok"] and all(r["effort.nothing.peak"] is None for r in rows)
+    assert outcome.empty == ["effort.nothing.peak"]
 
 
 def test_an_interrupted_sweep_reruns_only_the_missing_rows(tmp_path, tiny_rows):
