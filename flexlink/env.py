@@ -75,17 +75,18 @@ class FlexlinkEnv(dm_env.Environment):
         self.steps = round(self.duration * rate)
         self.seed = exp.scenario.simulation.seed if seed is None else seed
         self._terms = self._reward_terms(reward)
+        self.costs: dict[str, float] = {}  # the last step's unweighted cost of each term
         self._episode = -1
         self._step = None  # None: a fresh or finished episode
 
     # ---- construction ---------------------------------------------------------------------
     def _bus_key(self, name: str, key: str) -> str:
+        """The bus key of a sensor channel (bare name) or of another slot (``controllers/...``)."""
         exp = self.experiment
-        bus = exp.observe() if hasattr(exp, "time") else None
         full = name if "/" in name else f"sensors/{name}"
-        known = bus.keys() if bus is not None else [f"sensors/{c}" for c in exp.channels]
-        if full not in known:
-            raise ScenarioError(f"{exp.scenario.source}: {key}: no channel {name!r} (channels: {', '.join(exp.channels)})")
+        if full not in exp.slot_keys:
+            channels = [k.removeprefix("sensors/") for k in exp.slot_keys if k.startswith("sensors/")]
+            raise ScenarioError(f"{exp.scenario.source}: {key}: no channel {name!r} (channels: {', '.join(channels)})")
         return full
 
     def _sensor_of(self, channel: str):
@@ -110,7 +111,7 @@ class FlexlinkEnv(dm_env.Environment):
                 if term.channel is None or term.reference is None:
                     raise ScenarioError(f"{source}: {key}: give the channel and the reference signal")
                 try:
-                    signal = parse_signal(dict(term.reference))
+                    signal = parse_signal(dict(term.reference)).bind(exp.rig, self.rate)
                 except ValueError as exc:
                     raise ScenarioError(f"{source}: {key}.reference: {exc}") from None
                 extra = (self._bus_key(term.channel, f"{key}.channel"), signal)
@@ -159,6 +160,7 @@ class FlexlinkEnv(dm_env.Environment):
         return {name: np.float64(bus[key]) for name, key in zip(self._observation_names, self.observations)}
 
     def _reward(self, bus: Mapping[str, float], action) -> np.float64:
+        """-sum(weight * cost); the unweighted costs stay in ``self.costs``."""
         total = 0.0
         for name, term, extra in self._terms:
             if name == "tip_vibration":
@@ -168,6 +170,7 @@ class FlexlinkEnv(dm_env.Environment):
                 cost = (float(signal(self.experiment.time)) - bus[channel]) ** 2
             else:
                 cost = sum(float(action[a]) ** 2 for a in self.actions)
+            self.costs[name] = cost
             total -= term.weight * cost
         return np.float64(total)
 
