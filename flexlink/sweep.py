@@ -51,6 +51,7 @@ from typing import Annotated, Any, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from flexlink import compare
 from flexlink import scenario as scenario_mod
 from flexlink.scenario import ScenarioError
 
@@ -132,9 +133,18 @@ class RandomSpec(_Strict):
 
 
 class Variant(_Strict):
+    """A named case: its own scenario, or a run of the sweep's reproduction, and overrides."""
+
     name: Annotated[str, Field(min_length=1)]
     scenario: str | None = None
+    run: str | None = None
     set: list[str] = []
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if self.scenario is not None and self.run is not None:
+            raise ValueError("give a scenario or a run, not both")
+        return self
 
 
 ParameterSpec = Union[Annotated[list[Any], Field(min_length=1)], Grid, Range]
@@ -143,22 +153,38 @@ ParameterSpec = Union[Annotated[list[Any], Field(min_length=1)], Grid, Range]
 class SweepSpec(_Strict):
     description: str = ""
     scenario: str | None = None
+    reproduction: str | None = None  # a reproductions/*.toml whose runs ``run`` and variants name
+    run: str | None = None
     duration: Annotated[float, Field(gt=0)] | None = None
     seed: Annotated[int, Field(ge=0)] | None = None
     set: list[str] = []
-    metrics: Annotated[list[str], Field(min_length=1)]
+    metrics: Annotated[list[compare.SingleRun], Field(min_length=1)]
     variants: list[Variant] = []
     parameters: dict[str, ParameterSpec] = {}
     random: RandomSpec | None = None
 
     @model_validator(mode="after")
     def _scenarios(self):
-        if self.scenario is None and (not self.variants or any(v.scenario is None for v in self.variants)):
-            raise ValueError("give a scenario (top level, or one in every variant)")
+        if self.scenario is not None and self.run is not None:
+            raise ValueError("give a scenario or a run (of the reproduction), not both")
+        if (self.run is not None or any(v.run for v in self.variants)) and self.reproduction is None:
+            raise ValueError("a run names a run of the reproduction: give reproduction = ...")
+        default = self.scenario or self.run
+        if default is None and (not self.variants or any(v.scenario is None and v.run is None for v in self.variants)):
+            raise ValueError("give a scenario or a run (top level, or one in every variant)")
         names = [v.name for v in self.variants]
         if len(set(names)) != len(names):
             raise ValueError("variant names must differ")
+        for k, m in enumerate(self.metrics):
+            inner = m.of if isinstance(m, compare.AttenuationMetric) else m
+            if isinstance(inner, compare.SpectralMetric) and inner.frequencies_hz is None:
+                raise ValueError(f"metrics[{k}]: a sweep's spectral metric needs frequencies_hz")
         return self
+
+    @property
+    def metric_names(self) -> list[str]:
+        """The column of each kept metric: its name, or a table's label."""
+        return [m if isinstance(m, str) else m.label() for m in self.metrics]
 
 
 @dataclass(frozen=True)
@@ -174,7 +200,8 @@ class Run:
     params: dict
     duration: float | None
     seed: int | None
-    metrics: tuple[str, ...]
+    metrics: tuple  # names and metric tables (``flexlink.compare``)
+    metric_names: tuple[str, ...]
 
 
 @dataclass
@@ -304,32 +331,61 @@ def _expand(source: Path, spec: SweepSpec) -> list[Run]:
     clash = set(spec.parameters) & set(spec.random.parameters if spec.random else ())
     if clash:
         raise SweepError(f"{source}: random.parameters.{sorted(clash)[0]}: already a grid parameter")
-    columns = set(spec.metrics) | {k for k, _ in axes} | set(spec.random.parameters if spec.random else ())
+    columns = set(spec.metric_names) | {k for k, _ in axes} | set(spec.random.parameters if spec.random else ())
     reserved = columns & set(FIXED_COLUMNS + TRAILING_COLUMNS)
     if reserved:
         raise SweepError(f"{source}: {sorted(reserved)[0]}: the name of one of the table's own columns")
     variants = spec.variants or [Variant(name="default")]
-    metrics = tuple(spec.metrics)
+    metrics, names = tuple(spec.metrics), tuple(spec.metric_names)
+    tables = json.dumps([m if isinstance(m, str) else m.model_dump(mode="json") for m in metrics], sort_keys=True)
+    reproduction = _reproduction(source, spec)
     runs = []
     texts: dict[Path, str] = {}
-    for variant in variants:
-        written = variant.scenario or spec.scenario
-        path = (source.parent / written).resolve()
+    for k, variant in enumerate(variants):
+        key = f"variants[{k}]" if spec.variants else ""
+        written, path, base, duration, seed = _case(source, spec, reproduction, variant, key)
         if path not in texts:
             if not path.is_file():
-                key = f"variants[{variants.index(variant)}].scenario" if variant.scenario else "scenario"
-                raise SweepError(f"{source}: {key}: no such scenario file {written!r}")
+                where = f"{key}.scenario" if variant.scenario else "scenario" if spec.scenario else f"{key}.run" if variant.run else "run"
+                raise SweepError(f"{source}: {where.lstrip('.')}: no such scenario file {written!r}")
             texts[path] = path.read_text()
         for grid in itertools.product(*(values for _, values in axes)):
             for sample in _random_points(spec):
                 params = dict(zip((k for k, _ in axes), grid)) | sample
-                overrides = (*spec.set, *variant.set, *(f"{k}={toml_value(v)}" for k, v in params.items()))
+                overrides = (*base, *spec.set, *variant.set, *(f"{k}={toml_value(v)}" for k, v in params.items()))
                 identity = {"scenario": hashlib.sha256(texts[path].encode()).hexdigest(), "overrides": overrides,
-                            "duration": spec.duration, "seed": spec.seed, "metrics": metrics, "code": code_version()}
+                            "duration": duration, "seed": seed, "metrics": tables, "code": code_version()}
                 run_id = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:20]
                 runs.append(Run(len(runs), run_id, variant.name, written, str(path), overrides,
-                                {k: _column_value(v) for k, v in params.items()}, spec.duration, spec.seed, metrics))
+                                {k: _column_value(v) for k, v in params.items()}, duration, seed, metrics, names))
     return runs
+
+
+def _reproduction(source: Path, spec: SweepSpec):
+    if spec.reproduction is None:
+        return None
+    path = source.parent / spec.reproduction
+    try:
+        return compare.load(path)
+    except ScenarioError as exc:
+        raise SweepError(f"{source}: reproduction: {exc}") from None
+
+
+def _case(source: Path, spec: SweepSpec, reproduction, variant: Variant, key: str):
+    """(scenario as written, its absolute path, the run's own overrides, duration, seed) of a
+    variant: its scenario, its run of the reproduction, or the sweep's."""
+    run = variant.run or (spec.run if variant.scenario is None else None)
+    if run is None:
+        written = variant.scenario or spec.scenario
+        return written, (source.parent / written).resolve(), (), spec.duration, spec.seed
+    runs = reproduction.reproduction.runs
+    if run not in runs:
+        raise SweepError(f"{source}: {key + '.' if key and variant.run else ''}run: no run {run!r} in "
+                         f"{spec.reproduction} (runs: {', '.join(runs)})")
+    r = runs[run]
+    written = os.path.normpath(Path(spec.reproduction).parent / r.scenario)
+    return (written, reproduction.scenario_path(run).resolve(), tuple(r.set),
+            spec.duration if spec.duration is not None else r.duration, spec.seed if spec.seed is not None else r.seed)
 
 
 # ---- running one point (on a worker) -----------------------------------------------------------
@@ -337,12 +393,14 @@ def execute(run: Run) -> dict:
     """Run one point and return its row; never raises (a failure is a row)."""
     from flexlink._runner_standin import run_one
 
-    metrics: dict[str, Any] = dict.fromkeys(run.metrics)
+    metrics: dict[str, Any] = dict.fromkeys(run.metric_names)
     try:
         record = run_one(run.path, run.overrides, run.duration, run.seed)
         status, error, wall = record.status, record.error, record.wall_s
         if status == "ok":  # a metric the run has no value for (or does not compute) is null
-            metrics = {m: _metric_value(record.metrics.get(m)) for m in run.metrics}
+            data = compare.RunData(run.variant, record.result, record.metrics, {}, None)
+            metrics = {name: _metric_value(record.metrics.get(m) if isinstance(m, str) else m.evaluate(data))
+                       for m, name in zip(run.metrics, run.metric_names)}
     except Exception as exc:  # noqa: BLE001  (the worker must hand back a row)
         status, error, wall = "error", f"{type(exc).__name__}: {exc}", float("nan")
     return row(run, metrics, status, error, wall)
@@ -382,7 +440,7 @@ def local_pool(workers: int) -> Callable[[list[Run]], Iterator[dict]]:
                 try:
                     yield future.result()
                 except BrokenProcessPool as exc:
-                    yield row(futures[future], dict.fromkeys(futures[future].metrics), "error",
+                    yield row(futures[future], dict.fromkeys(futures[future].metric_names), "error",
                               f"worker process died: {exc}", float("nan"))
     return backend
 
@@ -475,7 +533,7 @@ def run_sweep(sweep: Sweep, out: Path, backend: Callable[[list[Run]], Iterator[d
         if r.get("run_id") in wanted and (r.get("status") == "ok" or not retry_failed):
             kept[r["run_id"]] = {**r, "index": wanted[r["run_id"]].index}
     todo = [r for r in sweep.runs if r.run_id not in kept]
-    columns = list(FIXED_COLUMNS) + sweep.parameter_names + list(sweep.spec.metrics) + list(TRAILING_COLUMNS)
+    columns = list(FIXED_COLUMNS) + sweep.parameter_names + sweep.spec.metric_names + list(TRAILING_COLUMNS)
     rows = dict(kept)
     if len(rows) != len(old):
         write_table(out, list(rows.values()), columns)
@@ -492,7 +550,7 @@ def run_sweep(sweep: Sweep, out: Path, backend: Callable[[list[Run]], Iterator[d
     elif not out.exists():
         write_table(out, [], columns)
     ok = [r for r in rows.values() if r["status"] == "ok"]
-    empty = [m for m in sweep.spec.metrics if ok and all(r.get(m) is None for r in ok)]
+    empty = [m for m in sweep.spec.metric_names if ok and all(r.get(m) is None for r in ok)]
     return Outcome(done, len(kept), len(rows) - len(ok), len(old) - len(kept), empty)
 
 

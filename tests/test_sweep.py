@@ -87,6 +87,32 @@ parameters = {{ "controllers.hub_pd.kp" = {{ uniform = [1.0, 3.0] }}, "links.bea
     assert [r.params["controllers.hub_pd.kp"] for r in a.runs[400:]] == kp.tolist()
 
 
+def test_a_variant_may_be_a_run_of_a_reproduction_and_a_metric_a_window_table(tmp_path):
+    rep = SCENARIOS.parent / "reproductions" / "seed004.toml"
+    path = write(tmp_path, f"""
+reproduction = "{rep}"
+duration = 0.05
+metrics = [{{ kind = "window", series = "actuators/drive", stat = "peak", t0 = 0.0, t1 = 0.01 }}]
+[[variants]]
+name = "err30"
+run = "zvdd_err30"
+[[variants]]
+name = "pd"
+scenario = "{PD}"
+""")
+    s = sweep.load(path)
+    shaped, pd = s.runs
+    assert shaped.path == str(SCENARIOS / "seed004_single_link_zvdd_chain.toml")
+    assert shaped.overrides == ("controllers.hub_pd.reference.frequency_error=0.3",)  # the run's own set
+    assert s.spec.metric_names == ["peak(actuators/drive, 0-0.01 s)"]
+    rows = [sweep.execute(r) for r in s.runs]
+    # the PD's first command is K_p times the whole step; the shaper's first impulse is a share of it
+    assert rows[1]["peak(actuators/drive, 0-0.01 s)"] == pytest.approx(2.0 * math.pi / 4, rel=1e-12)
+    assert 0 < rows[0]["peak(actuators/drive, 0-0.01 s)"] < 2.0 * math.pi / 4
+    with pytest.raises(sweep.SweepError, match=r"variants\[0\]\.run: no run 'nope'"):
+        sweep.load(write(tmp_path, path.read_text().replace('"zvdd_err30"', '"nope"')))
+
+
 @pytest.mark.parametrize("value", [0.1, 1e-5, -3, 1.0 / 3.0, True, "flex", [0.01, 2], {"kind": "step", "t0": 0.5},
                                    float("inf")])
 def test_a_parameter_value_reaches_the_scenario_unchanged(value):
