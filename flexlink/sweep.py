@@ -40,9 +40,9 @@ import logging
 import math
 import os
 import subprocess
-import tempfile
 import tomllib
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -51,9 +51,9 @@ from typing import Annotated, Any, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from flexlink import compare
+from flexlink import compare, files
 from flexlink import scenario as scenario_mod
-from flexlink.scenario import ScenarioError
+from flexlink.errors import ScenarioError
 
 Scalar = Union[bool, int, float, str]
 FIXED_COLUMNS = ("index", "run_id", "variant", "scenario")
@@ -391,7 +391,7 @@ def _case(source: Path, spec: SweepSpec, reproduction, variant: Variant, key: st
 # ---- running one point (on a worker) -----------------------------------------------------------
 def execute(run: Run) -> dict:
     """Run one point and return its row; never raises (a failure is a row)."""
-    from flexlink._runner_standin import run_one
+    from flexlink.runner import run_one
 
     metrics: dict[str, Any] = dict.fromkeys(run.metric_names)
     try:
@@ -493,20 +493,18 @@ def write_table(path: Path, rows: list[dict], columns: list[str]) -> None:
              "status": pa.string(), "error": pa.string(), "wall_s": pa.float64(), "git_commit": pa.string(),
              "code_version": pa.string(), "duration": pa.float64(), "seed": pa.int64()}
     table = pa.table({c: pa.array([r.get(c) for r in rows], type=known.get(c)) for c in columns})
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
+    with _atomic(path) as tmp:
+        pq.write_table(table, tmp)
+
+
+@contextmanager
+def _atomic(path: Path):
+    """``files.atomic_output`` with its ``OSError`` as a one-line error."""
     try:
-        pq.write_table(table, name)
-        os.chmod(name, 0o666 & ~_umask())
-        os.replace(name, path)
-    finally:
-        Path(name).unlink(missing_ok=True)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+        with files.atomic_output(path) as tmp:
+            yield tmp
+    except OSError as exc:
+        raise SweepError(str(exc)) from None
 
 
 @dataclass
@@ -594,17 +592,16 @@ def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, t
         ax.set_title(title, fontsize=10)
     if by is not None:
         ax.legend()
-    fd, name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=out.suffix)
-    os.close(fd)
     try:
-        fig.savefig(name, dpi=120)
-        os.chmod(name, 0o666 & ~_umask())
-        os.replace(name, out)
+        with _atomic(out) as tmp:
+            fig.savefig(tmp, dpi=120, format=out.suffix.lstrip(".") or "png")
     finally:
         plt.close(fig)
-        Path(name).unlink(missing_ok=True)
 
 
-def backend_for(workers: int, dask: str | None) -> Callable[[list[Run]], Iterator[dict]]:
+def backend_for(workers: int | None, dask: str | None) -> Callable[[list[Run]], Iterator[dict]]:
+    """The process pool, or Dask for ``dask`` ("local" or a scheduler address); ``workers``
+    defaults to the number of CPUs."""
+    workers = workers or os.cpu_count() or 1
     return local_pool(workers) if dask is None else dask_cluster(dask, workers)
 

@@ -57,12 +57,13 @@ def test_specs_come_from_the_instruments():
     obs = e.observation_spec()
     assert set(obs) == {"hub_angle", "hub_rate", "gauge_045", "tip_accel.y"}
     assert not isinstance(obs["hub_angle"], specs.BoundedArray)  # no ADC on the encoder
-    prr = env.make(PRR, actions=["link1_a1", "slider1"], observations=["link1_s1"], reward={"effort": 1.0}, rate=1000.0)
+    prr = env.make(PRR, actions=["link1_a1", "link1_a2", "slider1"], observations=["link1_s1"], reward={"effort": 1.0},
+                   rate=1000.0, overrides=["actuators.link1_a1.voltage_limits = [-150.0, 300.0]"])
     a = prr.action_spec()
-    c = prr.experiment.actuators["link1_a1"].config
-    low, high = sorted(v / c.gain for v in c.voltage_limits)
-    assert (a["link1_a1"].minimum, a["link1_a1"].maximum) == (low, high)
-    assert (a["slider1"].minimum, a["slider1"].maximum) == (-300.0, 300.0)
+    # the patch voltage limits over the SS08 amplifier's gain of 30: amplifier inputs -5 ... +10 V
+    assert (a["link1_a1"].minimum, a["link1_a1"].maximum) == (-5.0, 10.0)
+    assert not isinstance(a["link1_a2"], specs.BoundedArray)  # no voltage limits in the scenario
+    assert (a["slider1"].minimum, a["slider1"].maximum) == (-300.0, 300.0)  # the sliders' 300 N
     assert (prr.observation_spec()["link1_s1"].minimum, prr.observation_spec()["link1_s1"].maximum) == (-10.0, 10.0)
 
 
