@@ -168,8 +168,6 @@ def run(path: ScenarioArg,
         except OSError as exc:
             fail(str(exc))
 
-        warnings: list[str] = []
-
         @contextmanager
         def watch(exp):
             with ExitStack() as inner:
@@ -178,17 +176,13 @@ def run(path: ScenarioArg,
                     inner.enter_context(_failing_on(recording.RecordingError))
                     recorder = inner.enter_context(recording.record(exp, save=rrd_tmp, spawn=spawn, connect=connect))
                 shown = exp.scenario.simulation.duration if duration is None else duration
-                warnings.extend(metrics.resolution_warnings(exp, shown))
                 yield Watchers(recorder, inner.enter_context(_progress(shown)))
 
         record = run_one(path, set_ or [], duration, watch=watch)
         if not record.ok:
             fail(record.error)
-        defined, undefined = metrics.jsonable(record.metrics)
-        report = {"scenario": record.scenario, "source": record.source, "duration": record.duration,
-                  "metrics": defined, "undefined": undefined, "warnings": warnings, "paper": record.paper}
-        json_tmp.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
-    for warning in warnings:
+        json_tmp.write_text(json.dumps(record.report(), indent=2, allow_nan=False) + "\n")
+    for warning in record.warnings:
         print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
     rows = metrics.comparison(record.metrics, record.paper)
     if rows:
@@ -321,8 +315,11 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
     result = _checked(path, lambda: compare.compare(loaded, save))
     report = result.to_json()
     if plot is not None:
-        with atomic_output(plot) as tmp:
-            _checked(path, lambda: compare.plot(loaded, result, tmp))
+        try:
+            with files.atomic_output(plot) as tmp:
+                _checked(path, lambda: compare.plot(loaded, result, tmp))
+        except OSError as exc:
+            fail(str(exc))
     if save is not None:
         write_atomic(save / f"{result.reproduction}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
     if json_out:

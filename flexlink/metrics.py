@@ -161,9 +161,9 @@ def tracking(exp, result) -> dict[str, Tracking]:
     sensor's samples, as the controller saw it."""
     out = {}
     for name, ctrl in exp.controllers.items():
-        signal = getattr(ctrl, "reference", None)  # as bound to the rig
-        if signal is None or not ctrl.inputs or not ctrl.output_names():
+        if getattr(ctrl.config, "reference", None) is None or not ctrl.inputs or not ctrl.output_names():
             continue
+        signal = ctrl.reference  # as the controller bound it to the rig
         t = result.t(f"controllers/{name}/{ctrl.output_names()[0]}")  # the controller's instants
         key = exp.slot_keys[exp.slots[ctrl.inputs[0]]]
         held = np.searchsorted(result.t(key), t + 0.5 * exp.dt, side="right") - 1
