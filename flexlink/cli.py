@@ -254,8 +254,13 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
         spec = sweep_mod.load(path)
         sweep_mod.check(spec)
         out = output or Path(f"{path.stem}.parquet")
-        with _sweep_progress() as (on_start, on_row):
-            outcome = sweep_mod.run_sweep(spec, out, sweep_mod.backend_for(workers, dask), retry_failed, on_start, on_row)
+        try:
+            with _sweep_progress() as (on_start, on_row):
+                outcome = sweep_mod.run_sweep(spec, out, sweep_mod.backend_for(workers, dask), retry_failed,
+                                              on_start, on_row)
+        except KeyboardInterrupt:
+            print(f"flexlink: interrupted: {out} holds the finished runs; run again to complete it", file=sys.stderr)
+            raise typer.Exit(130) from None
     print(f"{outcome.done} runs done, {outcome.reused} already in the table, {outcome.failed} failed"
           + (f", {outcome.dropped} rows of other points or code versions dropped" if outcome.dropped else "")
           + f"; wrote {out}")

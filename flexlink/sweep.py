@@ -9,7 +9,7 @@ A sweep file (TOML, paths relative to it)::
     set = ["controllers.hub_pd.kd=0.06"]          # fixed overrides of every run
     metrics = ["step.hub_pd.settling_time", "vibration.tip_accel.y.residual_rms"]
 
-    [[variants]]                   # optional: named cases, each its own scenario and/or overrides
+    [[variants]]                   # optional: named cases, each its own scenario (or run) and overrides
     name = "zvdd"
     set = ["controllers.hub_pd.reference.shaper=\\"zvdd\\""]
 
@@ -22,6 +22,12 @@ A sweep file (TOML, paths relative to it)::
     samples = 20
     seed = 1
     parameters = { "controllers.hub_pd.kd" = { uniform = [0.02, 0.1] } }   # or normal = [mean, std], loguniform
+
+Instead of a scenario, ``reproduction = "../reproductions/seed004.toml"`` with ``run = "zvdd"``
+(or a ``run`` per variant) takes a run of a reproduction: its scenario, overrides, duration and
+seed. A kept metric is a name of ``flexlink.metrics`` or a single-run metric table of
+``flexlink.compare`` (``{ kind = "window", series = "sensors/tip_accel.y", stat = "peak", t0 = 3,
+t1 = 4 }``), its column named by its label.
 
 Each run is ``flexlink.runner.run_one(scenario, overrides, duration, seed)`` on a worker; its
 row holds the run's index, a ``run_id``, the variant, the parameters, the kept metrics, status,
@@ -434,7 +440,8 @@ def local_pool(workers: int) -> Callable[[list[Run]], Iterator[dict]]:
     def backend(runs: list[Run]) -> Iterator[dict]:
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(["flexlink.loop", "flexlink.sweep"])
-        with ProcessPoolExecutor(workers, mp_context=context, initializer=_warm) as pool:
+        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_warm)
+        try:
             futures = {pool.submit(execute, r): r for r in runs}
             for future in as_completed(futures):
                 try:
@@ -442,6 +449,8 @@ def local_pool(workers: int) -> Callable[[list[Run]], Iterator[dict]]:
                 except BrokenProcessPool as exc:
                     yield row(futures[future], dict.fromkeys(futures[future].metric_names), "error",
                               f"worker process died: {exc}", float("nan"))
+        finally:  # interrupted: drop the queued runs rather than wait for them
+            pool.shutdown(wait=False, cancel_futures=True)
     return backend
 
 

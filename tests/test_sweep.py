@@ -3,7 +3,12 @@ a run depends on, resuming after an interrupt, failures as rows, the same rows f
 pool and a Dask LocalCluster, plots and the command line."""
 
 import math
+import signal
+import subprocess
+import sys
+import time
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -218,6 +223,26 @@ def test_an_interrupted_sweep_reruns_only_the_missing_rows(tmp_path, tiny_rows):
     assert sweep.run_sweep(s, out, counting).done == 0 and ran == []
     sweep.run_sweep(s, out, counting, retry_failed=True)
     assert ran == [1, 3]
+
+
+def test_a_sweep_interrupted_by_ctrl_c_keeps_its_rows_and_a_rerun_runs_only_the_rest(tmp_path):
+    kp = ", ".join(f"{1.0 + 0.1 * k:.1f}" for k in range(8))
+    write(tmp_path, TINY.replace("[1.0, 2.0]", f"[{kp}]").replace("[10, 1]", "[10]"), "s.toml")
+    flexlink = [str(Path(sys.executable).with_name("flexlink")), "sweep", "s.toml", "--workers", "1"]
+    proc = subprocess.Popen(flexlink, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    table = tmp_path / "s.parquet"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (table.exists() and len(pq.read_table(table)) >= 2):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err
+    kept = len(pq.read_table(table))
+    assert 2 <= kept < 8
+    done = subprocess.run(flexlink, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert f"{8 - kept} runs done, {kept} already in the table, 0 failed" in done.stdout
+    assert [r["index"] for r in pq.read_table(table).to_pylist()] == list(range(8))
 
 
 def test_the_process_pool_and_a_dask_local_cluster_give_the_same_rows(tmp_path, tiny_rows):
