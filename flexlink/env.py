@@ -4,7 +4,8 @@
 duration=s)`` drives the same ``Experiment`` as ``flexlink run`` through ``start`` / ``advance``
 / ``observe`` / ``inject``: an action is held on its actuators (added to whatever the
 scenario's own controllers command) from the sample instant it is given at until the next,
-1 / ``rate`` later; the observation is the bus at that instant. Specs come from the
+1 / ``rate`` later (beyond its range the actuator saturates, as in a run); the observation
+is the bus at that instant. Specs come from the
 instruments: an actuator's command range (motor torque or current limit, amplifier voltage
 limits over its gain, force limits), a channel's ADC range; unbounded where the instrument has
 no limit.
@@ -119,7 +120,9 @@ class FlexlinkEnv(dm_env.Environment):
         return terms
 
     def _tip_channel(self, channels: list[str], key: str) -> str:
-        tips = [ch for ch in channels if type(self._sensor_of(ch)).__name__ in ("Accelerometer", "TipPosition")]
+        from flexlink.instruments.sensors import Accelerometer, TipPosition
+
+        tips = [ch for ch in channels if isinstance(self._sensor_of(ch), Accelerometer | TipPosition)]
         if len(tips) != 1:
             raise ScenarioError(f"{self.experiment.scenario.source}: {key}.channel: give the channel "
                                 f"(tip sensors: {', '.join(tips) or 'none'})")
