@@ -1,12 +1,15 @@
 """Throughput of ``flexlink sweep`` with 1 and 2 workers, and the sweep machinery's cost per run.
 
 The sweep: 1 s runs of scenarios/seed004_single_link_pd_chain.toml (the seed-004 rig under its
-1 kHz hub PD, 45 deg step), the PD's K_p over ``--runs`` values (distinct runs, the same work).
-For the process pool and a Dask LocalCluster it times the whole sweep (start of the workers
-included) into a fresh table with 1 and 2 workers: the ratio of throughputs is the scaling.
-The cost per run of the machinery (dispatch, pickling, the table rewritten after each row) is
-the marginal wall time per run of a 1-worker sweep, (T(n) - T(n/2)) / (n/2), which cancels the
-one-time start of the workers, against ``run_one`` of the same points called in this process.
+1 kHz hub PD, 45 deg step), the PD's K_p over ``--runs`` values (distinct runs, the same work),
+into a fresh table, on the process pool and on a Dask LocalCluster with 1 and 2 workers.
+
+* Throughput, steady: rows per second between the first row of the last worker to finish its
+  first run and the last row, (n - w) / (t_n - t_w) for w workers, so the start of the workers
+  and their first (warm-up) runs are left out; and the whole sweep's n / T with them.
+* Overhead per run: the steady time per row of one worker against the mean ``wall_s`` of the
+  same rows (``run_one`` timed inside the worker): dispatch, pickling, the table rewritten
+  after each row and the progress callback; and against ``run_one`` called in this process.
 
     python benchmarks/sweep_scaling.py [--runs 8] [--duration 1.0]
 """
@@ -18,6 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from flexlink import sweep
 from flexlink.runner import run_one
 
@@ -26,7 +31,7 @@ SCENARIO = ROOT / "scenarios" / "seed004_single_link_pd_chain.toml"
 
 
 def sweep_file(folder: Path, runs: int, duration: float) -> sweep.Sweep:
-    path = folder / f"bench_{runs}.toml"
+    path = folder / "bench.toml"
     path.write_text(f"""
 scenario = "{SCENARIO}"
 duration = {duration}
@@ -37,13 +42,20 @@ metrics = ["step.hub_pd.settling_time", "vibration.tip_accel.y.rms"]
     return sweep.load(path)
 
 
-def timed(s: sweep.Sweep, backend, out: Path) -> float:
+def timed(s: sweep.Sweep, backend, out: Path) -> tuple[float, np.ndarray, np.ndarray]:
+    """(whole wall time, arrival time of each row from the start, the rows' wall_s)."""
     out.unlink(missing_ok=True)
+    arrivals, walls = [], []
     start = time.perf_counter()
-    outcome = sweep.run_sweep(s, out, backend)
+
+    def on_row(row):
+        arrivals.append(time.perf_counter() - start)
+        walls.append(row["wall_s"])
+
+    outcome = sweep.run_sweep(s, out, backend, on_row=on_row)
     wall = time.perf_counter() - start
     assert outcome.done == len(s.runs) and outcome.failed == 0, outcome
-    return wall
+    return wall, np.array(arrivals), np.array(walls)
 
 
 def main() -> None:
@@ -51,22 +63,30 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=8)
     parser.add_argument("--duration", type=float, default=1.0)
     args = parser.parse_args()
+    n = args.runs
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        full, half = sweep_file(folder, args.runs, args.duration), sweep_file(folder, args.runs // 2, args.duration)
+        s = sweep_file(folder, n, args.duration)
+        run_one(s.runs[0].path, s.runs[0].overrides, s.runs[0].duration)  # warm-up
         start = time.perf_counter()
-        for r in full.runs:
-            assert run_one(r.path, r.overrides, r.duration).status == "ok"
-        direct = (time.perf_counter() - start) / len(full.runs)
-        print(f"run_one in process: {direct:.3f} s per {args.duration:g} s run ({len(full.runs)} runs)")
-        for name, make in (("process pool", sweep.local_pool), ("dask LocalCluster", lambda n: sweep.dask_cluster("local", n))):
-            t1 = timed(full, make(1), folder / "t.parquet")
-            t2 = timed(full, make(2), folder / "t.parquet")
-            th = timed(half, make(1), folder / "t.parquet")
-            marginal = (t1 - th) / (len(full.runs) - len(half.runs))
-            print(f"{name}: {len(full.runs)} runs in {t1:.2f} s (1 worker), {t2:.2f} s (2 workers): "
-                  f"throughput x{t1 / t2:.2f}; {len(half.runs)} runs in {th:.2f} s (1 worker): "
-                  f"{marginal:.3f} s per run, overhead {100 * (marginal / direct - 1):+.1f} % of run_one")
+        for r in s.runs:
+            assert run_one(r.path, r.overrides, r.duration).ok
+        direct = (time.perf_counter() - start) / n
+        print(f"run_one in this process: {direct:.3f} s per {args.duration:g} s run (mean of {n})")
+        for name, make in (("process pool", sweep.local_pool), ("dask LocalCluster", lambda w: sweep.dask_cluster("local", w))):
+            steady, whole = {}, {}
+            for w in (1, 2):
+                wall, t, walls = timed(s, make(w), folder / "t.parquet")
+                steady[w] = (n - w) / (t[-1] - t[w - 1])
+                whole[w] = n / wall
+                if w == 1:
+                    per_row = (t[-1] - t[0]) / (n - 1)
+                    inside = float(np.mean(walls[1:]))
+            print(f"{name}: {n} runs; steady {steady[1]:.3f} / {steady[2]:.3f} runs/s with 1 / 2 workers "
+                  f"(x{steady[2] / steady[1]:.2f}), whole sweep {whole[1]:.3f} / {whole[2]:.3f} runs/s "
+                  f"(x{whole[2] / whole[1]:.2f}); 1 worker: {per_row:.3f} s per row against run_one "
+                  f"{inside:.3f} s inside the worker ({100 * (per_row / inside - 1):+.1f} %) and "
+                  f"{direct:.3f} s here ({100 * (per_row / direct - 1):+.1f} %)")
 
 
 if __name__ == "__main__":
