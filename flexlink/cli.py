@@ -90,6 +90,16 @@ def write_atomic(path: Path, text: str) -> None:
         fail(str(exc))
 
 
+@contextmanager
+def atomic_output(path: Path):
+    """``files.atomic_output``, a failure turned into a one-line error."""
+    try:
+        with files.atomic_output(path) as tmp:
+            yield tmp
+    except OSError as exc:
+        fail(str(exc))
+
+
 # ---- experiments --------------------------------------------------------------------------
 class _Progress(Watcher):
     """A rich progress bar on a terminal, redrawn at most ten times a second."""
@@ -162,11 +172,8 @@ def run(path: ScenarioArg,
         fail(f"--duration {duration:g}: must be > 0")
     metrics_out = metrics_out or (save.parent if save else Path(".")) / "metrics.json"
     with ExitStack() as stack:
-        try:
-            rrd_tmp = stack.enter_context(files.atomic_output(save)) if save else None
-            json_tmp = stack.enter_context(files.atomic_output(metrics_out))
-        except OSError as exc:
-            fail(str(exc))
+        rrd_tmp = stack.enter_context(atomic_output(save)) if save else None
+        json_tmp = stack.enter_context(atomic_output(metrics_out))
 
         @contextmanager
         def watch(exp):
@@ -229,6 +236,68 @@ def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]
     if exe is None:
         fail("no rerun viewer found (install rerun-sdk)")
     raise typer.Exit(subprocess.call([exe, str(path)]))
+
+
+# ---- LTI models -------------------------------------------------------------------------
+def _names(option: str, value: str) -> list[str]:
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    if not names:
+        fail(f"{option}: give comma-separated names")
+    return names
+
+
+@app.command()
+def lti(path: ScenarioArg,
+        inputs: Annotated[str, typer.Option("--inputs", help="Actuators, comma-separated.")],
+        outputs: Annotated[str, typer.Option("--outputs", help="Sensor channels, comma-separated.")],
+        order: Annotated[Optional[int], typer.Option("--order", min=1, help="Balanced truncation to N states.")] = None,
+        rate: Annotated[Optional[float], typer.Option("--rate", help="Discretise (ZOH) at this rate [Hz].")] = None,
+        state: Annotated[Optional[list[str]], typer.Option(
+            "--state", help="Operating point: JOINT=displacement from qpos0 [rad or m].")] = None,
+        json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+        plot: Annotated[Optional[Path], typer.Option("--plot", help="Write a Bode plot (PNG).")] = None,
+        set_: SetOpt = None) -> None:
+    """The rig linearised between actuators and sensor channels: poles, damping, DC gain."""
+    from flexlink import lti as lti_mod
+
+    point = {}
+    for item in state or []:
+        joint, _, value = item.partition("=")
+        try:
+            point[joint.strip()] = float(value)
+        except ValueError:
+            fail(f"--state {item}: expected JOINT=value")
+    exp = _experiment(path, set_)
+    try:
+        plant = lti_mod.model(exp, _names("--inputs", inputs), _names("--outputs", outputs), point or None, order, rate)
+    except lti_mod.LinearizationError as exc:
+        fail(f"{path}: {exc}")
+    report = {"scenario": exp.scenario.name, **lti_mod.summary(plant)}
+    if plot is not None:
+        with atomic_output(plot) as tmp:
+            lti_mod.bode_figure(plant).savefig(tmp, format="png", dpi=120)
+    if json_out:
+        print(json.dumps(report, indent=2))
+    else:
+        console = Console()
+        console.print(f"[bold]{report['scenario']}[/]: {', '.join(report['inputs'])} -> "
+                      f"{', '.join(report['outputs'])}, {report['states']} states"
+                      + (f", discrete at {report['rate']:g} Hz" if "rate" in report else ""))
+        table = Table(title="poles")
+        for col in ("Hz", "damping"):
+            table.add_column(col, justify="right")
+        for f, z in zip(report["poles_hz"], report["damping"]):
+            table.add_row(f"{f:.5g}", f"{z:.4g}")
+        console.print(table)
+        gains = Table(title="DC gain (output <- input)")
+        gains.add_column("output")
+        for name in report["inputs"]:
+            gains.add_column(name, justify="right")
+        for name, row in zip(report["outputs"], report["dc_gain"]):
+            gains.add_row(name, *[v if isinstance(v, str) else f"{v:.5g}" for v in row])
+        console.print(gains)
+    if plot is not None:
+        print(f"wrote {plot}", file=sys.stderr if json_out else sys.stdout)
 
 
 # ---- sweeps -------------------------------------------------------------------------------
@@ -301,6 +370,8 @@ def _sweep_progress():
             bar.update(task, advance=1, failed=failed)
 
         yield (lambda n: bar.update(task, total=n)), on_row
+
+
 # ---- reproductions ----------------------------------------------------------------------------
 @app.command("compare")
 def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (reproductions/*.toml).")],
@@ -320,11 +391,8 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
     result = _checked(path, lambda: compare.compare(loaded, save))
     report = result.to_json()
     if plot is not None:
-        try:
-            with files.atomic_output(plot) as tmp:
-                _checked(path, lambda: compare.plot(loaded, result, tmp))
-        except OSError as exc:
-            fail(str(exc))
+        with atomic_output(plot) as tmp:
+            _checked(path, lambda: compare.plot(loaded, result, tmp))
     if save is not None:
         write_atomic(save / f"{result.reproduction}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
     if json_out:

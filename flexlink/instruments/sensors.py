@@ -18,6 +18,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from flexlink import analytic
+from flexlink.analysis import analytic_modes
 from flexlink.beam import Rectangle
 from flexlink.instruments import piezo
 from flexlink.instruments.base import InstrumentError, PiezoLayerConfig, PiezoPreset, Sensor, SensorConfig
@@ -63,6 +64,9 @@ class Encoder(Sensor):
 
     def measure(self, data):
         return math.floor(data.qpos[self._adr] / self._count + 1e-9) * self._count
+
+    def measure_linear(self, data):
+        return data.qpos[self._adr]
 
 
 class TachometerConfig(SensorConfig):
@@ -171,6 +175,11 @@ class PiezoSensorConfig(LinkSensorConfig, PiezoLayerConfig):
     def total_capacitance(self) -> float:
         return self.capacitance + self.input_capacitance
 
+    def signed_z(self, beam) -> float:
+        """Distance of the layer's mid-plane from the neutral axis, negative on the -y face."""
+        z = self.z if self.z is not None else beam.section.half_depth + self.layer().thickness / 2.0
+        return -z if self.face == "-y" else z
+
 
 class PiezoSensor(LinkSensor):
     """An electrode of signed width b(x) over [x1, x2]: charge Q = -z e31 int b(x) w''(x) dx
@@ -205,23 +214,19 @@ class PiezoSensor(LinkSensor):
         half = np.diff(edges)[:, None] / 2.0
         x = (edges[:-1, None] + half * (t + 1.0)).ravel()
         self._curvature = self.link.curvature_operator(x)
-        layer = c.layer()
-        z = c.z if c.z is not None else self.link.beam.section.half_depth + layer.thickness / 2.0
-        if c.face == "-y":
-            z = -z  # the -y face stretches where the +y face shortens
+        z = c.signed_z(self.link.beam)  # the -y face stretches where the +y face shortens
         b = self.width(rig, x)
-        self._weights = -z * layer.e31 * (half * w).ravel() * b / c.total_capacitance
+        self._weights = -z * c.layer().e31 * (half * w).ravel() * b / c.total_capacitance
 
     def measure(self, data):
         return self._weights @ self._curvature(data)
 
-    def realise(self, fs, rng):
+    def chain_config(self):
         c = self.config
-        chain = c.electrical
-        if c.input_resistance is not None:
-            corner = piezo.follower_corner_hz(c.input_resistance, c.total_capacitance)
-            chain = chain.model_copy(update={"highpass_hz": corner})
-        self._chain = chain.realise(fs, rng)
+        if c.input_resistance is None:
+            return c.electrical
+        corner = piezo.follower_corner_hz(c.input_resistance, c.total_capacitance)
+        return c.electrical.model_copy(update={"highpass_hz": corner})
 
 
 def _face_width(link) -> float | None:
@@ -387,5 +392,32 @@ class TipPosition(LinkSensor):
         return self.config.gain * self.link.deflection(data, self._x)[0]
 
 
+class ModalCoordinateConfig(LinkSensorConfig):
+    """Modal coordinate q_i of analytic mode ``mode`` = i of the link, times ``gain``."""
+
+    kind: Literal["modal_coordinate"] = "modal_coordinate"
+    mode: Annotated[int, Field(ge=1, le=20)]
+    gain: float = 1.0
+
+
+class ModalCoordinate(LinkSensor):
+    """The true modal coordinate q_i = <phi_i, w> [sqrt(kg) m] of the link's deflection on its
+    mass-normalised analytic mode i (the modes ``flexlink modes`` compares with, the recording's
+    ``/links/<name>/modal/q<i>``), by ``flexlink.links.base.modal_projection``: a reference to
+    measure modal filters and modal controllers against, not a transducer."""
+
+    Config = ModalCoordinateConfig
+
+    def bind(self, rig):
+        super().bind(rig)
+        modes = analytic_modes(rig, self.link.name, self.config.mode)
+        project = self.link.modal_operator(modes)
+        i = self.config.mode - 1
+        self._q = lambda data: project(data)[i]
+
+    def measure(self, data):
+        return self.config.gain * self._q(data)
+
+
 __all__ = ["JointSensor", "Encoder", "Tachometer", "StrainGauge", "PztPatch", "PvdfModal", "Accelerometer",
-           "TipPosition"]
+           "TipPosition", "ModalCoordinate"]
