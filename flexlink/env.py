@@ -190,5 +190,10 @@ def make(scenario: str | Path | Experiment, actions: Sequence[str], observations
          overrides: Sequence[str] = (), seed: int | None = None) -> FlexlinkEnv:
     """A dm_env environment of ``scenario`` (a file with ``--set`` style ``overrides``, or a
     built ``Experiment``): see the module docstring."""
-    exp = scenario if isinstance(scenario, Experiment) else Experiment.from_file(scenario, list(overrides))
+    if isinstance(scenario, Experiment):
+        if overrides:
+            raise ValueError("overrides apply to a scenario file, not to a built Experiment")
+        exp = scenario
+    else:
+        exp = Experiment.from_file(scenario, list(overrides))
     return FlexlinkEnv(exp, actions, observations, reward, rate, duration, seed)
