@@ -314,7 +314,7 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
     """Run a parameter sweep of a scenario into a Parquet table (resumable), or plot one."""
     from flexlink import sweep as sweep_mod
 
-    with _failing_on(ScenarioError):
+    with _failing_on(ScenarioError), _failing_on(OSError):
         if plot is not None:
             _plot_sweep(sweep_mod, path, plot, by, output)
             return

@@ -48,7 +48,6 @@ import os
 import subprocess
 import tomllib
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -502,18 +501,8 @@ def write_table(path: Path, rows: list[dict], columns: list[str]) -> None:
              "status": pa.string(), "error": pa.string(), "wall_s": pa.float64(), "git_commit": pa.string(),
              "code_version": pa.string(), "duration": pa.float64(), "seed": pa.int64()}
     table = pa.table({c: pa.array([r.get(c) for r in rows], type=known.get(c)) for c in columns})
-    with _atomic(path) as tmp:
+    with files.atomic_output(path) as tmp:  # OSError naming the path on failure
         pq.write_table(table, tmp)
-
-
-@contextmanager
-def _atomic(path: Path):
-    """``files.atomic_output`` with its ``OSError`` as a one-line error."""
-    try:
-        with files.atomic_output(path) as tmp:
-            yield tmp
-    except OSError as exc:
-        raise SweepError(str(exc)) from None
 
 
 @dataclass
@@ -602,7 +591,7 @@ def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, t
     if by is not None:
         ax.legend()
     try:
-        with _atomic(out) as tmp:
+        with files.atomic_output(out) as tmp:
             fig.savefig(tmp, dpi=120, format=out.suffix.lstrip(".") or "png")
     finally:
         plt.close(fig)

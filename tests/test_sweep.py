@@ -300,6 +300,9 @@ def test_the_sweep_command_rejects_bad_input_with_one_line(tmp_path, monkeypatch
     assert out.exit_code == 2 and "no point is a valid scenario" in out.stderr and "controllers.hub_pd.kq" in out.stderr
     assert not (tmp_path / "bad.parquet").exists()
     assert CliRunner().invoke(cli.app, ["sweep", "bad.toml", "--plot", "x"]).exit_code == 2
+    write(tmp_path, TINY.replace("[10, 1]", "[10]"), "good.toml")
+    out = CliRunner().invoke(cli.app, ["sweep", "good.toml", "-o", "nowhere/r.parquet"])
+    assert out.exit_code == 2 and "nowhere/r.parquet: output folder does not exist" in out.stderr
 
 
 def test_shipped_sweeps_load(tmp_path):
