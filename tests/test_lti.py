@@ -42,7 +42,8 @@ def test_two_element_chain_matches_hand_built_mass_and_stiffness(tmp_path):
     """Two rigid elements (a full piece [l/2, 3l/2] and a half piece [3l/2, 2l] on hinges at
     l/2 and 3l/2, stiffness EI/l): linearised Lagrange equations by hand, a joint torque at the
     first hinge and the tip deflection w(L) = 1.5 l q1 + 0.5 l q2."""
-    exp = experiment(tmp_path, "seed004_clamped_chain", BENCH, "links.beam.elements=2", "links.beam.damping_ratios=[]")
+    exp = experiment(tmp_path, "seed004_clamped_chain", BENCH, "links.beam.elements=2", "links.beam.damping_ratios=[]",
+                     "links.beam.clamp_closure=false")  # uniform hinges, as built by hand here
     sys = lti.linearize(exp, ["torque"], ["tip"])
     beam = exp.rig.links["beam"].beam
     l = beam.length / 2
