@@ -52,22 +52,28 @@ def _experiment(path: Path, overrides: list[str] | None):
 def modes(path: ScenarioArg, json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
           n: Annotated[Optional[int], typer.Option("--modes", "-n", min=1, help="Modes per link.")] = None,
           set_: SetOpt = None) -> None:
-    """Model vs analytic bending frequencies and realised damping of every link."""
-    from flexlink.analysis import modes_report
+    """Model vs reference bending frequencies (analytic, or an FE model of the assembly) and
+    realised damping of every link."""
+    from flexlink.analysis import ModesError, modes_report
 
-    report = modes_report(_experiment(path, set_).rig, n)
+    rig = _experiment(path, set_).rig
+    try:
+        report = modes_report(rig, n)
+    except ModesError as exc:
+        fail(f"{path}: {exc}")
     if json_out:
         print(json.dumps(report, indent=2))
         return
     console = Console()
     console.print(f"[bold]{report['scenario']}[/]  dt = {report['timestep']:g} s, integrator {report['integrator']}")
     for name, row in report["links"].items():
-        table = Table(title=f"link {name}: {row['discretization']}, {row['elements']} elements; analytic: {row['analytic_case']}")
-        for col in ("mode", "model Hz", "analytic Hz", "error %", "zeta model", "zeta requested"):
+        table = Table(title=f"link {name}: {row['discretization']}, {row['elements']} elements; "
+                            f"analytic case: {row['analytic_case']}; reference: {row['reference']}")
+        for col in ("mode", "model Hz", "reference Hz", "error %", "zeta model", "zeta requested"):
             table.add_column(col, justify="right")
         req = row["requested_damping_ratio"]
-        for i, (fm, fa, err, z) in enumerate(zip(row["model_hz"], row["analytic_hz"], row["error_pct"], row["damping_ratio"])):
-            table.add_row(str(i + 1), f"{fm:.4f}", f"{fa:.4f}", f"{err:+.3f}", f"{z:.5f}",
+        for i, (fm, fr, err, z) in enumerate(zip(row["model_hz"], row["reference_hz"], row["error_pct"], row["damping_ratio"])):
+            table.add_row(str(i + 1), f"{fm:.4f}", f"{fr:.4f}", f"{err:+.3f}", f"{z:.5f}",
                           f"{req[i]:.5f}" if i < len(req) else "-")
         console.print(table)
 

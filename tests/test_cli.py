@@ -37,7 +37,7 @@ def test_modes_json_schema():
 
 def test_modes_table_prints():
     out = run("modes", SCENARIO)
-    assert out.returncode == 0 and "analytic Hz" in out.stdout
+    assert out.returncode == 0 and "reference Hz" in out.stdout
 
 
 def test_export_loads_in_stock_mujoco_with_same_modes(tmp_path):
