@@ -27,12 +27,16 @@ class ModesError(ValueError):
 
 
 def analytic_root(rig: Rig, name: str) -> tuple[analytic.End, str]:
-    """The root end the analytic solution uses, and its label: the declared one, with a drive's
-    reflected inertia added to a hub and a root that friction holds locked (``Rig.mount_state``)."""
+    """The root end the analytic solution uses, and its label: the declared one, with the
+    reflected inertia of a drive on the hub's own joint (the last mount joint; a shoulder's
+    drive does not turn the elbow) added to a hub, and a root that friction holds locked
+    (``Rig.mount_state``)."""
     root = rig.scenario.links[name].root
     end = root.end()
-    held, armature = rig.mount_state(name)
+    held = rig.mount_state(name)[0]
     if isinstance(end, analytic.Hub):
+        joints = rig.mount_joints[name]
+        armature = float(rig.model.dof_armature[rig.model.joint(joints[-1]).dofadr[0]]) if joints else 0.0
         end = analytic.Hub(end.inertia + armature, end.offset, end.locked or held)
     elif isinstance(end, analytic.Pinned) and held:
         end = analytic.Clamped()

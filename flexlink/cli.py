@@ -82,8 +82,11 @@ def modes(path: ScenarioArg, json_out: Annotated[bool, typer.Option("--json", he
 def export(path: ScenarioArg,
            output: Annotated[Path, typer.Option("--output", "-o", help="MJCF file to write.")],
            set_: SetOpt = None) -> None:
-    """Write the complete MJCF of a scenario; it loads in stock MuJoCo."""
-    xml = _experiment(path, set_).rig.to_xml()
+    """Write the complete MJCF of a scenario; it loads in stock MuJoCo (actuators that act from
+    Python are listed in a comment)."""
+    from flexlink.export import mjcf
+
+    xml = mjcf(_experiment(path, set_))
     write_atomic(output, xml)
     print(f"wrote {output}")
 

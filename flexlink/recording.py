@@ -16,7 +16,9 @@ Entity paths, all on the ``sim_time`` timeline [s]:
   sensor channel, at the end (``recording.spectrum``); ``/metrics`` — metrics (markdown table).
 
 The 3D and modal frames stream during the run at ``recording.rate``: the first sample instant at
-or after each multiple of 1 / rate.
+or after each multiple of 1 / rate; "auto" (``frame_rate``) keeps them from aliasing the modes
+they show. The blueprint frames the arm in 3D (``camera``), groups the series by quantity
+(``QUANTITIES``) and limits the spectra to the band of the reported modes.
 """
 
 from __future__ import annotations
@@ -36,11 +38,22 @@ from flexlink import metrics
 from flexlink.analysis import analytic_modes
 
 TIMELINE = "sim_time"
+FRAMES_PER_PERIOD = 4  # auto recording rate: at least this many frames per period of the highest mode
+SPECTRUM_BAND = 1.5
+CAMERA_DISTANCE = 2.6  # radii of the framed disc: it fills the 3D view (rerun's field of view, measured)  # spectra shown up to this multiple of the highest reported mode
 GAUSS_ORDER = 4  # Gauss–Legendre points per element for the modal filter
 VISIBLE_GROUPS = 3  # MuJoCo's viewer shows geom groups 0, 1, 2 by default
 LINE_RADIUS = rr.Radius.ui_points(3.0)
 LINK_COLOR = (191, 153, 77)  # the chain's geom colour
 G = mujoco.mjtGeom
+
+
+# time-series panels by sensor kind (third-party kinds go to "other"); actuator commands and
+# the controllers' references and errors have panels of their own
+QUANTITIES = {
+    "strain_gauge": "strain", "encoder": "angle", "tachometer": "angular rate", "accelerometer": "acceleration",
+    "pzt_patch": "voltage", "pvdf_modal": "voltage", "tip_position": "deflection",
+}
 
 
 class RecordingError(Exception):
@@ -117,9 +130,11 @@ class Recorder:
     def __init__(self, exp, stream: rr.RecordingStream):
         self.exp, self.stream = exp, stream
         spec = exp.scenario.recording
-        self.period, self.magnification = 1.0 / spec.rate, spec.magnification
+        self.rate = frame_rate(exp)
+        self.period, self.magnification = 1.0 / self.rate, spec.magnification
         self.next_frame = 0.0
         self.filters = {name: modal_filter(link, analytic_modes(exp.rig, name)) for name, link in exp.rig.links.items()}
+        self.band = SPECTRUM_BAND * highest_mode_hz(exp)
         self.bodies = self._log_geoms()
         stream.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 
@@ -180,6 +195,7 @@ class Recorder:
                 t = result.t(f"sensors/{channel}")
                 if len(t) > 1:
                     f, a = metrics.amplitude_spectrum(t, result[f"sensors/{channel}"])
+                    f, a = f[f <= self.band], a[f <= self.band]
                     s.log(f"/spectrum/{_part(channel)}", rr.BarChart(a.astype(np.float32), abscissa=f.astype(np.float32)),
                           static=True)
         rows = metrics.comparison(values, self.exp.scenario.paper)
@@ -192,19 +208,77 @@ class Recorder:
                                  columns=rr.Scalars.columns(scalars=y))
 
 
+def highest_mode_hz(exp) -> float:
+    """The highest of the modes the links report (``modes`` per link, the analytic ones the
+    modal coordinates are taken on)."""
+    return max(float(analytic_modes(exp.rig, name).hz.max()) for name in exp.rig.links)
+
+
+def frame_rate(exp) -> float:
+    """``recording.rate``, or with "auto" the fastest sample clock divided by the largest whole
+    number that keeps at least FRAMES_PER_PERIOD frames per period of the highest reported mode
+    (frames land on sample instants, so no faster than that clock)."""
+    rate = exp.scenario.recording.rate
+    if rate != "auto":
+        return float(rate)
+    fastest = 1.0 / (exp.clocks[0].period * exp.dt)
+    return fastest / max(1, math.floor(fastest / (FRAMES_PER_PERIOD * highest_mode_hz(exp))))
+
+
+def camera(exp) -> rrb.EyeControls3D:
+    """An eye above and in front of the arm, looking at the centre of its bounding box at qpos0
+    (links' centre lines and rigid bodies), far enough to see the disc around it that a link
+    swinging about its root can reach (radius: the box's half diagonal, at least the longest
+    link), z up: the arms move in the x-y plane."""
+    model = exp.rig.model
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    points = [data.xpos[1:]]
+    for link in exp.rig.links.values():
+        centre_line = link.centerline(data)[1]
+        points.append(data.xpos[link.root_id] + centre_line @ data.xmat[link.root_id].reshape(3, 3).T)
+    points = np.vstack(points)
+    low, high = points.min(axis=0), points.max(axis=0)
+    centre = (low + high) / 2
+    radius = max(float(np.linalg.norm(high - low)) / 2, *(link.beam.length for link in exp.rig.links.values()))
+    view = np.array([0.0, -0.6, 1.0])
+    return rrb.EyeControls3D(position=centre + CAMERA_DISTANCE * radius * view / np.linalg.norm(view),
+                             look_target=centre, eye_up=[0.0, 0.0, 1.0])
+
+
+def _panels(exp) -> list:
+    """Time-series views: one per quantity of the sensors (``QUANTITIES``), the actuator
+    commands, and the controllers' references and errors."""
+    groups: dict[str, list[str]] = {}
+    for sensor in exp.sensors.values():
+        quantity = QUANTITIES.get(sensor.config.kind, "other")
+        if sensor.config.kind == "joint":
+            quantity = "angle" if sensor.config.quantity == "position" else "angular rate"
+        groups.setdefault(quantity, []).extend(f"/sensors/{_part(ch)}" for ch in sensor.channel_names())
+    views = [rrb.TimeSeriesView(origin="/", contents=paths, name=quantity) for quantity, paths in groups.items()]
+    if exp.actuators:
+        views.append(rrb.TimeSeriesView(origin="/actuators", name="command"))
+    if any(getattr(c.config, "reference", None) is not None for c in exp.controllers.values()):
+        views.append(rrb.TimeSeriesView(origin="/controllers", name="reference and error"))
+    return views
+
+
 def blueprint(exp) -> rrb.Blueprint:
-    """The arm in 3D beside the time series (sensors; actuators and controllers; modal
-    coordinates) and tabs with the spectra and the metrics."""
+    """The arm in 3D (framed by ``camera``) beside the time series grouped by quantity, the
+    modal coordinates, and tabs with the spectra (up to SPECTRUM_BAND x the highest reported
+    mode) and the metrics."""
     spectra = [rrb.BarChartView(origin=f"/spectrum/{_part(ch)}", name=f"spectrum {ch}")
                for ch in metrics.vibration_channels(exp)] if exp.scenario.recording.spectrum else []
+    panels = _panels(exp)
     return rrb.Blueprint(rrb.Horizontal(
-        rrb.Spatial3DView(origin="/world", name="arm"),
+        rrb.Spatial3DView(origin="/world", name="arm", eye_controls=camera(exp)),
         rrb.Vertical(
-            rrb.TimeSeriesView(origin="/sensors", name="sensors"),
-            rrb.TimeSeriesView(origin="/", contents=["/actuators/**", "/controllers/**"], name="actuators and controllers"),
+            rrb.Grid(*panels, grid_columns=min(3, max(1, len(panels)))),
             rrb.TimeSeriesView(origin="/links", name="modal coordinates"),
             rrb.Tabs(*spectra, rrb.TextDocumentView(origin="/metrics", name="metrics")),
+            row_shares=[3, 1, 1.2],
         ),
+        column_shares=[1, 1],
     ), collapse_panels=True)
 
 

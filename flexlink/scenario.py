@@ -167,10 +167,11 @@ class SimulationSpec(Strict):
 
 class RecordingSpec(Strict):
     """What ``flexlink run`` records besides the full-rate series: 3D and modal frames at
-    ``rate`` [Hz] (the first sample instant at or after each multiple of 1 / rate), link
+    ``rate`` [Hz] (the first sample instant at or after each multiple of 1 / rate; "auto": at
+    least 4x the highest reported mode, see ``flexlink.recording.frame_rate``), link
     deflections drawn ``magnification`` times larger, and the spectra of the link sensors."""
 
-    rate: Positive = 100.0
+    rate: Positive | Literal["auto"] = "auto"
     magnification: Positive = 20.0
     spectrum: bool = True
 

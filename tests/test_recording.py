@@ -123,7 +123,10 @@ def test_documented_entity_paths_with_their_sample_counts(run):
     t, _ = column(rrd["/world/links/beam"], "LineStrips3D:strips")
     assert np.allclose(t, np.arange(frames) / FRAME_RATE, atol=1e-9)
     (bars,) = rrd["/spectrum/sg"][0].column("BarChart:values").to_pylist()[0]
-    assert bars["shape"] == [record // 2 + 1]  # single-sided spectrum of the full-rate series
+    # single-sided spectrum of the full-rate series, bins k / (N dt) up to the band of the modes
+    exp = Experiment.from_file(hub_scenario(folder))
+    band = recording.SPECTRUM_BAND * analytic_modes(exp.rig, "beam").hz.max()
+    assert bars["shape"] == [int(band * record / RECORD_RATE) + 1]
     text = rrd["/metrics"][0].column("TextDocument:text").to_pylist()[0][0]
     assert "step.pd.overshoot_pct" in text and "vibration.tip.peaks_hz" in text
     report = json.loads((folder / "metrics.json").read_text())
