@@ -22,6 +22,22 @@ from flexlink.scenario import ScenarioError
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="flexlink: flexible-link manipulator testbed on MuJoCo.")
 
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from importlib.metadata import version
+
+        print(f"flexlink {version('flexlink')}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(_: Annotated[bool, typer.Option("--version", callback=_print_version, is_eager=True,
+                                              help="Print the version and exit.")] = False) -> None:
+    """flexlink: flexible-link manipulator testbed on MuJoCo."""
+
+
 ScenarioArg = Annotated[Path, typer.Argument(help="Scenario TOML file.")]
 SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="Override a scenario key: key.path=value.")]
 
@@ -243,28 +259,41 @@ def _scenario_folder(folder: Path | None) -> Path:
 
 @app.command("list")
 def list_(folder: Annotated[Optional[Path], typer.Option("--dir", help="Folder of scenario files.")] = None) -> None:
-    """The scenarios in a folder with their one-line descriptions."""
+    """The scenarios in a folder with their one-line descriptions, as paths that run from here."""
     folder = _scenario_folder(folder)
     files = sorted(folder.glob("*.toml"))
-    width = max((len(f.name) for f in files), default=0)
-    for f in files:
+    names = [_runnable(f) for f in files]
+    width = max(map(len, names), default=0)
+    for f, name in zip(files, names):
         try:
             description = scenario_mod.load(f).description
         except ScenarioError as exc:
             description = f"(invalid: {exc})"
-        print(f"{f.name:<{width}}  {description}")
+        print(f"{name:<{width}}  {description}")
+
+
+def _runnable(path: Path) -> str:
+    """``path`` as given from the current folder, else absolute."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path.resolve())
 
 
 @app.command()
 def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]) -> None:
     """Open a recording in the rerun viewer."""
-    from flexlink.recording import viewer_executable
+    from flexlink.recording import RecordingError, check_display, viewer_executable
 
     if not path.is_file():
         fail(f"{path}: no such recording")
     exe = viewer_executable()
     if exe is None:
         fail("no rerun viewer found (install rerun-sdk)")
+    try:
+        check_display(str(path))
+    except RecordingError as exc:
+        fail(str(exc))
     raise typer.Exit(subprocess.call([exe, str(path)]))
 
 

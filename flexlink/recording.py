@@ -24,6 +24,7 @@ they show. The blueprint frames the arm in 3D (``camera``), groups the series by
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import sys
 from contextlib import contextmanager
@@ -64,6 +65,15 @@ def viewer_executable() -> str | None:
     """The ``rerun`` viewer of this environment (next to the interpreter), else on PATH."""
     beside = Path(sys.executable).with_name("rerun")
     return str(beside) if beside.is_file() else shutil.which("rerun")
+
+
+def check_display(who: str) -> None:
+    """Raise ``RecordingError`` (one line starting with ``who``) where a viewer window cannot
+    open: on Linux neither an X11 nor a Wayland display is set (rerun would print its windowing
+    library's raw errors)."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise RecordingError(f"{who}: no display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset): save the "
+                             "recording with --save and open it where there is a screen, or run under xvfb-run")
 
 
 def _part(name: str) -> str:
@@ -297,6 +307,7 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
             exe = viewer_executable()
             if exe is None:
                 raise RecordingError("--spawn: no rerun viewer found (install rerun-sdk)")
+            check_display("--spawn")
             rr.spawn(executable_path=exe, recording=stream, default_blueprint=bp)
         else:
             stream.connect_grpc(connect, default_blueprint=bp)
