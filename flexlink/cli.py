@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -42,10 +43,12 @@ ScenarioArg = Annotated[Path, typer.Argument(help="Scenario TOML file.")]
 SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="Override a scenario key: key.path=value.")]
 
 
-def fail(message: str) -> None:
-    """Print a one-line error and exit non-zero."""
-    print(f"flexlink: error: {message}", file=sys.stderr)
-    raise typer.Exit(2)
+def fail(message: str, code: int = 2) -> None:
+    """Print the error (one line per problem) and exit with ``code`` (2: bad input, 3: the
+    simulation diverged)."""
+    for line in message.splitlines() or [""]:
+        print(f"flexlink: error: {line}", file=sys.stderr)
+    raise typer.Exit(code)
 
 
 def _checked(path: Path, make):
@@ -166,16 +169,20 @@ def _print_metrics(rows) -> None:
 
 @app.command()
 def run(path: ScenarioArg,
-        save: Annotated[Optional[Path], typer.Option("--save", help="Write the rerun recording to PATH.rrd.")] = None,
+        save: Annotated[Optional[Path], typer.Option(
+            "--save", help="Write the rerun recording to this .rrd file (its folder is created).")] = None,
         spawn: Annotated[bool, typer.Option("--spawn", help="Stream to a new rerun viewer.")] = False,
         connect: Annotated[Optional[str], typer.Option(
             "--connect", help="Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")] = None,
         duration: Annotated[Optional[float], typer.Option("--duration", help="Seconds (default: the scenario's).")] = None,
         metrics_out: Annotated[Optional[Path], typer.Option(
-            "--metrics", help="Metrics JSON (default: metrics.json beside the recording, or here).")] = None,
+            "--metrics", help="Metrics JSON (default: <stem>.metrics.json beside the recording, else metrics.json here).")] = None,
+        force: Annotated[bool, typer.Option(
+            "--force", help="Run even if the estimated wall time is beyond the limit (10 min).")] = False,
         set_: SetOpt = None) -> None:
-    """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON."""
-    from flexlink import metrics, recording
+    """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON.
+    Exit status: 0 done, 2 bad input, 3 the simulation diverged, 130/143 interrupted."""
+    from flexlink import budget, metrics, recording
     from flexlink.runner import Watchers, run_one
 
     sinks = [flag for flag, given in (("--save", save), ("--spawn", spawn), ("--connect", connect)) if given]
@@ -183,10 +190,15 @@ def run(path: ScenarioArg,
         fail(f"{' and '.join(sinks)}: give one of --save, --spawn, --connect")
     if save is not None and save.suffix != ".rrd":
         fail(f"--save {save}: a recording is a .rrd file")
-    if duration is not None and not duration > 0:
-        fail(f"--duration {duration:g}: must be > 0")
-    metrics_out = metrics_out or (save.parent if save else Path(".")) / "metrics.json"
+    metrics_out = metrics_out or (save.with_suffix(".metrics.json") if save else Path("metrics.json"))
+    lost: list[str] = []  # a viewer that failed after the run
     with ExitStack() as stack:
+        for out in (save, metrics_out):
+            try:
+                if out is not None:
+                    out.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                fail(f"{out}: cannot create its folder: {exc.strerror}")
         try:
             rrd_tmp = stack.enter_context(files.atomic_output(save)) if save else None
             json_tmp = stack.enter_context(files.atomic_output(metrics_out))
@@ -199,14 +211,17 @@ def run(path: ScenarioArg,
                 recorder = None
                 if sinks:
                     inner.enter_context(_failing_on(recording.RecordingError))
-                    recorder = inner.enter_context(recording.record(exp, save=rrd_tmp, spawn=spawn, connect=connect))
+                    recorder = inner.enter_context(recording.record(exp, save=rrd_tmp, spawn=spawn, connect=connect,
+                                                                    lost=lost))
                 shown = exp.scenario.simulation.duration if duration is None else duration
                 yield Watchers(recorder, inner.enter_context(_progress(shown)))
 
-        record = run_one(path, set_ or [], duration, watch=watch)
+        record = run_one(path, set_ or [], duration, watch=watch, wall_limit_s=None if force else budget.WALL_LIMIT_S)
         if not record.ok:
-            fail(record.error)
+            fail(record.error, 3 if record.status == "diverged" else 2)
         json_tmp.write_text(json.dumps(record.report(), indent=2) + "\n")
+    for message in lost:
+        print(f"flexlink: warning: {message}; the metrics are kept", file=sys.stderr)
     rows = metrics.comparison(record.metrics, record.paper)
     if rows:
         _print_metrics(rows)
@@ -231,14 +246,15 @@ def _scenario_folder(folder: Path | None) -> Path:
 def list_(folder: Annotated[Optional[Path], typer.Option("--dir", help="Folder of scenario files.")] = None) -> None:
     """The scenarios in a folder with their one-line descriptions, as paths that run from here."""
     folder = _scenario_folder(folder)
-    files = sorted(folder.glob("*.toml"))
-    names = [_runnable(f) for f in files]
+    paths = sorted(folder.glob("*.toml"))
+    names = [_runnable(f) for f in paths]
     width = max(map(len, names), default=0)
-    for f, name in zip(files, names):
+    for f, name in zip(paths, names):
         try:
             description = scenario_mod.load(f).description
         except ScenarioError as exc:
-            description = f"(invalid: {exc})"
+            first, *more = str(exc).splitlines()
+            description = f"(invalid: {first}" + (f" (+{len(more)} more))" if more else ")")
         print(f"{name:<{width}}  {description}")
 
 
@@ -267,7 +283,17 @@ def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]
     raise typer.Exit(subprocess.call([exe, str(path)]))
 
 
+def _interrupted(signum, frame) -> None:
+    """SIGTERM and SIGINT: unwind (the outputs' temporaries are removed on the way) and exit
+    128 + the signal's number with one line."""
+    name = signal.Signals(signum).name
+    print(f"flexlink: interrupted by {name}: nothing written under the requested names", file=sys.stderr)
+    raise SystemExit(128 + signum)
+
+
 def main() -> None:
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(signum, _interrupted)
     app()
 
 

@@ -11,12 +11,13 @@ instability, naming the time, the dof, its joint and link, the dt in use and the
 from __future__ import annotations
 
 import re
+import warnings
 
 import mujoco
 
 from flexlink.scenario import ScenarioError
 
-UNSTABLE = re.compile(r"Nan, Inf or huge value in (\w+) at DOF (\d+)\. The simulation is unstable\. Time = ([-+.\deE]+)")
+UNSTABLE = re.compile(r"Nan, Inf or huge value in (\w+) at DOF (\d+)\. The simulation is unstable\. Time = ([-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?)")
 
 
 class DivergenceError(Exception):
@@ -37,6 +38,17 @@ class Watch:
 
     def __exit__(self, *exc) -> None:
         mujoco.set_mju_user_warning(self._previous)
+
+
+def check(exp, messages: list[str], t: float) -> None:
+    """Raise ``DivergenceError`` if one of MuJoCo's ``messages`` (cleared here) reports an
+    instability; pass the others on as Python warnings. ``t``: the end of the steps taken."""
+    unstable = [m for m in messages if UNSTABLE.search(m)]
+    for other in (m for m in messages if not UNSTABLE.search(m)):
+        warnings.warn(f"MuJoCo: {other}", RuntimeWarning, stacklevel=3)
+    messages.clear()
+    if unstable:
+        raise DivergenceError(describe(exp, unstable[0], t))
 
 
 def describe(exp, message: str, t_fallback: float) -> str:

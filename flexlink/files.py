@@ -1,13 +1,39 @@
 """Atomic output files: a failed or interrupted write never leaves a partial file under the
-requested name. Errors are ``OSError`` naming the path; the front ends turn them into one line."""
+requested name. Errors are ``OSError`` naming the path; the front ends turn them into one line.
+
+The temporary is ``.<name>.<pid>.<random>.tmp`` beside the target. A process killed outright
+(SIGKILL, a power cut) cannot remove its own; the next write of the same name removes those
+whose process is gone (an interrupted one removes its own: ``flexlink.cli`` turns SIGTERM and
+SIGINT into an orderly exit).
+"""
 
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+
+def remove_stale(path: Path) -> None:
+    """Remove the temporaries of ``path`` left by processes that no longer run."""
+    pattern = re.compile(rf"\.{re.escape(path.name)}\.(\d+)\.[^.]+\.tmp")
+    for old in path.parent.iterdir():
+        found = pattern.fullmatch(old.name)
+        if found and not _running(int(found.group(1))):
+            old.unlink(missing_ok=True)
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's
+        return True
+    return True
 
 
 @contextmanager
@@ -17,8 +43,9 @@ def atomic_output(path: Path) -> Iterator[Path]:
     path = Path(path)
     if not path.parent.is_dir():
         raise OSError(f"{path}: output folder does not exist")
+    remove_stale(path)
     try:
-        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
     except OSError as exc:
         raise OSError(f"{path}: cannot write: {exc.strerror}") from None
     os.close(fd)

@@ -31,6 +31,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from flexlink import divergence
 from flexlink import rig as rig_mod
 from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError, keyed
@@ -279,7 +280,8 @@ class Experiment:
 
     def advance(self, ticks: int | None = None, until: float | None = None) -> None:
         """Step ``ticks`` physics steps, or up to the time ``until`` [s] (rounded to a step),
-        running every sample instant reached on the way, the last one included."""
+        running every sample instant reached on the way, the last one included. A step that
+        MuJoCo finds unstable raises ``divergence.DivergenceError``."""
         self._started()
         if (ticks is None) == (until is None):
             raise ValueError("advance takes ticks or until")
@@ -289,13 +291,16 @@ class Experiment:
         for log in self._logs:
             log.reserve(target)
         m, d = self.rig.model, self.rig.data
-        while self._step < target:
-            gap = self._due(self._step)[2]
-            n = min(gap, target - self._step)
-            mujoco.mj_step(m, d, nstep=n)
-            self._step += n
-            if n == gap:
-                self._instant()
+        with divergence.Watch() as watch:
+            while self._step < target:
+                gap = self._due(self._step)[2]
+                n = min(gap, target - self._step)
+                mujoco.mj_step(m, d, nstep=n)
+                if watch.messages:
+                    divergence.check(self, watch.messages, (self._step + n) * self.dt)
+                self._step += n
+                if n == gap:
+                    self._instant()
 
     def _instant(self) -> None:
         """Sample the due sensors, step the due controllers, apply the summed commands, log."""

@@ -293,9 +293,14 @@ def blueprint(exp) -> rrb.Blueprint:
 
 
 @contextmanager
-def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str | None = None):
+def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str | None = None,
+           lost: list[str] | None = None):
     """A ``Recorder`` on a new stream with one sink: the file ``save``, a spawned viewer, or a
-    running viewer at the gRPC URL ``connect``. Flushed and closed on exit, also on error."""
+    running viewer at the gRPC URL ``connect``. Flushed and closed on exit, also on error. A
+    viewer (not a file) that fails at the end appends its one-line error to ``lost`` if given,
+    instead of raising, so that a finished simulation keeps its metrics."""
+    if spawn:
+        check_display("--spawn")
     stream = rr.RecordingStream("flexlink")
     stream.set_log_time_enabled(False)
     sink = str(save) if save is not None else "--spawn" if spawn else connect
@@ -307,7 +312,6 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
             exe = viewer_executable()
             if exe is None:
                 raise RecordingError("--spawn: no rerun viewer found (install rerun-sdk)")
-            check_display("--spawn")
             rr.spawn(executable_path=exe, recording=stream, default_blueprint=bp)
         else:
             stream.connect_grpc(connect, default_blueprint=bp)
@@ -320,6 +324,9 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
         try:
             stream.flush()
         except RuntimeError as exc:  # e.g. no viewer at the gRPC address
-            raise RecordingError(f"{sink}: cannot send the recording: {exc}") from None
+            message = f"{sink}: cannot send the recording: {exc}"
+            if save is not None or lost is None:
+                raise RecordingError(message) from None
+            lost.append(message)
     finally:
         stream.disconnect()

@@ -22,8 +22,8 @@ if TYPE_CHECKING:
 
 @dataclass
 class RunRecord:
-    """The outcome of one run: ``status`` is "ok" or "invalid" (``error`` then holds the
-    one-line message); ``wall_s`` covers building and running."""
+    """The outcome of one run: ``status`` is "ok", "invalid" or "diverged" (``error`` then
+    holds the one-line message); ``wall_s`` covers building and running."""
 
     source: str
     overrides: list[str]
@@ -83,11 +83,15 @@ class Watchers(Watcher):
 
 def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | None = None,
             seed: int | None = None, *,
-            watch: Callable[[Experiment], AbstractContextManager[Watcher | None]] | None = None) -> RunRecord:
+            watch: Callable[[Experiment], AbstractContextManager[Watcher | None]] | None = None,
+            wall_limit_s: float | None = None) -> RunRecord:
     """Build and run the scenario at ``path`` with ``--set`` style ``overrides`` for
     ``duration`` [s] (default: the scenario's) with ``seed`` (default: ``simulation.seed``).
-    ``watch(experiment)`` may open a context that yields a ``Watcher`` for the run."""
-    from flexlink import metrics  # the run's layers load with the first run, not with the CLI
+    ``watch(experiment)`` may open a context that yields a ``Watcher`` for the run. A duration
+    that takes no step, or an estimated wall time beyond ``wall_limit_s`` (``flexlink.budget``;
+    None: no limit), is "invalid"; a run that diverges is "diverged" (``flexlink.divergence``)."""
+    from flexlink import budget, metrics  # the run's layers load with the first run, not with the CLI
+    from flexlink.divergence import DivergenceError
     from flexlink.loop import Experiment
 
     start = time.perf_counter()
@@ -102,17 +106,24 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
     record.scenario, record.paper = exp.scenario.name, exp.scenario.paper
     record.duration = sim.duration if duration is None else duration
     record.seed = sim.seed if seed is None else seed
-    with (watch(exp) if watch is not None else nullcontext()) as watcher:
-        hooks = {} if watcher is None else {"on_sample": watcher.on_sample, "on_series": watcher.on_series}
-        record.result = exp.run(record.duration, seed=record.seed, **hooks)
-        record.metrics = metrics.evaluate(exp, record.result)
-        if watcher is not None:
-            watcher.finish(record.result, record.metrics)
+    try:
+        problem = budget.check(exp, record.duration, "simulation.duration" if duration is None else "--duration",
+                               wall_limit_s)
+        if problem:
+            return _invalid(record, problem, start)
+        with (watch(exp) if watch is not None else nullcontext()) as watcher:
+            hooks = {} if watcher is None else {"on_sample": watcher.on_sample, "on_series": watcher.on_series}
+            record.result = exp.run(record.duration, seed=record.seed, **hooks)
+            record.metrics = metrics.evaluate(exp, record.result)
+            if watcher is not None:
+                watcher.finish(record.result, record.metrics)
+    except DivergenceError as exc:
+        return _invalid(record, str(exc), start, "diverged")
     record.wall_s = time.perf_counter() - start
     return record
 
 
-def _invalid(record: RunRecord, message: str, start: float) -> RunRecord:
-    record.status, record.error = "invalid", message
+def _invalid(record: RunRecord, message: str, start: float, status: str = "invalid") -> RunRecord:
+    record.status, record.error = status, message
     record.wall_s = time.perf_counter() - start
     return record

@@ -14,6 +14,7 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
 from flexlink import analytic
+from flexlink import validation
 from flexlink.beam import Beam, Material, Rectangle, Tube
 from flexlink.errors import ScenarioError, keyed
 from flexlink.registry import ARMS, ACTUATORS, CONTROLLERS, SENSORS
@@ -201,24 +202,6 @@ class Scenario(Strict):
         return self._source
 
 
-def _key_path(data: Any, loc: tuple) -> str:
-    """Dotted key path of a pydantic error location (``links.beam.section.width``), written
-    against the input: the tags pydantic adds for tagged unions are skipped."""
-    parts: list[str] = []
-    node = data
-    for item in loc:
-        if isinstance(node, list) and isinstance(item, int):
-            parts[-1] += f"[{item}]"
-            node = node[item] if item < len(node) else None
-        elif isinstance(node, dict) and item in node:
-            parts.append(str(item))
-            node = node[item]
-        elif isinstance(node, dict) and item != node.get("kind"):
-            parts.append(str(item))  # a missing or unknown key
-            node = None
-    return ".".join(parts) or "(top level)"
-
-
 def _parse_value(text: str) -> Any:
     """A --set value is a TOML value (``40``, ``"flex"``, ``[0.01, 0.02]``); bare words are strings."""
     try:
@@ -253,55 +236,66 @@ def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
 
 
 def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
+    """The validated scenario of a TOML file with ``--set`` style overrides. Every problem of
+    the file is reported at once, one ``file: key: message`` line each (``flexlink.validation``)."""
     path = Path(path)
     source = str(path)
     if not path.is_file():
         raise ScenarioError(f"{source}: no such scenario file")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{source}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})") from None
+    except OSError as exc:
+        raise ScenarioError(f"{source}: cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
     data = apply_overrides(data, overrides or [], source)
+    problems = validation.finite_problems(source, data)
+    scenario = None
     try:
         scenario = Scenario.model_validate(data)
-        configs = {section: _instrument_configs(data, section, source) for section in INSTRUMENT_SECTIONS}
-        configs["arm"] = _arm_config(data, source)
     except ValidationError as exc:
-        raise ScenarioError(_validation_message(source, data, exc)) from None
+        problems += validation.validation_problems(source, data, exc)
+    configs = {section: {name: _kind_config(REGISTRIES[section], table, (section, name), data, source, problems)
+                         for name, table in (data.get(section) or {}).items()}
+               for section in INSTRUMENT_SECTIONS if isinstance(data.get(section, {}), dict)}
+    configs["arm"] = _kind_config(ARMS, data.get("arm", {"kind": "bench"}), ("arm",), data, source, problems)
+    if problems:
+        raise ScenarioError("\n".join(_unique_keys(problems)))
     scenario = scenario.model_copy(update=configs)
     scenario._source = source
     return scenario
 
 
-def _validation_message(source: str, data: Any, exc: ValidationError, prefix: tuple = ()) -> str:
-    err = exc.errors()[0]
-    more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
-    msg = err["msg"].removeprefix("Value error, ")
-    return str(keyed(source, _key_path(data, prefix + tuple(err["loc"])), f"{msg}{more}"))
+REGISTRIES = {"sensors": SENSORS, "actuators": ACTUATORS, "controllers": CONTROLLERS}
 
 
-def _instrument_configs(data: dict, section: str, source: str) -> dict:
-    """Validate each ``[section.NAME]`` table against the Config of its ``kind``."""
-    registry = {"sensors": SENSORS, "actuators": ACTUATORS, "controllers": CONTROLLERS}[section]
-    return {name: _kind_config(registry, table, (section, name), data, source)
-            for name, table in data.get(section, {}).items()}
+def _unique_keys(problems: list[str]) -> list[str]:
+    """The first problem of each ``file: key`` (a non-finite number before the bound it fails)."""
+    seen, out = set(), []
+    for line in problems:
+        key = line.split(": ", 2)[:2]
+        if tuple(key) not in seen:
+            seen.add(tuple(key))
+            out.append(line)
+    return out
 
 
-def _arm_config(data: dict, source: str):
-    """The ``[arm]`` table validated against the Config of its ``kind`` (default: the bench)."""
-    return _kind_config(ARMS, data.get("arm", {"kind": "bench"}), ("arm",), data, source)
-
-
-def _kind_config(registry, table: Any, key: tuple, data: dict, source: str):
-    """A table validated against the Config of the kind it names; errors name the key."""
+def _kind_config(registry, table: Any, key: tuple, data: dict, source: str, problems: list[str]):
+    """A table validated against the Config of the kind it names (None if it is not valid: its
+    problems are appended to ``problems``)."""
     path = ".".join(key)
     if not isinstance(table, dict) or "kind" not in table:
-        raise keyed(source, f"{path}.kind", "a kind is required")
+        problems.append(str(keyed(source, f"{path}.kind", "a kind is required")))
+        return None
     try:
         cls = registry.get(table["kind"])
-    except KeyError as exc:
-        raise keyed(source, f"{path}.kind", exc.args[0]) from None
+    except (KeyError, TypeError) as exc:
+        problems.append(str(keyed(source, f"{path}.kind", exc.args[0] if isinstance(exc, KeyError) else "must be a name")))
+        return None
     try:
         return cls.Config.model_validate(table)
     except ValidationError as exc:
-        raise ScenarioError(_validation_message(source, data, exc, key)) from None
+        problems += validation.validation_problems(source, data, exc, key)
+        return None

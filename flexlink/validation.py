@@ -59,7 +59,7 @@ def validation_problems(source: str, data: Any, exc: ValidationError, prefix: tu
             parent = key_path(data, prefix + tuple(err["loc"][:-1]))
             missing.setdefault(parent, []).append(str(err["loc"][-1]))
     by_key: dict[str, list[str]] = {}
-    for err in errors:
+    for err in sorted(errors, key=lambda e: e["type"] != "extra_forbidden"):  # unknown keys first
         key = key_path(data, prefix + tuple(err["loc"]))
         if err["type"] == "extra_forbidden":
             parent, _, name = key.rpartition(".")

@@ -129,7 +129,7 @@ def test_documented_entity_paths_with_their_sample_counts(run):
     assert bars["shape"] == [int(band * record / RECORD_RATE) + 1]
     text = rrd["/metrics"][0].column("TextDocument:text").to_pylist()[0][0]
     assert "step.pd.overshoot_pct" in text and "vibration.tip.peaks_hz" in text
-    report = json.loads((folder / "metrics.json").read_text())
+    report = json.loads((folder / "run.metrics.json").read_text())
     assert report["scenario"] == "hub_step" and report["duration"] == DURATION
     assert report["metrics"]["effort.motor.peak"] == pytest.approx(2.0 * STEP)  # kp * step, at t0
 

@@ -37,9 +37,9 @@ def test_every_shipped_scenario_runs_and_writes_metrics(flexlink, tmp_path, scen
     out = flexlink("run", scenario, "--duration", "0.02", "--save", tmp_path / "run.rrd")
     assert out.exit_code == 0, out.stderr or out.exception
     assert (tmp_path / "run.rrd").stat().st_size > 0
-    report = json.loads((tmp_path / "metrics.json").read_text())  # beside the recording
+    report = json.loads((tmp_path / "run.metrics.json").read_text())  # beside the recording
     assert report["duration"] == 0.02 and isinstance(report["metrics"], dict)
-    assert sorted(os.listdir(tmp_path)) == ["metrics.json", "run.rrd"]  # no temporary files left
+    assert sorted(os.listdir(tmp_path)) == ["run.metrics.json", "run.rrd"]  # no temporary files left
 
 
 def test_installed_script_runs_headless_and_writes_metrics_in_the_current_folder(tmp_path):
@@ -55,8 +55,6 @@ BAD = {
     "unknown key": lambda tmp: (["run", tmp / "unknown_key.toml", "--save", tmp / "x.rrd"], "simulation.sped", tmp / "x.rrd"),
     "bad --set path": lambda tmp: (["run", SCENARIO, "--set", "links.nothere.elements=3", "--save", tmp / "x.rrd"],
                                    "links.nothere", tmp / "x.rrd"),
-    "missing output folder": lambda tmp: (["run", SCENARIO, "--save", tmp / "nofolder" / "x.rrd"], "nofolder/x.rrd",
-                                          tmp / "nofolder"),
     "output folder is a file": lambda tmp: (["run", SCENARIO, "--save", tmp / "a_file" / "x.rrd"], "a_file/x.rrd", None),
     "not a .rrd": lambda tmp: (["run", SCENARIO, "--save", tmp / "x.txt"], "x.txt", tmp / "x.txt"),
     "two sinks": lambda tmp: (["run", SCENARIO, "--save", tmp / "x.rrd", "--spawn"], "--spawn", tmp / "x.rrd"),
@@ -102,7 +100,7 @@ def test_failure_during_the_run_leaves_no_recording(flexlink, tmp_path, monkeypa
 def test_list_shows_every_shipped_scenario_with_its_description(flexlink):
     out = flexlink("list", "--dir", SCENARIOS)
     assert out.exit_code == 0, out.stderr
-    lines = {line.split()[0]: line for line in out.stdout.splitlines()}
+    lines = {Path(line.split()[0]).name: line for line in out.stdout.splitlines()}  # paths that run from here
     assert sorted(lines) == [p.name for p in SHIPPED]
     assert "spring-steel beam" in lines["seed004_clamped_chain.toml"]
 
