@@ -19,10 +19,33 @@ from flexlink import files
 from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError
 from flexlink.runner import Watcher
+from typer._click import ClickException  # typer vendors click
+from typer._click.exceptions import NoArgsIsHelpError
+from typer.core import TyperGroup
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+class _OneLineErrors(TyperGroup):
+    """Usage errors (an unknown option, a value of the wrong type, a missing argument) as one
+    ``flexlink: error:`` line naming the option, like every other error, instead of click's
+    usage block."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, False, **extra)
+        except NoArgsIsHelpError as exc:  # bare ``flexlink``: the help
+            exc.show()
+            sys.exit(exc.exit_code)
+        except ClickException as exc:
+            print(f"flexlink: error: {exc.format_message()}", file=sys.stderr)
+            sys.exit(exc.exit_code)
+        except typer.Abort:
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, cls=_OneLineErrors,
                   help="flexlink: flexible-link manipulator testbed on MuJoCo.")
-
 
 
 def _print_version(value: bool) -> None:
