@@ -217,6 +217,8 @@ def run(path: ScenarioArg,
     lost: list[str] = []  # a viewer that failed after the run
     with ExitStack() as stack:
         for out in (save, metrics_out):
+            if out is not None and out.is_dir():
+                fail(f"{out}: is a folder; give a file name")
             try:
                 if out is not None:
                     out.parent.mkdir(parents=True, exist_ok=True)

@@ -7,6 +7,7 @@ exception, so a sweep keeps going; the front ends format and write the record.
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Callable, Sequence
 from contextlib import AbstractContextManager, nullcontext
@@ -100,8 +101,8 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
         exp = Experiment.from_file(path, list(overrides))
     except ScenarioError as exc:
         return _invalid(record, str(exc), start)
-    except ValueError as exc:
-        return _invalid(record, f"{path}: {exc}", start)
+    except (ValueError, ArithmeticError) as exc:
+        return _invalid(record, _model_error(path, exc), start)
     sim = exp.scenario.simulation
     record.scenario, record.paper = exp.scenario.name, exp.scenario.paper
     record.duration = sim.duration if duration is None else duration
@@ -121,6 +122,17 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
         return _invalid(record, str(exc), start, "diverged")
     record.wall_s = time.perf_counter() - start
     return record
+
+
+def _model_error(path, exc: Exception) -> str:
+    """One line naming the key of an error from building the model: ``link 'X': ...`` (modes,
+    dampers) names ``links.X``; MuJoCo's compiler (a body too light, a degenerate inertia)
+    names ``links``, whose numbers make the bodies."""
+    text = " ".join(str(exc).split())
+    link = re.match(r"link '([^']+)': (.*)", text)
+    if link:
+        return f"{path}: links.{link.group(1)}: {link.group(2)}"
+    return f"{path}: links: MuJoCo cannot compile the model: {text}"
 
 
 def _invalid(record: RunRecord, message: str, start: float, status: str = "invalid") -> RunRecord:

@@ -219,6 +219,8 @@ def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
             raise keyed(source, f"--set {item!r}", "expected key.path=value")
         path, text = item.split("=", 1)
         keys = path.strip().split(".")
+        if not all(k.strip() for k in keys):
+            raise keyed(source, f"--set {item!r}", "expected key.path=value (an empty key)")
         node, schema = data, Scenario
         for depth, key in enumerate(keys[:-1]):
             field = schema.model_fields.get(key) if schema is not None else None
@@ -251,7 +253,7 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
     data = apply_overrides(data, overrides or [], source)
-    problems = validation.finite_problems(source, data)
+    problems = validation.number_problems(source, data)
     scenario = None
     try:
         scenario = Scenario.model_validate(data)
@@ -262,6 +264,7 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
                for section in INSTRUMENT_SECTIONS if isinstance(data.get(section, {}), dict)}
     configs["arm"] = _kind_config(ARMS, data.get("arm", {"kind": "bench"}), ("arm",), data, source, problems)
     if problems:
+        problems.sort(key=lambda line: ": unknown key" not in line)  # above what the value would break
         raise ScenarioError("\n".join(_unique_keys(problems)))
     scenario = scenario.model_copy(update=configs)
     scenario._source = source

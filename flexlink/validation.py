@@ -1,7 +1,8 @@
 """Checks of a scenario's raw TOML data beside its schema, every problem of a file at once.
 
-* every number is finite: TOML has ``inf`` and ``nan``, which the schema's bounds would let
-  through (``length = inf`` is "greater than 0") or report without the key;
+* every number is finite and at most ``LARGEST`` in magnitude: TOML has ``inf`` and ``nan``,
+  which the schema's bounds would let through (``length = inf`` is "greater than 0") or report
+  without the key, and a length of 1e300 overflows the beam's formulas;
 * unknown keys are reported as unknown, with the nearest missing key of the same table
   (``lenght``: "unknown key (did you mean 'length'?)") rather than hidden behind "Field
   required";
@@ -15,6 +16,8 @@ import math
 from typing import Any
 
 from pydantic import ValidationError
+
+LARGEST = 1e15  # no quantity of these testbeds comes near it in SI units (Young's moduli: ~1e11 Pa)
 
 
 def key_path(data: Any, loc: tuple) -> str:
@@ -35,19 +38,22 @@ def key_path(data: Any, loc: tuple) -> str:
     return ".".join(parts) or "(top level)"
 
 
-def non_finite(data: Any, prefix: str = "") -> list[tuple[str, float]]:
-    """(key path, value) of every inf or nan in nested tables and arrays."""
-    if isinstance(data, float):
-        return [] if math.isfinite(data) else [(prefix, data)]
+def bad_numbers(data: Any, prefix: str = "") -> list[tuple[str, str]]:
+    """(key path, problem) of every number in nested tables and arrays that is not finite or
+    beyond ``LARGEST``."""
+    if isinstance(data, (int, float)) and not isinstance(data, bool):
+        if isinstance(data, float) and not math.isfinite(data):
+            return [(prefix, f"must be a finite number, got {data}")]
+        return [] if abs(data) <= LARGEST else [(prefix, f"must be at most {LARGEST:g} in magnitude, got {data:g}")]
     if isinstance(data, dict):
-        return [hit for k, v in data.items() for hit in non_finite(v, f"{prefix}.{k}" if prefix else str(k))]
+        return [hit for k, v in data.items() for hit in bad_numbers(v, f"{prefix}.{k}" if prefix else str(k))]
     if isinstance(data, list):
-        return [hit for i, v in enumerate(data) for hit in non_finite(v, f"{prefix}[{i}]")]
+        return [hit for i, v in enumerate(data) for hit in bad_numbers(v, f"{prefix}[{i}]")]
     return []
 
 
-def finite_problems(source: str, data: dict) -> list[str]:
-    return [f"{source}: {key}: must be a finite number, got {value}" for key, value in non_finite(data)]
+def number_problems(source: str, data: dict) -> list[str]:
+    return [f"{source}: {key}: {problem}" for key, problem in bad_numbers(data)]
 
 
 def validation_problems(source: str, data: Any, exc: ValidationError, prefix: tuple = ()) -> list[str]:

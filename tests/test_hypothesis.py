@@ -1,0 +1,264 @@
+"""Property-based: hostile scenarios and arguments never give a traceback or a hang, and every
+error is one line naming its file and key (or the option).
+
+Scenario mutations of five shipped chain scenarios (a value replaced by an infinity, a NaN, an
+extreme, a wrong type; a key deleted, misspelt or added; the file truncated, corrupted or not
+UTF-8) and CLI argument sets (durations, --set paths and values, output paths, unknown options,
+the other commands), all run in process through typer's ``CliRunner`` with a 2 ms duration,
+each under an alarm so that a hang fails the test.
+"""
+
+import math
+import re
+import signal
+import string
+import time
+import tomllib
+from collections import Counter
+from contextlib import contextmanager
+
+import pytest
+import tomli_w
+from conftest import SCENARIOS
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from typer.testing import CliRunner
+
+from flexlink import cli
+
+BASES = ["seed004_single_link_pd_chain", "seed004_clamped_chain", "seed002_lsm_one_link_pd_chain",
+         "seed003_tube_pid_chain", "seed000_3prr_chirp_chain"]
+DATA = {name: tomllib.loads((SCENARIOS / f"{name}.toml").read_text()) for name in BASES}
+DURATION = "0.002"
+HANG_S = 60  # one example past this is a hang
+SETTINGS = dict(deadline=None, derandomize=True, database=None, suppress_health_check=list(HealthCheck))
+# tables whose keys the schema fixes (an added key is unknown there); [paper] and the name
+# tables (links, sensors, ...) take any key
+STRICT = re.compile(r"^(simulation|recording|arm|links\.\w+(\.material)?|sensors\.\w+|actuators\.\w+|controllers\.\w+)$")
+FILE_LEVEL = ("no such scenario file", "invalid TOML", "not UTF-8 text", "cannot read")
+KEY = r"(\(top level\)|--[\w-]+[^:]*|[A-Za-z_][\w.\[\]\"'-]*)"
+
+EXTREMES = [math.inf, -math.inf, math.nan, 0, 0.0, -1, -1e-9, 1e-300, 1e300, 1e-12, 2**63, -(2**63), 10**30,
+            True, False, "", "abc", "auto", [], [math.nan], [1, 2, 3], {}, {"kind": "nope"}]
+VALUES = st.one_of(st.sampled_from(EXTREMES), st.floats(), st.integers(-(2**70), 2**70),
+                   st.text(alphabet=string.printable, max_size=6), st.lists(st.floats(), max_size=3))
+NAME = st.text(alphabet=string.ascii_lowercase + "_", min_size=1, max_size=8)
+
+
+def paths(node, prefix=()):
+    """Every key path (tables, leaves, array elements) below ``node``."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield prefix + (k,)
+            yield from paths(v, prefix + (k,))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield prefix + (i,)
+            yield from paths(v, prefix + (i,))
+
+
+def dotted(path) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
+def parent_of(data, path):
+    node = data
+    for p in path[:-1]:
+        node = node[p]
+    return node
+
+
+@contextmanager
+def alarm(seconds: int):
+    def hang(signum, frame):
+        raise TimeoutError(f"no answer within {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, hang)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def invoke(*args):
+    with alarm(HANG_S):
+        return CliRunner().invoke(cli.app, [str(a) for a in args])
+
+
+def check_outcome(out, source: str | None, args=()) -> int:
+    """No traceback; exit 0, 2 (bad input) or 3 (diverged); an error is lines of
+    ``flexlink: error: <file>: <key>: message``, or naming the argument or option."""
+    assert out.exception is None or isinstance(out.exception, SystemExit), repr(out.exception)
+    assert out.exit_code in (0, 2, 3), (out.exit_code, out.output)
+    if out.exit_code:
+        lines = out.stderr.strip().splitlines()
+        assert lines, out.output
+        for line in lines:
+            assert line.startswith("flexlink: error: "), out.stderr
+            rest = line.removeprefix("flexlink: error: ")
+            if source is not None and rest.startswith(f"{source}: "):
+                rest = rest.removeprefix(f"{source}: ")
+                assert rest.startswith(FILE_LEVEL) or re.match(KEY + ": ", rest), line
+            else:
+                named = [str(a) for a in args if str(a)] + ["--", "Option", "Invalid value", "No such", "Missing", "Got unexpected"]
+                assert any(rest.startswith(n) for n in named), line
+    return out.exit_code
+
+
+@st.composite
+def mutation(draw):
+    """(label, base name, text of the mutated file, the key an error must name or None)."""
+    base = draw(st.sampled_from(BASES))
+    data = tomllib.loads((SCENARIOS / f"{base}.toml").read_text())
+    kind = draw(st.sampled_from(["value", "value", "value", "non-finite", "delete", "typo", "unknown", "file"]))
+    all_paths = list(paths(data))
+    if kind == "file":
+        text = (SCENARIOS / f"{base}.toml").read_text()
+        how = draw(st.sampled_from(["truncate", "insert", "empty", "binary"]))
+        at = draw(st.integers(0, len(text)))
+        if how == "truncate":
+            return "truncate", base, text[:at].encode(), None
+        if how == "insert":
+            return "insert", base, (text[:at] + draw(st.text(string.printable, min_size=1, max_size=3)) + text[at:]).encode(), None
+        if how == "empty":
+            return "empty", base, b"", None
+        return "binary", base, text[:at].encode() + b"\xff\xfe\x00" + text[at:].encode(), None
+    if kind == "unknown":
+        tables = [p for p in all_paths if isinstance(parent_of(data, p + ("x",)), dict) and STRICT.match(dotted(p))]
+        table = draw(st.sampled_from(tables))
+        key = "zz_" + draw(NAME)
+        parent_of(data, table + (key,))[key] = draw(VALUES)
+        return "unknown", base, tomli_w.dumps(data).encode(), f"{dotted(table + (key,))}: unknown key"
+    path = draw(st.sampled_from(all_paths))
+    parent = parent_of(data, path)
+    if kind == "delete":
+        if isinstance(parent, list):
+            del parent[path[-1]]
+        else:
+            del parent[path[-1]]
+        return "delete", base, tomli_w.dumps(data).encode(), None
+    if kind == "typo" and isinstance(parent, dict):
+        key = path[-1]
+        cut = draw(st.integers(0, len(key)))
+        wrong = key[:cut] + draw(st.sampled_from(string.ascii_lowercase)) + key[cut + 1 :]
+        if wrong not in parent:
+            parent[wrong] = parent.pop(key)
+        return "typo", base, tomli_w.dumps(data).encode(), None
+    if kind == "non-finite":
+        parent[path[-1]] = draw(st.sampled_from([math.inf, -math.inf, math.nan]))
+        return "non-finite", base, tomli_w.dumps(data).encode(), f"{dotted(path)}: must be a finite number"
+    parent[path[-1]] = draw(VALUES)
+    return "value", base, tomli_w.dumps(data).encode(), None
+
+
+def test_scenario_mutations(tmp_path, monkeypatch):
+    """500 mutated scenario files run through ``flexlink run``."""
+    monkeypatch.chdir(tmp_path)
+    seen, start = Counter(), time.perf_counter()
+
+    @settings(max_examples=500, **SETTINGS)
+    @given(mutation())
+    def check(case):
+        label, base, content, named = case
+        source = tmp_path / f"{base}.toml"
+        source.write_bytes(content)
+        out = invoke("run", source, "--duration", DURATION)
+        code = check_outcome(out, str(source))
+        if named is not None:
+            assert code == 2 and named in out.stderr, (named, out.stderr)
+        seen[label, code] += 1
+
+    check()
+    print(f"{sum(seen.values())} scenario mutations in {time.perf_counter() - start:.0f} s:", dict(seen))
+    assert sum(seen.values()) >= 500
+
+
+SET_VALUES = ["inf", "-inf", "nan", "1e999", "-1", "0", "1e-12", "[nan, 0, 0]", "'x'", "{", "[", "true", '"auto"',
+              "1e300", "[]", "{kind = 'nope'}", "2e-5", '"RK4"', '"discrete"', "40", "0.5"]
+
+
+@st.composite
+def arguments(draw, folder):
+    """An argument list for one of the commands, with hostile values."""
+    base = draw(st.sampled_from(BASES[:3]))
+    scenario = SCENARIOS / f"{base}.toml"
+    keys = [dotted(p) for p in paths(DATA[base])] + ["links.nothere.length", "simulation.lenght", "a..b", "", "="]
+    sets = []
+    for _ in range(draw(st.integers(0, 3))):
+        key = draw(st.sampled_from(keys))
+        value = draw(st.one_of(st.sampled_from(SET_VALUES), st.text(string.printable, max_size=5)))
+        sets += ["--set", draw(st.sampled_from([f"{key}={value}", key, f"{key}=", f"={value}"]))]
+    outputs = ["x.rrd", "sub/dir/x.rrd", "x.txt", "a_file/x.rrd", "", "/proc/x.rrd", ".", "x"]
+    command = draw(st.sampled_from(["run", "run", "run", "modes", "export", "list", "view", "bogus"]))
+    if command == "run":
+        args = ["run", scenario, *sets]
+        if draw(st.booleans()):
+            duration = draw(st.one_of(st.sampled_from(["inf", "nan", "-1", "0", "1e-9", "abc", "1e308", DURATION]),
+                                      st.floats(1e-6, 0.003).map(str)))
+            args += ["--duration", duration]
+        else:
+            args += ["--duration", DURATION]
+        if draw(st.booleans()):
+            args += [draw(st.sampled_from(["--save", "--metrics"])), folder / draw(st.sampled_from(outputs))]
+        if draw(st.booleans()):
+            args += [draw(st.sampled_from(["--force", "--bogus", "--spawn", "--connect"]))]
+        return args
+    if command == "modes":
+        return ["modes", scenario, "-n", draw(st.sampled_from(["0", "-1", "1", "3", "50", "1000000000", "x"])), *sets]
+    if command == "export":
+        return ["export", scenario, "-o", folder / draw(st.sampled_from(outputs)), *sets]
+    if command == "list":
+        return ["list", "--dir", draw(st.sampled_from([folder, folder / "nothere", folder / "a_file", SCENARIOS]))]
+    if command == "view":
+        return ["view", draw(st.sampled_from([folder / "nothere.rrd", folder / "a_file", folder]))]
+    return ["bogus", scenario]
+
+
+def test_cli_argument_sets(tmp_path, monkeypatch):
+    """200 argument sets for run, modes, export, list and view."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    (tmp_path / "a_file").write_text("")
+    (tmp_path / "latin1.toml").write_bytes(b'name = "caf\xe9"\n')  # for list --dir
+    seen, start = Counter(), time.perf_counter()
+
+    @settings(max_examples=200, **SETTINGS)
+    @given(arguments(tmp_path))
+    def check(args):
+        out = invoke(*args)
+        source = next((str(a) for a in args if str(a).endswith(".toml")), None)
+        seen[str(args[0]), check_outcome(out, source, args)] += 1
+
+    check()
+    print(f"{sum(seen.values())} argument sets in {time.perf_counter() - start:.0f} s:", dict(seen))
+    assert sum(seen.values()) >= 200
+
+
+@pytest.mark.parametrize("text, named", [
+    ("[links.beam]\nlenght = 0.5", "links.beam.lenght: unknown key (did you mean 'length'?)"),
+    ("[links.beam]\nlength = inf", "links.beam.length: must be a finite number, got inf"),
+    ("[links.beam.material]\nyoung = inf", "links.beam.material.young: must be a finite number, got inf"),
+    ("[simulation]\ngravity = [nan, 0, 0]", "simulation.gravity[0]: must be a finite number, got nan"),
+    ("[simulation]\nduration = inf", "simulation.duration: must be a finite number, got inf"),
+])
+def test_the_issue_cases_name_their_key(tmp_path, monkeypatch, text, named):
+    """The inputs issue 10 found reported without their key (or with a traceback)."""
+    monkeypatch.chdir(tmp_path)
+    table, line = text.split("\n")
+    data = tomllib.loads((SCENARIOS / "seed004_clamped_chain.toml").read_text())
+    node = data
+    for key in table.strip("[]").split("."):
+        node = node.setdefault(key, {})
+    node.update(tomllib.loads(line))
+    if "lenght" in line:
+        del data["links"]["beam"]["length"]
+    path = tmp_path / "x.toml"
+    path.write_text(tomli_w.dumps(data))
+    out = invoke("run", path, "--duration", DURATION)
+    assert out.exit_code == 2 and f"flexlink: error: {path}: {named}" in out.stderr.splitlines(), out.stderr
