@@ -17,7 +17,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-LARGEST = 1e15  # no quantity of these testbeds comes near it in SI units (Young's moduli: ~1e11 Pa)
+LARGEST = 1e20  # SI units: Young's moduli are ~1e11 Pa, rigid stand-ins in the tests 2e15; lengths enter to the 6th power
 
 
 def key_path(data: Any, loc: tuple) -> str:
