@@ -237,22 +237,27 @@ def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
     return data
 
 
+def read_toml(path: Path, what: str) -> dict:
+    """The tables of the TOML file ``path`` (a ``what``: scenario, reproduction); a missing or
+    broken file is a one-line error naming it."""
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such {what} file")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
+
+
 def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     """The validated scenario of a TOML file with ``--set`` style overrides. Every problem of
     the file is reported at once, one ``file: key: message`` line each (``flexlink.validation``)."""
     path = Path(path)
     source = str(path)
-    if not path.is_file():
-        raise ScenarioError(f"{source}: no such scenario file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{source}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})") from None
-    except OSError as exc:
-        raise ScenarioError(f"{source}: cannot read: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
-    data = apply_overrides(data, overrides or [], source)
+    data = apply_overrides(read_toml(path, "scenario"), overrides or [], source)
     problems = validation.number_problems(source, data)
     scenario = None
     try:

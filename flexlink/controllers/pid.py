@@ -16,7 +16,7 @@ import numpy as np
 from pydantic import Field
 
 from flexlink.controllers.base import Controller, ControllerConfig
-from flexlink.signals import Constant, Signal
+from flexlink.signals import Constant, Signal, bound
 
 
 class PIDConfig(ControllerConfig):
@@ -34,6 +34,13 @@ class PID(Controller):
     input_ports = ("measured", "rate")
     required_ports = 1
 
+    def __init__(self, name, config):
+        self.reference = config.reference  # bound to the rig and the rate in ``bind``
+        super().__init__(name, config)
+
+    def bind(self, rig):
+        self.reference = bound(self.config.reference, rig, self.config.rate, "reference")
+
     def reset(self) -> None:
         self.integral = 0.0
         self.previous: float | None = None
@@ -46,7 +53,7 @@ class PID(Controller):
         else:
             rate = 0.0 if self.previous is None else (y - self.previous) / self.dt
             self.previous = y
-        error = float(c.reference(t)) - y
+        error = float(self.reference(t)) - y
         u = c.kp * error + c.ki * (self.integral + error * self.dt) - c.kd * rate
         limit = c.output_limit
         if limit is None or abs(u) < limit:
@@ -66,5 +73,12 @@ class OpenLoop(Controller):
     Config = OpenLoopConfig
     input_ports = ()
 
+    def __init__(self, name, config):
+        self.signal = config.signal  # bound to the rig and the rate in ``bind``
+        super().__init__(name, config)
+
+    def bind(self, rig):
+        self.signal = bound(self.config.signal, rig, self.config.rate, "signal")
+
     def step(self, t, inputs):
-        return np.full(len(self.config.outputs), float(self.config.signal(t)))
+        return np.full(len(self.config.outputs), float(self.signal(t)))
