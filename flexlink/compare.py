@@ -69,7 +69,8 @@ from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, Validatio
 from flexlink import files, metrics
 from flexlink.errors import ScenarioError, keyed
 from flexlink.metrics import Undefined
-from flexlink.scenario import _validation_message, read_toml
+from flexlink.scenario import read_toml
+from flexlink.validation import validation_problems
 
 WORKERS = 2
 
@@ -315,9 +316,9 @@ def load(path: str | Path) -> Loaded:
     try:
         rep = Reproduction.model_validate(data)
     except ValidationError as exc:
-        message = _validation_message(source, data, exc)
         # a cross-reference error names its key itself: "file: (top level): rows[2].run: ..."
-        raise ScenarioError(message.replace(": (top level): ", ": ", 1)) from None
+        problems = [line.replace(": (top level): ", ": ", 1) for line in validation_problems(source, data, exc)]
+        raise ScenarioError("\n".join(problems)) from None
     loaded = Loaded(rep, source, path.parent)
     for name in rep.runs:
         if not loaded.scenario_path(name).is_file():
