@@ -252,8 +252,10 @@ def _panels(exp) -> list:
     views = [rrb.TimeSeriesView(origin="/", contents=paths, name=quantity) for quantity, paths in groups.items()]
     if exp.actuators:
         views.append(rrb.TimeSeriesView(origin="/actuators", name="command"))
-    if any(getattr(c.config, "reference", None) is not None for c in exp.controllers.values()):
-        views.append(rrb.TimeSeriesView(origin="/controllers", name="reference and error"))
+    tracked = [f"/controllers/{_part(name)}/{series}" for name, c in exp.controllers.items()
+               if getattr(c.config, "reference", None) is not None for series in ("reference", "error")]
+    if tracked:  # the controllers' other outputs (their bus ports) stay in the entity tree
+        views.append(rrb.TimeSeriesView(origin="/", contents=tracked, name="reference and error"))
     return views
 
 
