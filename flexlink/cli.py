@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -18,18 +19,59 @@ from flexlink import files
 from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError
 from flexlink.runner import Watcher
+from typer._click import ClickException  # typer vendors click
+from typer._click.exceptions import NoArgsIsHelpError
+from typer.core import TyperGroup
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+class _OneLineErrors(TyperGroup):
+    """Usage errors (an unknown option, a value of the wrong type, a missing argument) as one
+    ``flexlink: error:`` line naming the option, like every other error, instead of click's
+    usage block."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, False, **extra)
+        except NoArgsIsHelpError as exc:  # bare ``flexlink``: the help
+            exc.show()
+            sys.exit(exc.exit_code)
+        except ClickException as exc:
+            print(f"flexlink: error: {exc.format_message()}", file=sys.stderr)
+            sys.exit(exc.exit_code)
+        except typer.Abort:
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, cls=_OneLineErrors,
                   help="flexlink: flexible-link manipulator testbed on MuJoCo.")
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from importlib.metadata import version
+
+        print(f"flexlink {version('flexlink')}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(_: Annotated[bool, typer.Option("--version", callback=_print_version, is_eager=True,
+                                              help="Print the version and exit.")] = False) -> None:
+    """flexlink: flexible-link manipulator testbed on MuJoCo."""
+
 
 ScenarioArg = Annotated[Path, typer.Argument(help="Scenario TOML file.")]
 SetOpt = Annotated[Optional[list[str]], typer.Option("--set", help="Override a scenario key: key.path=value.")]
 
 
-def fail(message: str) -> None:
-    """Print a one-line error and exit non-zero."""
-    print(f"flexlink: error: {message}", file=sys.stderr)
-    raise typer.Exit(2)
+def fail(message: str, code: int = 2) -> None:
+    """Print the error (one line per problem) and exit with ``code`` (2: bad input, 3: the
+    simulation diverged)."""
+    for line in message.splitlines() or [""]:
+        print(f"flexlink: error: {line}", file=sys.stderr)
+    raise typer.Exit(code)
 
 
 def _checked(path: Path, make):
@@ -52,22 +94,28 @@ def _experiment(path: Path, overrides: list[str] | None):
 def modes(path: ScenarioArg, json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
           n: Annotated[Optional[int], typer.Option("--modes", "-n", min=1, help="Modes per link.")] = None,
           set_: SetOpt = None) -> None:
-    """Model vs analytic bending frequencies and realised damping of every link."""
-    from flexlink.analysis import modes_report
+    """Model vs reference bending frequencies (analytic, or an FE model of the assembly) and
+    realised damping of every link."""
+    from flexlink.analysis import ModesError, modes_report
 
-    report = modes_report(_experiment(path, set_).rig, n)
+    rig = _experiment(path, set_).rig
+    try:
+        report = modes_report(rig, n)
+    except ModesError as exc:
+        fail(f"{path}: {exc}")
     if json_out:
         print(json.dumps(report, indent=2))
         return
     console = Console()
     console.print(f"[bold]{report['scenario']}[/]  dt = {report['timestep']:g} s, integrator {report['integrator']}")
     for name, row in report["links"].items():
-        table = Table(title=f"link {name}: {row['discretization']}, {row['elements']} elements; analytic: {row['analytic_case']}")
-        for col in ("mode", "model Hz", "analytic Hz", "error %", "zeta model", "zeta requested"):
+        table = Table(title=f"link {name}: {row['discretization']}, {row['elements']} elements; "
+                            f"analytic case: {row['analytic_case']}; reference: {row['reference']}")
+        for col in ("mode", "model Hz", "reference Hz", "error %", "zeta model", "zeta requested"):
             table.add_column(col, justify="right")
         req = row["requested_damping_ratio"]
-        for i, (fm, fa, err, z) in enumerate(zip(row["model_hz"], row["analytic_hz"], row["error_pct"], row["damping_ratio"])):
-            table.add_row(str(i + 1), f"{fm:.4f}", f"{fa:.4f}", f"{err:+.3f}", f"{z:.5f}",
+        for i, (fm, fr, err, z) in enumerate(zip(row["model_hz"], row["reference_hz"], row["error_pct"], row["damping_ratio"])):
+            table.add_row(str(i + 1), f"{fm:.4f}", f"{fr:.4f}", f"{err:+.3f}", f"{z:.5f}",
                           f"{req[i]:.5f}" if i < len(req) else "-")
         console.print(table)
 
@@ -76,8 +124,11 @@ def modes(path: ScenarioArg, json_out: Annotated[bool, typer.Option("--json", he
 def export(path: ScenarioArg,
            output: Annotated[Path, typer.Option("--output", "-o", help="MJCF file to write.")],
            set_: SetOpt = None) -> None:
-    """Write the complete MJCF of a scenario; it loads in stock MuJoCo."""
-    xml = _experiment(path, set_).rig.to_xml()
+    """Write the complete MJCF of a scenario; it loads in stock MuJoCo (actuators that act from
+    Python are listed in a comment)."""
+    from flexlink.export import mjcf
+
+    xml = mjcf(_experiment(path, set_))
     write_atomic(output, xml)
     print(f"wrote {output}")
 
@@ -151,16 +202,20 @@ def _print_metrics(rows) -> None:
 
 @app.command()
 def run(path: ScenarioArg,
-        save: Annotated[Optional[Path], typer.Option("--save", help="Write the rerun recording to PATH.rrd.")] = None,
+        save: Annotated[Optional[Path], typer.Option(
+            "--save", help="Write the rerun recording to this .rrd file (its folder is created).")] = None,
         spawn: Annotated[bool, typer.Option("--spawn", help="Stream to a new rerun viewer.")] = False,
         connect: Annotated[Optional[str], typer.Option(
             "--connect", help="Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")] = None,
         duration: Annotated[Optional[float], typer.Option("--duration", help="Seconds (default: the scenario's).")] = None,
         metrics_out: Annotated[Optional[Path], typer.Option(
-            "--metrics", help="Metrics JSON (default: metrics.json beside the recording, or here).")] = None,
+            "--metrics", help="Metrics JSON (default: <stem>.metrics.json beside the recording, else metrics.json here).")] = None,
+        force: Annotated[bool, typer.Option(
+            "--force", help="Run even if the estimated wall time is beyond the limit (10 min).")] = False,
         set_: SetOpt = None) -> None:
-    """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON."""
-    from flexlink import metrics, recording
+    """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON.
+    Exit status: 0 done, 2 bad input, 3 the simulation diverged, 130/143 interrupted."""
+    from flexlink import budget, metrics, recording
     from flexlink.runner import Watchers, run_one
 
     sinks = [flag for flag, given in (("--save", save), ("--spawn", spawn), ("--connect", connect)) if given]
@@ -168,10 +223,17 @@ def run(path: ScenarioArg,
         fail(f"{' and '.join(sinks)}: give one of --save, --spawn, --connect")
     if save is not None and save.suffix != ".rrd":
         fail(f"--save {save}: a recording is a .rrd file")
-    if duration is not None and not duration > 0:
-        fail(f"--duration {duration:g}: must be > 0")
-    metrics_out = metrics_out or (save.parent if save else Path(".")) / "metrics.json"
+    metrics_out = metrics_out or (save.with_suffix(".metrics.json") if save else Path("metrics.json"))
+    lost: list[str] = []  # a viewer that failed after the run
     with ExitStack() as stack:
+        for out in (save, metrics_out):
+            if out is not None and out.is_dir():
+                fail(f"{out}: is a folder; give a file name")
+            try:
+                if out is not None:
+                    out.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                fail(f"{out}: cannot create its folder: {exc.strerror}")
         rrd_tmp = stack.enter_context(atomic_output(save)) if save else None
         json_tmp = stack.enter_context(atomic_output(metrics_out))
 
@@ -181,16 +243,19 @@ def run(path: ScenarioArg,
                 recorder = None
                 if sinks:
                     inner.enter_context(_failing_on(recording.RecordingError))
-                    recorder = inner.enter_context(recording.record(exp, save=rrd_tmp, spawn=spawn, connect=connect))
+                    recorder = inner.enter_context(recording.record(exp, save=rrd_tmp, spawn=spawn, connect=connect,
+                                                                    lost=lost))
                 shown = exp.scenario.simulation.duration if duration is None else duration
                 yield Watchers(recorder, inner.enter_context(_progress(shown)))
 
-        record = run_one(path, set_ or [], duration, watch=watch)
+        record = run_one(path, set_ or [], duration, watch=watch, wall_limit_s=None if force else budget.WALL_LIMIT_S)
         if not record.ok:
-            fail(record.error)
+            fail(record.error, 3 if record.status == "diverged" else 2)
         json_tmp.write_text(json.dumps(record.report(), indent=2, allow_nan=False) + "\n")
     for warning in record.warnings:
         print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
+    for message in lost:
+        print(f"flexlink: warning: {message}; the metrics are kept", file=sys.stderr)
     rows = metrics.comparison(record.metrics, record.paper)
     if rows:
         _print_metrics(rows)
@@ -213,28 +278,42 @@ def _scenario_folder(folder: Path | None) -> Path:
 
 @app.command("list")
 def list_(folder: Annotated[Optional[Path], typer.Option("--dir", help="Folder of scenario files.")] = None) -> None:
-    """The scenarios in a folder with their one-line descriptions."""
+    """The scenarios in a folder with their one-line descriptions, as paths that run from here."""
     folder = _scenario_folder(folder)
-    files = sorted(folder.glob("*.toml"))
-    width = max((len(f.name) for f in files), default=0)
-    for f in files:
+    paths = sorted(folder.glob("*.toml"))
+    names = [_runnable(f) for f in paths]
+    width = max(map(len, names), default=0)
+    for f, name in zip(paths, names):
         try:
             description = scenario_mod.load(f).description
         except ScenarioError as exc:
-            description = f"(invalid: {exc})"
-        print(f"{f.name:<{width}}  {description}")
+            first, *more = str(exc).splitlines()
+            description = f"(invalid: {first}" + (f" (+{len(more)} more))" if more else ")")
+        print(f"{name:<{width}}  {description}")
+
+
+def _runnable(path: Path) -> str:
+    """``path`` as given from the current folder, else absolute."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path.resolve())
 
 
 @app.command()
 def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]) -> None:
     """Open a recording in the rerun viewer."""
-    from flexlink.recording import viewer_executable
+    from flexlink.recording import RecordingError, check_display, viewer_executable
 
     if not path.is_file():
         fail(f"{path}: no such recording")
     exe = viewer_executable()
     if exe is None:
         fail("no rerun viewer found (install rerun-sdk)")
+    try:
+        check_display(str(path))
+    except RecordingError as exc:
+        fail(str(exc))
     raise typer.Exit(subprocess.call([exe, str(path)]))
 
 
@@ -516,7 +595,17 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
         raise typer.Exit(1)
 
 
+def _interrupted(signum, frame) -> None:
+    """SIGTERM and SIGINT: unwind (the outputs' temporaries are removed on the way) and exit
+    128 + the signal's number with one line."""
+    name = signal.Signals(signum).name
+    print(f"flexlink: interrupted by {name}: nothing written under the requested names", file=sys.stderr)
+    raise SystemExit(128 + signum)
+
+
 def main() -> None:
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(signum, _interrupted)
     app()
 
 
