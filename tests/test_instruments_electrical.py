@@ -134,3 +134,14 @@ def test_invalid_configs_are_rejected(kwargs, message):
 def test_corner_above_nyquist_is_rejected():
     with pytest.raises(ValueError, match="Nyquist"):
         ElectricalChain(lowpass_hz=6000.0).realise(FS, np.random.default_rng(0))
+
+
+def test_a_scalar_channel_gives_the_same_samples_as_a_vector_one():
+    """The scalar path (float arithmetic, noise drawn in blocks) and the array path produce the
+    same numbers from the same generator, bit for bit, past a block boundary."""
+    chain = ElectricalChain(gain=1000.0, highpass_hz=1.0, lowpass_hz=200.0, offset=0.1, noise_std=1e-3,
+                            saturation=(-5.0, 5.0))
+    scalar = chain.realise(1000.0, np.random.default_rng(11))
+    vector = chain.realise(1000.0, np.random.default_rng(11))
+    x = 0.004 * np.sin(np.arange(3000) / 7.0)
+    np.testing.assert_array_equal([scalar(v) for v in x], [vector(np.array([v]))[0] for v in x])

@@ -14,6 +14,8 @@ from typing import Annotated
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+NOISE_BLOCK = 1024  # noise samples drawn at a time for a scalar channel
+
 Positive = Annotated[float, Field(gt=0)]
 
 
@@ -95,6 +97,8 @@ class RealisedChain:
             if fc is not None
         ]
         self.neutral = config == ElectricalChain()
+        self._noise: list[float] = []  # a block of noise samples for the scalar path
+        self._drawn = 0
         if config.adc_bits is not None:
             lo, hi = config.adc_range
             self.lsb = (hi - lo) / 2**config.adc_bits
@@ -105,10 +109,11 @@ class RealisedChain:
             f.reset()
 
     def __call__(self, x):
-        c = self.config
         if self.neutral:  # the loop calls every chain at every sample: skip the no-op stages
             return x
-        scalar = np.ndim(x) == 0
+        if np.ndim(x) == 0:
+            return self._scalar(float(x))
+        c = self.config
         y = c.gain * np.asarray(x, dtype=float)
         for f in self._filters:
             y = f(y)
@@ -119,7 +124,26 @@ class RealisedChain:
             y = np.clip(y, *c.saturation)
         if c.adc_bits is not None:
             y = self._quantise(y)
-        return float(y) if scalar else y
+        return y
+
+    def _scalar(self, x: float) -> float:
+        """The same stages in float arithmetic (a single channel, once per sample instant); the
+        noise is drawn from the generator in blocks, which gives the same sequence."""
+        c = self.config
+        y = c.gain * x
+        for f in self._filters:
+            y = f(y)
+        y = y + c.offset
+        if c.noise_std > 0:
+            if self._drawn == len(self._noise):
+                self._noise, self._drawn = self.rng.normal(0.0, c.noise_std, size=NOISE_BLOCK).tolist(), 0
+            y = y + self._noise[self._drawn]
+            self._drawn += 1
+        if c.saturation is not None:
+            y = min(max(y, c.saturation[0]), c.saturation[1])
+        if c.adc_bits is not None:
+            y = float(self._quantise(y))
+        return y
 
     def _quantise(self, y):
         """Mid-tread ADC: codes k = 0 .. 2^bits - 1 at min + k LSB, LSB = (max - min) / 2^bits;
