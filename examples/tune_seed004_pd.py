@@ -74,7 +74,7 @@ def main() -> None:
     tuned = tuple(float(v) for v in np.exp(res.x))
     tuned_cost, tuned_sums = episode(e, *tuned)
     wall = time.perf_counter() - start
-    print(f"weights (1 / hand-tuned episode sums): " + ", ".join(f"{k} {w:.4g}" for k, w in weights.items()))
+    print("weights (1 / hand-tuned episode sums): " + ", ".join(f"{k} {w:.4g}" for k, w in weights.items()))
     print(f"hand-tuned K_p = {hand[0]:.4g}, K_v = {hand[1]:.4g}: cost {hand_cost:.4f}")
     print(f"tuned      K_p = {tuned[0]:.4g}, K_v = {tuned[1]:.4g}: cost {tuned_cost:.4f} "
           f"({100 * (1 - tuned_cost / hand_cost):.1f} % lower; terms "

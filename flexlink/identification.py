@@ -110,7 +110,7 @@ def fit_pct(model: ARX, u: np.ndarray, y: np.ndarray, segments: list[tuple[int, 
     """Ljung's fit 100 (1 - |y - y_sim| / |y - mean y|) over ``segments``, the model simulated
     over each from the measured past outputs and inputs."""
     p = lag(len(model.a) - 1, len(model.b), model.nk)
-    err, ref, ys = [], [], []
+    err, ys = [], []
     for s, e in segments:
         s0 = s + p
         if e - s0 < 1:

@@ -6,7 +6,6 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import build
-from test_modes import decays
 
 from flexlink import modal
 from flexlink.rig import DT_MARGIN, modal_stability_limit, sample_period, stability_limit
