@@ -437,7 +437,9 @@ def _readers(sensors: list, sensor_slots: dict) -> tuple[list, list]:
     batches = []
     for adr, members in groups.items():
         slots = np.concatenate([np.arange(sl.start, sl.stop) for sl, _, _ in members])
-        chains = [(sl, sensor.chain) for sl, sensor, _ in members if not sensor.chain.neutral]
+        # a one-channel sensor's chain gets its slot as a number, so it runs on floats
+        chains = [(sl.start if sl.stop - sl.start == 1 else sl, sensor.chain)
+                  for sl, sensor, _ in members if not sensor.chain.neutral]
         W = np.vstack([gain[:, None] * W for _, _, (gain, W, _) in members])
         adr = np.array(adr)
         if np.all(np.diff(adr) == 1):  # contiguous (a chain's hinges): a view, not a copy
