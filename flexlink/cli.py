@@ -188,10 +188,16 @@ def _failing_on(error: type[Exception]):
         fail(str(exc))
 
 
-def _print_metrics(rows) -> None:
+def _table_console(piped_width: int) -> Console:
+    """A console for a wide table: ``piped_width`` columns when there is no terminal to fit."""
     console = Console()
     if not console.is_terminal:
-        console.width = 160  # piped: no terminal to fit
+        console.width = piped_width
+    return console
+
+
+def _print_metrics(rows) -> None:
+    console = _table_console(160)
     table = Table(title="metrics")
     for col in ("metric", "simulated", "paper", "error %"):
         table.add_column(col, justify="left" if col == "metric" else "right", overflow="fold")
@@ -578,9 +584,7 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
     if json_out:
         print(json.dumps(report, indent=2, allow_nan=False))
     else:
-        console = Console()
-        if not console.is_terminal:
-            console.width = 200
+        console = _table_console(200)
         table = Table(title=f"{result.reproduction}: {result.passed} passed, {result.failed} failed")
         for col in ("run", "metric", "simulated", "paper", "tolerance", "pass", "source"):
             table.add_column(col, justify="right" if col in ("simulated", "paper") else "left", overflow="fold")

@@ -105,9 +105,9 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
     try:
         exp = Experiment.from_file(path, list(overrides))
     except ScenarioError as exc:
-        return _invalid(record, str(exc), start)
+        return _ended(record, str(exc), start)
     except (ValueError, ArithmeticError) as exc:
-        return _invalid(record, _model_error(path, exc), start)
+        return _ended(record, _model_error(path, exc), start)
     sim = exp.scenario.simulation
     record.scenario, record.paper = exp.scenario.name, exp.scenario.paper
     record.duration = sim.duration if duration is None else duration
@@ -116,7 +116,7 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
         problem = budget.check(exp, record.duration, "simulation.duration" if duration is None else "--duration",
                                wall_limit_s)
         if problem:
-            return _invalid(record, problem, start)
+            return _ended(record, problem, start)
         with (watch(exp) if watch is not None else nullcontext()) as watcher:
             hooks = {} if watcher is None else {"on_sample": watcher.on_sample, "on_series": watcher.on_series}
             record.result = exp.run(record.duration, seed=record.seed, **hooks)
@@ -125,7 +125,7 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
             if watcher is not None:
                 watcher.finish(record.result, record.metrics)
     except DivergenceError as exc:
-        return _invalid(record, str(exc), start, "diverged")
+        return _ended(record, str(exc), start, "diverged")
     record.wall_s = time.perf_counter() - start
     return record
 
@@ -141,7 +141,8 @@ def _model_error(path, exc: Exception) -> str:
     return f"{path}: links: MuJoCo cannot compile the model: {text}"
 
 
-def _invalid(record: RunRecord, message: str, start: float, status: str = "invalid") -> RunRecord:
+def _ended(record: RunRecord, message: str, start: float, status: str = "invalid") -> RunRecord:
+    """The record of a run that ended early with ``status`` and its one-line ``message``."""
     record.status, record.error = status, message
     record.wall_s = time.perf_counter() - start
     return record
