@@ -388,10 +388,15 @@ def identify(path: ScenarioArg,
              plot: Annotated[Optional[Path], typer.Option("--plot", help="Write measured vs ARX spectra to PNG.")] = None,
              tune_pid: Annotated[Optional[str], typer.Option(
                  "--tune-pid", help="Tune the discrete PD of eq. 2 on the ARX model for these modes [Hz], e.g. 245.9,691.")] = None,
+             design: Annotated[Optional[str], typer.Option(
+                 "--design", help="Design a controller on the ARX model: lqg (needs -o).")] = None,
+             controller: Annotated[Optional[Path], typer.Option(
+                 "-o", "--controller", help="Write the designed controller (.npz for the statespace kind).")] = None,
              set_: SetOpt = None) -> None:
     """Seed 003: run the scenario, fit an ARX model (eq. 1) from --input to --output, report the
     held-out fit, resonances and damping; with --tune-pid, PD gains for the pid kind tuned on
-    the identified model."""
+    the identified model; with --design lqg -o FILE, an LQG controller designed on the
+    identified resonances up to --band (``identification.design_lqg``) for the statespace kind."""
     import numpy as np
 
     from flexlink import identification
@@ -402,6 +407,10 @@ def identify(path: ScenarioArg,
         targets = [float(f) for f in tune_pid.split(",")] if tune_pid else None
     except ValueError:
         fail(f"--tune-pid {tune_pid}: frequencies in Hz, comma-separated")
+    if design not in (None, "lqg"):
+        fail(f"--design {design}: the one design is lqg")
+    if (design is None) != (controller is None):
+        fail("--design and -o go together")
     exp = _experiment(path, set_)
     result = exp.run(duration)
     u, y, dt = _checked(path, lambda: identification.from_result(result, input_, output))
@@ -410,6 +419,11 @@ def identify(path: ScenarioArg,
     if targets:
         grid = np.concatenate([-np.logspace(-4, 0, 9)[::-1], [0.0], np.logspace(-4, 0, 9)])
         report["pid"] = _checked(path, lambda: identification.tune_pid(found.model, targets, grid, np.r_[0.0, np.logspace(-8, -3, 11)]))
+    if design:
+        made = _checked(path, lambda: identification.design_lqg(found.model, band))
+        with _failing_on(OSError), files.atomic_output(controller) as tmp:
+            identification.save_controller(made.pop("controller"), tmp)
+        report["design"] = {"method": design, "file": str(controller), **made}
     if plot is not None:
         with _failing_on(OSError), files.atomic_output(plot) as tmp:
             identification.plot(found, u, y, tmp)
@@ -423,6 +437,12 @@ def identify(path: ScenarioArg,
         pid = report["pid"]
         print(f"  PD on the model (eq. 2): kp = {pid['kp']:g}, kd = {pid['kd']:g}: least damping of the "
               f"target modes {pid['min_damping']:.4f}")
+    if design:
+        made = report["design"]
+        print(f"  LQG (rho = {made['rho']:.4g}) -> {controller}: on the ARX model gain margin "
+              f"{made['arx']['gain_margin_db']:.1f} dB, phase margin {made['arx']['phase_margin_deg']:.1f} deg")
+        for f, z in zip(made["arx"]["modes_hz"], made["arx"]["damping"]):
+            print(f"  closed loop {f:9.3f} Hz  damping {z:.5f}")
 
 # ---- LTI models -------------------------------------------------------------------------
 def _names(option: str, value: str) -> list[str]:

@@ -270,3 +270,137 @@ def plot(found: Identification, u: np.ndarray, y: np.ndarray, path) -> None:
     fig.tight_layout()
     fig.savefig(path, format="png", dpi=120)
     plt.close(fig)
+
+
+# ---- model-based design on the identified model (LQG) -----------------------------------
+def modes_of(poles: np.ndarray, dt: float, band_hz: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    """Natural frequencies [Hz] and damping ratios of the complex discrete poles up to
+    ``band_hz``, s = ln(z) / T_s, ascending."""
+    z = np.asarray(poles, dtype=complex)
+    z = z[(z.imag > 1e-12) & (np.abs(z) > 1e-12)]
+    s = np.log(z) / dt
+    keep = np.abs(s) / (2 * math.pi) <= band_hz
+    s = s[keep][np.argsort(np.abs(s[keep]))]
+    return np.abs(s) / (2 * math.pi), -s.real / np.abs(s)
+
+
+def split_modes(sys: control.StateSpace, band_hz: float, max_damping: float = RESONANCE_DAMPING
+                ) -> tuple[control.StateSpace, control.StateSpace]:
+    """sys = modes + rest: the resonant pole pairs up to ``band_hz`` (damping below
+    ``max_damping``) and the remaining dynamics, by an ordered real Schur form (orthogonal, so
+    the ARX shift realisation's conditioning does not enter) and the Sylvester equation that
+    decouples the two blocks (the spectral split of Hsu and Hou's reduction). D goes with the
+    rest."""
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    dt = sys.dt
+
+    def resonant(re, im):
+        z = complex(re, im)
+        if abs(im) < 1e-12 or abs(z) < 1e-12:
+            return False
+        s = np.log(z) / dt
+        return abs(s) / (2 * math.pi) <= band_hz and -s.real / abs(s) < max_damping
+
+    T, Z, k = scipy.linalg.schur(A, output="real", sort=resonant)
+    X = scipy.linalg.solve_sylvester(T[:k, :k], -T[k:, k:], -T[:k, k:])  # A11 X - X A22 = -A12
+    Bz, Cz = Z.T @ B, C @ Z
+    modes = control.ss(T[:k, :k], Bz[:k] - X @ Bz[k:], Cz[:, :k], np.zeros_like(D), dt)
+    rest = control.ss(T[k:, k:], Bz[k:], Cz[:, :k] @ X + Cz[:, k:], D, dt)
+    return modes, rest
+
+
+def design_model(model: ARX, band_hz: float) -> control.StateSpace:
+    """The model a controller is designed on: the identified resonances in the band, plus the
+    rest of the ARX model as its static gain one sample late (the quasi-static response of the
+    modes above the band, which sets the zeros between the modes of a collocated pair; the
+    excitation, a chirp up to the band edge, does not support more of the model above it)."""
+    modes, rest = split_modes(state_space(model), band_hz)
+    residual = float(np.real(rest(1.0)))
+    delayed = control.ss([[0.0]], [[1.0]], [[residual]], [[0.0]], model.dt)
+    return modes + delayed
+
+
+def lqg(plant: control.StateSpace, rho: float) -> control.StateSpace:
+    """Discrete LQG controller u = K y (the feedback sign inside K) for a single-input
+    single-output plant: regulator ``control.dlqr`` with Q = C'C, R = rho (output energy
+    against command energy); steady-state Kalman filter ``control.dlqe`` with process noise at
+    the input and the dual weight, W / V = 1 / rho (symmetric root locus: estimator and
+    regulator equally fast). Current-estimator form, x_hat = x_pred + L (y - C x_pred), so the
+    command uses the measurement of the same instant (the loop applies it at once)."""
+    A, B, C = (np.asarray(m, dtype=float) for m in (plant.A, plant.B, plant.C))
+    if np.any(np.asarray(plant.D)):
+        raise ValueError("lqg: the plant must be strictly proper (nk >= 1)")
+    K, *_ = control.dlqr(A, B, C.T @ C, [[rho]])
+    _, P, _ = control.dlqe(A, B, C, [[1.0 / rho]], [[1.0]])
+    M = P @ C.T / (C @ P @ C.T + 1.0)  # filter gain (dlqe's L = A M is the predictor's)
+    n = A.shape[0]
+    filt = np.eye(n) - M @ C
+    return control.ss((A - B @ K) @ filt, (A - B @ K) @ M, -K @ filt, -K @ M, plant.dt)
+
+
+def loop_check(plant: control.StateSpace, K: control.StateSpace, band_hz: float) -> dict:
+    """Closed loop of u = K y around ``plant``: stable, gain margin [dB] (the gain change, up or
+    down, to the nearest phase crossover of L = -P K: those of ``control.stability_margins``
+    and z = 1 and z = -1, where a discrete L is real and which it does not report), phase
+    margin [deg] (the least rotation, either way, that takes a gain crossover to -1), in-band
+    closed-loop modes."""
+    poles = control.feedback(plant, K, sign=+1).poles()
+    loop = -plant * K
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gms, pms, *_ = control.stability_margins(loop, returnall=True)
+    factors = [float(g) for g in np.atleast_1d(gms) if np.isfinite(g) and g > 0]
+    factors += [1.0 / abs(v) for v in (complex(loop(1.0)).real, complex(loop(-1.0)).real) if v < 0]
+    # the phase rotation, either way, that takes each gain crossover to -1
+    pms = [abs((float(p) + 180.0) % 360.0 - 180.0) for p in np.atleast_1d(pms) if np.isfinite(p)]
+    hz, zeta = modes_of(poles, plant.dt, band_hz)
+    return {"stable": bool(np.all(np.abs(poles) < 1.0)), "max_pole_radius": float(np.max(np.abs(poles))),
+            "gain_margin_db": min((abs(20 * math.log10(k)) for k in factors), default=math.inf),
+            "phase_margin_deg": min(pms, default=math.inf),
+            "modes_hz": hz.tolist(), "damping": zeta.tolist()}
+
+
+GAIN_MARGIN_DB = 6.0  # textbook minimum margins of a design check
+PHASE_MARGIN_DEG = 30.0
+
+
+def design_lqg(model: ARX, band_hz: float, rhos: np.ndarray | None = None) -> dict:
+    """LQG on the identified model: the design model (``design_model``), the weight rho from
+    ``rhos`` (default 10^8 .. 10^1 in 1/4 decades) chosen as the one whose loop around the
+    full ARX model is stable with gain margin >= 6 dB and phase margin >= 30 deg and damps the
+    least-damped in-band closed-loop pole best. Returns the controller, its checks and the
+    predicted attenuation 100 (1 - |S|) [%] of the fed-back output at each identified
+    resonance (``sensitivity`` on the full ARX model)."""
+    plant = design_model(model, band_hz)
+    full = state_space(model)
+    rhos = np.logspace(8, 1, 29) if rhos is None else np.asarray(rhos, dtype=float)
+    best = None
+    for rho in rhos:
+        K = lqg(plant, float(rho))
+        check = loop_check(full, K, band_hz)
+        if not (check["stable"] and check["gain_margin_db"] >= GAIN_MARGIN_DB
+                and check["phase_margin_deg"] >= PHASE_MARGIN_DEG) or not check["damping"]:
+            continue
+        worst = min(check["damping"])
+        if best is None or worst > best["min_damping"]:
+            best = {"rho": float(rho), "min_damping": worst, "controller": K, "arx": check,
+                    "design_model": loop_check(plant, K, band_hz)}
+    if best is None:
+        raise ValueError("no weight on the grid gives a loop around the ARX model with the margins")
+    hz, zeta = modes_of(plant.poles(), model.dt, band_hz)
+    best["open_loop"] = {"modes_hz": hz.tolist(), "damping": zeta.tolist()}
+    best["attenuation_pct"] = (100.0 * (1.0 - sensitivity(full, best["controller"], hz))).tolist()
+    return best
+
+
+def sensitivity(plant: control.StateSpace, K: control.StateSpace, hz) -> np.ndarray:
+    """|S| = |1 / (1 - P K)| at ``hz``: the closed-loop over open-loop response of the fed-back
+    output to any disturbance of the plant, wherever it enters."""
+    z = np.exp(2j * math.pi * np.asarray(hz, dtype=float) * plant.dt)
+    return np.array([abs(1.0 / (1.0 - complex(plant(x)) * complex(K(x)))) for x in np.atleast_1d(z)])
+
+
+def save_controller(K: control.StateSpace, path) -> None:
+    """The controller as the ``statespace`` kind reads it: A, B, C, D and dt in an .npz."""
+    with open(path, "wb") as f:  # a file object: np.savez would add .npz to a temporary's name
+        np.savez(f, A=np.asarray(K.A), B=np.asarray(K.B), C=np.asarray(K.C), D=np.asarray(K.D), dt=K.dt)

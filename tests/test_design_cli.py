@@ -60,3 +60,13 @@ def test_identify_needs_both_series_on_one_clock():
     out = run("identify", SCENARIOS / "seed003_tube_chirp_chain.toml", "--input", "mfc1", "--output", "mfc4",
               "--na", 4, "--nb", 4, "--duration", 0.01, "--set", "links.tube.elements=6")
     assert out.returncode == 2 and "record_rate" in out.stderr
+
+
+def test_identify_design_needs_an_output_file(tmp_path):
+    out = run("identify", SCENARIOS / "seed003_tube_arx_chain.toml", "--input", "mfc2", "--output", "mfc2",
+              "--na", 4, "--nb", 4, "--design", "lqg")
+    assert out.returncode == 2 and out.stderr.strip().count("\n") == 0 and "-o" in out.stderr
+    out = run("identify", SCENARIOS / "seed003_tube_arx_chain.toml", "--input", "mfc2", "--output", "mfc2",
+              "--na", 4, "--nb", 4, "--design", "place", "-o", tmp_path / "k.npz")
+    assert out.returncode == 2 and "--design place" in out.stderr
+    assert not list(tmp_path.iterdir())

@@ -1,5 +1,5 @@
-"""Seed 003 ARX identification (eq. 1) and the pole-placement design on the identified model,
-against systems whose coefficients and poles are known."""
+"""Seed 003 ARX identification (eq. 1) and the designs on the identified model (eq. 2's PD, LQG),
+against systems whose coefficients and poles are known, and one closed loop on the rig."""
 
 import math
 
@@ -7,8 +7,10 @@ import control
 import numpy as np
 import pytest
 import scipy.signal
+from conftest import SCENARIOS
 
 from flexlink import identification as idf
+from flexlink.loop import Experiment
 
 DT = 1e-4
 
@@ -101,3 +103,110 @@ def test_pid_of_eq_2_adds_the_damping_of_rate_feedback_to_a_known_mode():
     assert idf.closed_loop_modes(model, idf.pid_controller(0.0, 0.0, kd, DT), 1000.0)[1][0] == pytest.approx(damping)
     best = idf.tune_pid(model, [245.0], np.array([0.0]), np.linspace(0.0, 0.02, 21))
     assert best["min_damping"] >= damping
+
+
+# ---- LQG design on the identified model ----------------------------------------------------
+def zoh_modes(modes) -> tuple[idf.ARX, list[complex]]:
+    """The ARX model (nk = 1) of a sum of modes g / (s^2 + 2 zeta w s + w^2), each (Hz, zeta, g),
+    sampled with a zero-order hold at DT (python-control's ``sample_system``), and the poles
+    z = exp(s T) of each mode."""
+    s = control.tf("s")
+    plant = sum(g / (s * s + 2 * z * (2 * math.pi * f) * s + (2 * math.pi * f) ** 2) for f, z, g in modes)
+    sampled = control.sample_system(plant, DT, "zoh")
+    den = np.squeeze(sampled.den[0][0])
+    num = np.concatenate([np.zeros(len(den) - len(sampled.num[0][0])), sampled.num[0][0]])
+    poles = []
+    for f, z, _ in modes:
+        w = 2 * math.pi * f
+        poles += [np.exp(complex(-z * w, w * math.sqrt(1 - z * z)) * DT)]
+    return idf.ARX(den / den[0], num[1:] / den[0], 1, DT), poles
+
+
+THREE_MODES = [(245.0, 0.005, 4e6), (687.0, 0.005, 2e7), (3000.0, 0.01, 4e8)]
+
+
+def test_split_keeps_the_resonances_in_band_and_the_rest_adds_back():
+    model, poles = zoh_modes(THREE_MODES)
+    modes, rest = idf.split_modes(idf.state_space(model), 1000.0)
+    got = np.sort_complex(modes.poles())
+    np.testing.assert_allclose(got[got.imag > 0], np.sort_complex(poles[:2]), rtol=1e-7)  # eigenvalues of a shift realisation
+    z = np.exp(2j * math.pi * np.array([10.0, 245.0, 500.0, 687.0, 3000.0, 4500.0]) * DT)
+    whole = idf.state_space(model)
+    np.testing.assert_allclose([complex((modes + rest)(x)) for x in z], [complex(whole(x)) for x in z], rtol=1e-7)
+    # the zero-order hold keeps each mode's static gain g / w^2: the rest is the 3 kHz mode
+    f3, _, g3 = THREE_MODES[2]
+    assert float(np.real(rest(1.0))) == pytest.approx(g3 / (2 * math.pi * f3) ** 2, rel=1e-6)
+
+
+def test_design_model_is_the_modes_plus_the_rest_static_gain_one_sample_late():
+    model, poles = zoh_modes(THREE_MODES)
+    plant = idf.design_model(model, 1000.0)
+    assert plant.nstates == 5 and not np.any(np.asarray(plant.D))
+    assert complex(plant(1.0)).real == pytest.approx(sum(g / (2 * math.pi * f) ** 2 for f, _, g in THREE_MODES), rel=1e-6)
+
+
+def test_lqg_closed_loop_poles_are_the_regulator_and_the_kalman_filter_poles():
+    """Separation principle: around the plant it was designed on, the LQG loop's poles are
+    those of dlqr's A - B K and dlqe's A - L C (python-control's own eigenvalues)."""
+    model, _ = zoh_modes(THREE_MODES)
+    plant = idf.design_model(model, 1000.0)
+    rho = 1e4
+    A, B, C = (np.asarray(m) for m in (plant.A, plant.B, plant.C))
+    _, _, regulator = control.dlqr(A, B, C.T @ C, [[rho]])
+    _, _, estimator = control.dlqe(A, B, C, [[1 / rho]], [[1.0]])
+    loop = control.feedback(plant, idf.lqg(plant, rho), sign=+1).poles()
+    expected = np.concatenate([regulator, estimator])
+    assert len(loop) == len(expected)
+    for p in expected:
+        assert np.min(np.abs(loop - p)) < 1e-6
+
+
+def test_gain_margin_of_a_delayed_gain():
+    """P = k z^-1 with u = -g y: the closed-loop pole is z = -g k, so the gain margin is
+    1 / (g k): 12.04 dB for g k = 1/4; unstable for g k = 1.2."""
+    plant = control.ss([[0.0]], [[1.0]], [[2.0]], [[0.0]], DT)
+    check = idf.loop_check(plant, control.ss([], [], [], [[-0.125]], DT), 1000.0)
+    assert check["stable"] and check["gain_margin_db"] == pytest.approx(20 * math.log10(4.0), abs=1e-6)
+    assert not idf.loop_check(plant, control.ss([], [], [], [[-0.6]], DT), 1000.0)["stable"]
+
+
+def test_design_damps_the_modes_with_the_margins_and_predicts_the_attenuation():
+    model, _ = zoh_modes(THREE_MODES)
+    made = idf.design_lqg(model, 1000.0, np.logspace(6, 2, 9))
+    check = made["arx"]
+    assert check["stable"] and check["gain_margin_db"] >= 6.0 and check["phase_margin_deg"] >= 30.0
+    assert made["min_damping"] > 0.005
+    # at each resonance the closed loop over open loop response is |1 / (1 - P K)|
+    z = np.exp(2j * math.pi * np.array(made["open_loop"]["modes_hz"]) * DT)
+    P, K = idf.state_space(model), made["controller"]
+    expected = [100 * (1 - abs(1 / (1 - complex(P(x)) * complex(K(x))))) for x in z]
+    np.testing.assert_allclose(made["attenuation_pct"], expected, rtol=1e-9)
+    assert all(a > 0 for a in made["attenuation_pct"])
+
+
+def test_lqg_designed_on_an_identified_model_damps_the_rig(tmp_path):
+    """The loop of seed 003 on a 6-element tube: ARX on a 1 s chirp on the collocated MFC 2
+    pair, LQG designed on it, then MFC 1 at the identified mode 2 with the controller off for
+    1 s and on for 1 s. At a resonance the steady amplitude goes as 1 / zeta, so the design
+    predicts the ratio zeta_open / zeta_closed for mode 2; the rig must give at least half of
+    that reduction in dB: on / off <= sqrt(zeta_open / zeta_closed)."""
+    coarse = ["links.tube.elements=6", "links.tube.damping_ratios=[0.005, 0.005, 0.005, 0.005, 0.005, 0.005]"]
+    chirp = Experiment.from_file(SCENARIOS / "seed003_tube_arx_chain.toml", coarse + [
+        'controllers.chirp.signal={kind="chirp", f0_hz=1.0, f1_hz=1000.0, duration=1.0, amplitude=1.0}'])
+    u, y, dt = idf.from_result(chirp.run(1.0), "mfc2", "mfc2")
+    found = idf.identify(u, y, dt, 12, 12, 1, block_s=0.1, band_hz=1000.0)
+    made = idf.design_lqg(found.model, 1000.0, np.logspace(5, 3, 5))
+    idf.save_controller(made["controller"], tmp_path / "k.npz")
+
+    f2, zeta_open = found.resonances_hz[1], found.damping[1]
+    near = [z for f, z in zip(made["arx"]["modes_hz"], made["arx"]["damping"]) if abs(f / f2 - 1) < 0.05]
+    bound = math.sqrt(zeta_open / min(near))
+    loop = Experiment.from_file(SCENARIOS / "seed003_tube_arx_control_chain.toml", coarse + [
+        "simulation.duration=2.0", "controllers.lqg.active=[1.0, 2.0]", f'controllers.lqg.file="{tmp_path / "k.npz"}"',
+        f"controllers.shaker.signal.frequency_hz={f2}"])
+    result = loop.run()
+    t, v = result.t("sensors/mfc2"), result["sensors/mfc2"]
+    off = np.mean(np.abs(v[(t >= 0.7) & (t < 1.0)]))
+    on = np.mean(np.abs(v[(t >= 1.7) & (t < 2.0)]))
+    assert bound < 0.7  # the design itself damps mode 2 at least twofold
+    assert on / off <= bound
