@@ -50,8 +50,8 @@ BENCH = SCENARIOS / "seed004_clamped_chain.toml"
 PD = SCENARIOS / "seed004_single_link_pd_chain.toml"
 TIP_DEFLECTION = 5e-3  # m, static, before release
 TOLERANCE_PCT = 0.5
-CHAIN = [(n, True) for n in (6, 8, 10, 14, 20)] + [(n, False) for n in (17, 20)]
-PD_ELEMENTS = (8, 10, 14, 20)
+CHAIN = [(n, True) for n in (6, 7, 8, 10, 14, 20)] + [(n, False) for n in (17, 20)]
+PD_ELEMENTS = (7, 8, 10, 14, 20)
 EXUDYN = [(n, dt) for n in (4, 6, 8) for dt in (1e-3, 5e-4)]
 ARMS = {"bench (1 link)": "seed004_clamped_chain", "rotary (seed 004 PD)": "seed004_single_link_pd_chain",
         "LSM two-link": "seed002_lsm_two_link_pd_chain", "3-PRR (3 links)": "seed000_3prr_circle_chain"}

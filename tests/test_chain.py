@@ -1,5 +1,5 @@
 """The chain's clamp closure (flexlink/links/chain.py): its modes converge faster than second
-order on ends it was not derived on (clamped-free, hubs free and locked with offset, a pinned
+order, and are within 0.5 % from 7 elements, on ends it was not derived on (clamped-free, hubs free and locked with offset, a pinned
 root keeps the half piece), and its curvature stays exact in statics."""
 
 import mujoco
@@ -8,6 +8,7 @@ import pytest
 from conftest import SCENARIOS, build
 
 from flexlink import modal
+from flexlink.links.chain import clamp_gamma
 from flexlink.analysis import mode_table
 from flexlink.loop import Experiment
 
@@ -23,11 +24,35 @@ CASES = {
 
 @pytest.mark.parametrize("case", CASES)
 def test_closure_errors_fall_at_least_6x_per_doubling(case):
-    """Second order would be 4x; the interior is fourth order (16x)."""
+    """The largest error of modes 1-3 at 10, 20 and 40 elements: second order would fall 4x
+    per doubling; the clamp closure leaves third order (8x), the interior is fourth order.
+    (The largest, because a single mode's error may change sign between two counts.)"""
     scenario, link, overrides = CASES[case]
-    errors = [np.abs(mode_table(build(scenario, *overrides, f"links.{link}.elements={n}"), link, 3)["error_pct"])
-              for n in (10, 20)]
-    assert np.all(errors[0] >= 6.0 * errors[1]), errors
+    worst = [np.abs(mode_table(build(scenario, *overrides, f"links.{link}.elements={n}"), link, 3)["error_pct"]).max()
+             for n in (10, 20, 40)]
+    assert worst[0] >= 6.0 * worst[1] and worst[1] >= 6.0 * worst[2], worst
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_seven_elements_keep_modes_1_to_3_within_half_a_percent(case):
+    """The coarse chain the speed benchmark runs (benchmarks/vs_exudyn.py): the closure's
+    gamma_7 was solved on the clamped-pinned beam, none of these cases."""
+    scenario, link, overrides = CASES[case]
+    errors = mode_table(build(scenario, *overrides, f"links.{link}.elements=7"), link, 3)["error_pct"]
+    assert np.all(np.abs(errors) < 0.5), errors
+
+
+def test_clamp_gamma_makes_the_clamped_pinned_chain_exact_and_tends_to_the_l2_root():
+    """Through MuJoCo (not the closure's own small model): the n-element chain clamped at the
+    root and pinned at the tip has the Euler-Bernoulli first mode, beta L = 3.9266; and gamma_n
+    increases towards a limit near 0.408 (Richardson from 200 and 400 elements, error ~ 1/n)."""
+    for n in (4, 7, 12):
+        table = mode_table(build("seed004_clamped_chain", 'links.beam.tip={ kind = "pinned" }',
+                                 f"links.beam.elements={n}"), "beam", 1)
+        assert abs(table["error_pct"][0]) < 1e-4, (n, table["error_pct"])  # 1e-6: finite-difference linearisation
+    gammas = [clamp_gamma(n) for n in (7, 20, 200, 400)]
+    assert np.all(np.diff(gammas) > 0)
+    assert 2 * gammas[3] - gammas[2] == pytest.approx(0.408, abs=1e-3)
 
 
 @pytest.mark.parametrize("elements", [6, 10, 20])

@@ -12,12 +12,16 @@ moment vanishes (free, pinned, a point mass) keeps that order with a half piece 
 hinge l / 2 from the end, stiffness EI / l). An end clamped into a rigid body (a fixed clamp,
 a hub) does not: with a half piece its modes converge with second order (seed 004 at 20
 elements: +0.06, +0.20, +0.33 %). Its *clamp closure* puts the first hinge at
-x_1 = GAMMA_CLAMP l with the stiffness of its cell [0, x_1 + l / 2], EI / ((GAMMA_CLAMP + 1/2) l);
-GAMMA_CLAMP is the root of the leading (l^2) error coefficient of the first mode of the
-clamped-pinned beam (computed once from the chain's own equations, Richardson-extrapolated
-from 40 and 80 elements), and with it the l^2 coefficients of the higher modes, of
-clamped-free and of hubs with any inertia and offset drop 20-100x (tests/test_chain.py
-checks the convergence on cases it was not derived on). Bending moments at hinges are exact in
+x_1 = gamma_n l with the stiffness of its cell [0, x_1 + l / 2], EI / ((gamma_n + 1/2) l), where
+gamma_n (``clamp_gamma``) makes the first mode of the n-element clamped-pinned chain equal the
+Euler-Bernoulli one (beta L = 3.9266, tan = tanh): a model problem, not the case being built,
+solved once per element count from the chain's own equations (``_clamped_pinned_mode1``).
+As n grows gamma_n tends to the root of the leading (l^2) error coefficient (about 0.408;
+gamma_7 = 0.3907, gamma_20 = 0.4026), so the closure removes the clamp's l^2 error; at a given
+n it also takes out most of the next (l^3) one, the largest error left on a coarse chain.
+tests/test_chain.py checks it on cases it was not derived on: clamped-free and hubs with any
+inertia and offset, free and locked, converge faster than second order and are within 0.5 % on
+modes 1-3 from 7 elements. Bending moments at hinges are exact in
 statics, so curvature is read from hinge moments, w''(x_j) = k_j q_j / EI.
 """
 
@@ -25,13 +29,53 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
+from functools import cache
+
 import mujoco
 import numpy as np
+import scipy.optimize
 
 from flexlink.links.base import Link, Probe, fmt
 
 
-GAMMA_CLAMP = 0.40733  # first hinge at GAMMA_CLAMP x the hinge spacing from a clamped end
+def _clamped_pinned_mode1(n: int, gamma: float) -> float:
+    """omega_1 / omega_1(Euler-Bernoulli) of the n-element chain (first hinge at gamma l, the
+    rest l apart, a half piece at the tip) clamped at x = 0 and pinned at x = 1 (unit EI, mu,
+    L). Coordinates: the hinge angles q; w(x) = sum_k q_k (x - x_k)_+, so the rigid pieces'
+    kinetic energy gives M_kl = int_{max(x_k, x_l)}^1 (x - x_k)(x - x_l) dx (their mass and
+    rotary inertia), K = diag(k), and the pin w(1) = c . q = 0 leaves q = N r, N = [I; v].
+    Mode 1 by inverse iteration on r (the next mode is (omega_2 / omega_1)^2 ~ 10x weaker per
+    step), K_r^-1 = (D + k_n v v^T)^-1 by Sherman-Morrison: matrix-vector products only."""
+    l = 1.0 / (n - 0.5 + gamma)
+    x = gamma * l + l * np.arange(n)
+    k = 1.0 / np.diff(np.concatenate([[0.0], x[:-1] + l / 2, [1.0]]))
+    a = np.maximum.outer(x, x)
+    u, da, db = 1.0 - a, a - x[:, None], a - x[None, :]  # written without cancellation
+    M = u**3 / 3 + (da + db) * u**2 / 2 + da * db * u
+    c = 1.0 - x
+    v, d = -c[:-1] / c[-1], k[:-1]
+
+    def stiffness_solve(y):
+        z, w = y / d, v / d
+        return z - w * (k[-1] * (v @ z)) / (1.0 + k[-1] * (v @ w))
+
+    def mass(r):
+        q = M @ np.append(r, v @ r)
+        return q[:-1] + v * q[-1]
+
+    r = np.ones(n - 1)
+    for _ in range(30):
+        r = stiffness_solve(mass(r))
+        r /= np.linalg.norm(r)
+    stiffness = r @ (d * r) + k[-1] * (v @ r) ** 2
+    beta_l = scipy.optimize.brentq(lambda b: np.tan(b) - np.tanh(b), 3.5, 4.2)
+    return float(np.sqrt(stiffness / (r @ mass(r))) / beta_l**2)
+
+
+@cache
+def clamp_gamma(n: int) -> float:
+    """The clamp closure's first-hinge position, in hinge spacings from the clamp."""
+    return scipy.optimize.brentq(lambda g: _clamped_pinned_mode1(n, g) - 1.0, 0.2, 0.6, xtol=1e-12)
 
 
 class ChainLink(Link):
@@ -41,7 +85,7 @@ class ChainLink(Link):
     def __init__(self, name, beam, elements=None, clamped_root: bool = False):
         super().__init__(name, beam, elements)
         n = self.elements
-        gamma = GAMMA_CLAMP if clamped_root else 0.5
+        gamma = clamp_gamma(n) if clamped_root else 0.5
         l = beam.length / (n - 0.5 + gamma)
         self.spacing = l
         self.hinge_x = gamma * l + l * np.arange(n)
