@@ -367,7 +367,8 @@ def synthesize(path: ScenarioArg,
     print(f"{method}: order {report['order']}, " + ", ".join(f"{k} = {v:.4g}" for k, v in figures.items()))
     for step in report["iterations"]:
         print(f"  D-K iteration {step['iteration']}: gamma = {step['gamma']:.4g}, mu = {step['mu_peak']:.4g} "
-              f"at {step['mu_peak_hz']:.3g} Hz")
+              f"at {step['mu_peak_hz']:.3g} Hz" + ("" if step["stabilises_full_models"] else
+                                                    " (destabilises a full model: not kept)"))
     checks = report["checks"]
     print(f"  closed loop: {checks['vertices'] - checks['unstable_vertices']}/{checks['vertices']} vertices stable; "
           f"full models {checks['stable_full_models']} (continuous), {checks['stable_full_models_discrete']} "

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import control
@@ -364,6 +365,7 @@ class DKStep:
     gamma: float       # H-inf norm of the scaled closed loop achieved in the K step
     mu_peak: float     # peak over frequency of the complex-mu upper bound (ab13md) of the closed loop
     mu_frequency: float  # rad/s of the peak
+    admissible: bool = True  # the controller stabilises the full models the design came from
 
 
 def mu_bound(M: np.ndarray, n_scalar: int) -> tuple[float, np.ndarray]:
@@ -406,12 +408,16 @@ def fit_scale(omegas: np.ndarray, magnitude: np.ndarray, weight: np.ndarray | No
 
 
 def dk_iteration(uncertain: control.StateSpace, n_uncertain: int, weights: Weights,
-                 omegas: np.ndarray, iterations: int = 4) -> tuple[control.StateSpace, list[DKStep]]:
+                 omegas: np.ndarray, iterations: int = 4,
+                 admissible: Callable[[control.StateSpace], bool] = lambda K: True,
+                 ) -> tuple[control.StateSpace, list[DKStep]]:
     """mu-synthesis by D-K iteration on the LFT plant ``uncertain`` (inputs [w_delta, u],
     outputs [z_delta, y]): start with D = I; K step: ``hinf_controller`` of D P D^-1; D step: the
     mu upper bound of the closed loop lft(P, K) on ``omegas`` with its D-scales, each fitted by
     ``fit_scale``. Stops after ``iterations`` or when the peak bound stops decreasing; returns
-    the controller with the smallest peak bound and the history."""
+    the controller with the smallest peak bound among the ``admissible`` ones (the bound covers
+    the uncertain model only: a controller of high order may still destabilise the full-order
+    plant's unmodelled modes) and the history."""
     P = performance_plant(uncertain, weights, n_uncertain)
     k = n_uncertain
     nperf = 2
@@ -428,13 +434,15 @@ def dk_iteration(uncertain: control.StateSpace, n_uncertain: int, weights: Weigh
         bounds, ds = zip(*(mu_bound(h, k) for h in H))
         bounds = np.array(bounds)
         peak = int(np.argmax(bounds))
-        history.append(DKStep(float(gamma), float(bounds[peak]), float(omegas[peak])))
-        if best is None or bounds[peak] < best[0]:
+        history.append(DKStep(float(gamma), float(bounds[peak]), float(omegas[peak]), admissible(K)))
+        if history[-1].admissible and (best is None or bounds[peak] < best[0]):
             best = (bounds[peak], K)
         if len(history) > 1 and history[-1].mu_peak >= history[-2].mu_peak * (1 - 1e-3):
             break
         ds = np.array(ds)
         scales = [fit_scale(omegas, ds[:, i], bounds / bounds.max()) for i in range(k)]
+    if best is None:
+        raise ValueError(f"no D-K iterate stabilises the full models (mu bounds {[round(h.mu_peak, 3) for h in history]})")
     return best[1], history
 
 
@@ -507,12 +515,13 @@ LSDP_W1 = 30.0
 MU_GRID = np.logspace(-1, 3, 60)  # rad/s
 
 
-def design(method: str, nominal: ModalModel, ranges: Ranges) -> Design:
+def design(method: str, nominal: ModalModel, ranges: Ranges,
+           admissible: Callable[[control.StateSpace], bool] = lambda K: True) -> Design:
     """One of seed 001's three designs on the uncertain model. Weights (the paper gives none,
     assumed): plant output in mm, command in amplifier volts; ``hinf`` W_d = 1 V, W_n = 0.1 mm,
     W_e = 3 / mm, W_u = 0.1 / V rising 100-fold from 20 Hz (above mode 2); ``lsdp`` W_1 = 30 V/mm
     (loop gain about 10 at mode 1), W_2 = 1, gamma = 1.1 gamma_min; ``mu`` W_e = 1 / mm, the
-    rest as ``hinf``, D-K on the 9 deltas of ``ranges``."""
+    rest as ``hinf``, D-K on the 9 deltas of ``ranges``, keeping the best ``admissible`` iterate."""
     G = nominal.plant()
     if method == "hinf":
         K, gamma = hinf(G, HINF_WEIGHTS)
@@ -521,10 +530,11 @@ def design(method: str, nominal: ModalModel, ranges: Ranges) -> Design:
         K, eps_max, eps = lsdp(G, LSDP_W1)
         return Design(method, K, {"epsilon_max": eps_max, "epsilon": eps, "gamma": 1.0 / eps})
     if method == "mu":
-        K, history = dk_iteration(lft_plant(nominal, ranges), len(ranges.values), MU_WEIGHTS, MU_GRID)
-        steps = [{"iteration": i + 1, "gamma": h.gamma, "mu_peak": h.mu_peak, "mu_peak_hz": h.mu_frequency / (2 * math.pi)}
-                 for i, h in enumerate(history)]
-        return Design(method, K, {"mu": min(h.mu_peak for h in history)}, steps)
+        K, history = dk_iteration(lft_plant(nominal, ranges), len(ranges.values), MU_WEIGHTS, MU_GRID,
+                                  admissible=admissible)
+        steps = [{"iteration": i + 1, "gamma": h.gamma, "mu_peak": h.mu_peak, "mu_peak_hz": h.mu_frequency / (2 * math.pi),
+                  "stabilises_full_models": h.admissible} for i, h in enumerate(history)]
+        return Design(method, K, {"mu": min(h.mu_peak for h in history if h.admissible)}, steps)
     raise ValueError(f"--method: {method!r} is not one of hinf, lsdp, mu")
 
 
@@ -537,7 +547,7 @@ def synthesize(nominal_exp, perturbed_exps: list, method: str, rate: float, actu
     plants = [link_plant(e, actuator, sensor, scale) for e in [nominal_exp, *perturbed_exps]]
     models = [modal_model(p) for p in plants]
     nominal, ranges = uncertain_model(models)
-    d = design(method, nominal, ranges)
+    d = design(method, nominal, ranges, admissible=lambda K: all(closed_loop_stable(p, K) for p in plants))
     K = d.K
     Kd = control.sample_system(K, 1.0 / rate, method="tustin")
     unstable = sum(not closed_loop_stable(v.plant(), K) for v in vertices(nominal, ranges))

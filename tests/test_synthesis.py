@@ -141,7 +141,8 @@ def test_dk_iteration_lowers_the_mu_bound_and_stabilises_seed001(seed001):
     assert len(mu) >= 3
     accepted = mu[: mu.index(min(mu)) + 1]
     assert all(b < a for a, b in zip(accepted, accepted[1:])), mu
-    assert report["mu"] == min(mu)
+    kept = [step["mu_peak"] for step in report["iterations"] if step["stabilises_full_models"]]
+    assert report["mu"] == min(kept)
     checks = report["checks"]
     assert checks["vertices"] == 512 and checks["unstable_vertices"] == 0
     assert all(checks["stable_full_models"]) and all(checks["stable_full_models_discrete"])
