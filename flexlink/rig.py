@@ -217,6 +217,22 @@ def modal_stability_limit(rig: Rig, name: str) -> float:
     return stability_limit(modes.omega, modes.damping_ratio - implicit, implicit)
 
 
+def idle_stages(m: mujoco.MjModel) -> int:
+    """MuJoCo disable flags for the pipeline stages that cannot act on this model, skipped
+    without changing a result (the seed-004 bare chain: ~10 % per step): collision when no
+    geom or flex can touch another (no explicit pairs, every contype or every conaffinity 0),
+    and the constraint solver when, besides, nothing else makes a constraint row (equalities,
+    friction loss, joint or tendon limits)."""
+    D = mujoco.mjtDisableBit
+    types = np.concatenate([m.geom_contype, m.flex_contype])
+    affinities = np.concatenate([m.geom_conaffinity, m.flex_conaffinity])
+    if m.npair or (np.any(types) and np.any(affinities)):
+        return 0
+    rows = (m.neq or np.any(m.dof_frictionloss) or np.any(m.tendon_frictionloss)
+            or np.any(m.jnt_limited) or np.any(m.tendon_limited))
+    return D.mjDSBL_CONTACT | (0 if rows else D.mjDSBL_CONSTRAINT)
+
+
 def _choose_integration(rig: Rig) -> None:
     """Semi-implicit Euler by default: it is symplectic, so it adds no numerical damping to
     undamped modes (and O(zeta omega dt) relative error to damped ones), unlike the
@@ -232,6 +248,7 @@ def _choose_integration(rig: Rig) -> None:
     # single dofs (a drive's Coulomb friction, joint limits), which projected Gauss-Seidel
     # solves in a sweep or two, cheaper than Newton's factorisation (seed 004 PD: ~1.3x per step)
     rig.spec.option.solver = mujoco.mjtSolver.mjSOL_PGS if rig.model.neq == 0 else mujoco.mjtSolver.mjSOL_NEWTON
+    rig.spec.option.disableflags |= idle_stages(rig.model)
     if sim.dt == "auto":
         rig.model.opt.integrator = INTEGRATORS[integrator]
         limit = min(modal_stability_limit(rig, n) for n in rig.links)

@@ -5,10 +5,11 @@ stability limit) and the damping of the modes above the listed ``damping_ratios`
 import mujoco
 import numpy as np
 import pytest
-from conftest import build
+from conftest import SCENARIOS, build
 
 from flexlink import modal
-from flexlink.rig import DT_MARGIN, modal_stability_limit, sample_period, stability_limit
+from flexlink.loop import Experiment
+from flexlink.rig import DT_MARGIN, idle_stages, modal_stability_limit, sample_period, stability_limit
 
 
 def one_step_map(omega, zeta_e, zeta_i, h):
@@ -96,3 +97,23 @@ def test_free_hub_rigid_mode_stays_undamped():
     assert rigid.sum() == 1
     shape = modes.shapes[:, rigid][:, 0]
     assert abs(shape @ modes.lin.C @ shape) < 1e-9 * np.abs(modes.lin.C).max()
+
+
+@pytest.mark.parametrize("scenario, skipped", [
+    ("seed004_clamped_chain", mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT),
+    ("seed004_single_link_pd_chain", mujoco.mjtDisableBit.mjDSBL_CONTACT),  # the drive's friction is a constraint
+])
+def test_idle_stages_are_skipped_without_changing_a_bit(scenario, skipped):
+    exp = Experiment.from_file(SCENARIOS / f"{scenario}.toml")
+    assert exp.rig.model.opt.disableflags == skipped
+    a = exp.run(duration=0.2)
+    exp.rig.model.opt.disableflags = 0
+    b = exp.run(duration=0.2)
+    assert all(np.array_equal(a[k], b[k]) for k in a.keys())
+    assert np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qvel, b.qvel)
+
+
+def test_a_model_that_can_touch_keeps_collision_and_constraints():
+    m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size="1"/><body><freejoint/>'
+                                       '<geom size="0.1" pos="0 0 2"/></body></worldbody></mujoco>')
+    assert idle_stages(m) == 0
