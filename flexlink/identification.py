@@ -331,7 +331,8 @@ def lqg(plant: control.StateSpace, rho: float) -> control.StateSpace:
     if np.any(np.asarray(plant.D)):
         raise ValueError("lqg: the plant must be strictly proper (nk >= 1)")
     K, *_ = control.dlqr(A, B, C.T @ C, [[rho]])
-    _, P, _ = control.dlqe(A, B, C, [[1.0 / rho]], [[1.0]])
+    W = B @ B.T / rho
+    _, P, _ = control.dlqe(A, np.eye(len(A)), C, (W + W.T) / 2, [[1.0]])  # the covariance of B w, exactly symmetric
     M = P @ C.T / (C @ P @ C.T + 1.0)  # filter gain (dlqe's L = A M is the predictor's)
     n = A.shape[0]
     filt = np.eye(n) - M @ C
