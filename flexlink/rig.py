@@ -8,7 +8,7 @@ is why the air-supported LSM scenarios set it to zero.
 Building compiles (1) the structure, pinned tips' constraints included, and what the
 instruments attach (motors, sites); (2) with modal-damping
 tendons designed per link from the linearisation of (1); (3) with the timestep chosen from the
-fastest mode. A link's dampers are designed on its own system at the reference configuration
+stability limit of the one-step map. A link's dampers are designed on its own system at the reference configuration
 qpos0: its dofs and mount joints, every other dof held, pinned tips as exact constraints — in
 the coupled arms the LSM's outer link with shoulder and elbow, a 3-PRR link with its revolute
 and its tip on the platform, which the other (held) links fix. The tendons are fixed tendons
@@ -26,6 +26,7 @@ from fractions import Fraction
 
 import mujoco
 import numpy as np
+import scipy.linalg
 
 from flexlink import modal
 from flexlink.arms import Arm
@@ -35,6 +36,7 @@ from flexlink.scenario import Scenario
 
 DT_MARGIN = 0.9  # dt <= DT_MARGIN x the stability limit of semi-implicit Euler (stability_limit)
 DT_MAX = 1e-3
+TOP_MODE_DAMPING = 1.0  # zeta of a chain's highest mode (assumed: critical; see _add_modal_dampers)
 INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
     "RK4": mujoco.mjtIntegrator.mjINT_RK4,
@@ -145,14 +147,20 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
 
 def _add_modal_dampers(rig: Rig, name: str, ratios: list[float]) -> None:
     """Listed modes: exactly the requested ratios; every mode above: stiffness-proportional
-    damping continuing from the last listed one, zeta(omega) = zeta_k omega / omega_k.
+    damping continuing from the last listed one, zeta(omega) = zeta_k omega / omega_k, and on a
+    chain its highest mode about critically damped.
 
     The second is Rayleigh damping C_s = beta K with beta = 2 zeta_k / omega_k, realised on the
     link's own elastic dofs (``Link.set_stiffness_damping``; the chain's K is diagonal in its
     hinge angles, so C_s is joint damping beta k_j). Being proportional to K it is diagonal in
-    the modes, phi_i^T C_s phi_i = beta omega_i^2, and leaves rigid-body modes undamped. The
-    modal tendons then add what the listed modes lack, 2 zeta_i omega_i - beta omega_i^2 (which
-    is negative for a listed mode below the line zeta_k omega / omega_k: the sum stays exact)."""
+    the modes, phi_i^T C_s phi_i = beta omega_i^2, and leaves rigid-body modes undamped. A
+    chain's highest mode is a zig-zag of its last pieces that resolves nothing of the beam but
+    sets the stable timestep (``stability_limit``): the hinge where it is largest gets joint
+    damping d = 2 TOP_MODE_DAMPING omega_n / phi_nj^2 (zeta_n = 1 to first order; MuJoCo's
+    Euler integrates it implicitly), ``_top_mode_damper``. The modal tendons then add what the
+    listed modes lack, 2 zeta_i omega_i - beta omega_i^2 - d phi_ij^2 (negative where a listed
+    mode lies below the line zeta_k omega / omega_k: the sum stays exact); the hinge damper's
+    small coupling of the modes, d phi_ij phi_kj, is left."""
     modes, bending = rig.bending_modes(name)
     if len(bending) < len(ratios):
         raise ValueError(f"link {name!r}: only {len(bending)} bending modes for {len(ratios)} damping ratios")
@@ -160,13 +168,27 @@ def _add_modal_dampers(rig: Rig, name: str, ratios: list[float]) -> None:
     beta = 2.0 * ratios[-1] / modes.omega[listed[-1]]
     if beta > 0.0:
         _set_stiffness_damping(rig, name, beta, modes.omega[listed[-1]], listed[-1])
+    extra = beta * modes.omega[listed] ** 2
+    if rig.links[name].discretization == "chain" and len(bending) > len(ratios):
+        extra = extra + _top_mode_damper(rig, name, modes, bending[-1])[listed]
     joint_names = [rig.model.joint(rig.model.dof_jntid[d]).name for d in rig.system_dofs(name)]
     for i, (coef, damping) in enumerate(modal.modal_dampers(modes, listed, ratios)):
         tendon = rig.spec.add_tendon(name=f"{name}_mode{i + 1}_damper")
-        tendon.damping = [damping - beta * modes.omega[listed[i]] ** 2, 0.0, 0.0]
+        tendon.damping = [damping - extra[i], 0.0, 0.0]
         for joint, c in zip(joint_names, coef):
             if c != 0.0:
                 tendon.wrap_joint(joint, float(c))
+
+
+def _top_mode_damper(rig: Rig, name: str, modes: modal.ModelModes, top: int) -> np.ndarray:
+    """Joint damping on the hinge where the chain's highest mode is largest (see
+    ``_add_modal_dampers``); returns its modal damping d phi_ij^2 for every mode i."""
+    dofs = rig.system_dofs(name)
+    j = int(np.argmax(np.abs(modes.shapes[:, top])))
+    d = 2.0 * TOP_MODE_DAMPING * modes.omega[top] / modes.shapes[j, top] ** 2
+    joint = rig.spec.joint(rig.model.joint(rig.model.dof_jntid[dofs[j]]).name)
+    joint.damping[0] += d
+    return d * modes.shapes[j] ** 2
 
 
 def _set_stiffness_damping(rig: Rig, name: str, beta: float, omega: float, mode: int) -> None:
@@ -192,29 +214,45 @@ def sample_period(scenario: Scenario) -> float:
     return num / den
 
 
-def stability_limit(omega: np.ndarray, zeta_explicit: np.ndarray, zeta_implicit: np.ndarray) -> float:
-    """Largest step of semi-implicit Euler that keeps every mode stable, for x'' + 2 zeta_e
-    omega x' (explicit) + 2 zeta_i omega x' (implicit) + omega^2 x = 0: with a = omega h and
-    b_e, b_i = 2 zeta_e a, 2 zeta_i a the one-step map has determinant (1 - b_e) / (1 + b_i)
-    and trace 1 + (1 - b_e - a^2) / (1 + b_i), and |trace| < 1 + det gives
-    a < 2 (sqrt(1 + z^2) + z), z = zeta_i - zeta_e (2 / omega undamped). MuJoCo's Euler
-    integrates joint damping implicitly (``eulerdamp``), the tendon dampers explicitly."""
-    ok = omega > 0
-    z = zeta_implicit[ok] - zeta_explicit[ok]
-    return float(np.min(2.0 / omega[ok] * (np.sqrt(1.0 + z**2) + z)))
+def euler_map(M: np.ndarray, K: np.ndarray, C: np.ndarray, D: np.ndarray, h: float) -> np.ndarray:
+    """One step of MuJoCo's semi-implicit Euler on M q'' + C q' + K q = 0 with the part D of C
+    (joint damping) integrated implicitly (``eulerdamp``): v+ = v + h (M + h D)^-1 (-K q - C v),
+    q+ = q + h v+, as a matrix on (q, v)."""
+    n = len(M)
+    A = np.linalg.solve(M + h * D, np.hstack([-K, -C]))  # (q, v) -> acceleration
+    v = np.hstack([np.zeros((n, n)), np.eye(n)]) + h * A
+    return np.vstack([np.hstack([np.eye(n), np.zeros((n, n))]) + h * v, v])
+
+
+def stability_limit(M: np.ndarray, K: np.ndarray, C: np.ndarray, D: np.ndarray) -> float:
+    """Largest step for which ``euler_map`` keeps every mode bounded (spectral radius 1), by
+    bisection from 2 / omega_max, the undamped limit. For one mode x'' + 2 zeta_e omega x' +
+    2 zeta_i omega x' + omega^2 x = 0 it is omega h = 2 (sqrt(1 + z^2) + z), z = zeta_i -
+    zeta_e (tests/test_timestep_damping.py): implicit damping raises it, explicit damping (the
+    tendons) lowers it, and damping that couples the modes (a chain's top-mode hinge damper)
+    moves it where no modal formula says."""
+    def stable(h):
+        return np.max(np.abs(np.linalg.eigvals(euler_map(M, K, C, D, h)))) <= 1.0 + 1e-6
+
+    omega2 = scipy.linalg.eigh(K, M, eigvals_only=True)
+    lo, hi = 0.0, 2.0 / np.sqrt(omega2.max())
+    while stable(hi):
+        lo, hi = hi, 1.5 * hi
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
 
 
 def modal_stability_limit(rig: Rig, name: str) -> float:
     """``stability_limit`` of a link's unconstrained system (the soft pins' own dynamics count
     here), its joint damping implicit as MuJoCo's Euler treats it."""
     m = rig.model
-    modes = modal.model_modes(modal.linearise(m, rig.system_dofs(name)))
-    joint = np.diag(m.dof_damping[modes.lin.dofs])
-    euler_damp = not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_EULERDAMP
-    implicit = np.einsum("ij,ik,kj->j", modes.shapes, joint, modes.shapes) / (2 * np.maximum(modes.omega, 1e-300))
-    if m.opt.integrator != INTEGRATORS["Euler"] or not euler_damp:
-        implicit = np.zeros_like(implicit)  # all explicit: RK4 and the implicit ones are at least as stable
-    return stability_limit(modes.omega, modes.damping_ratio - implicit, implicit)
+    lin = modal.linearise(m, rig.system_dofs(name))
+    euler_damp = m.opt.integrator == INTEGRATORS["Euler"] and not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_EULERDAMP
+    # all explicit otherwise: RK4 and the implicit integrators are at least as stable
+    D = np.diag(m.dof_damping[lin.dofs]) if euler_damp else np.zeros_like(lin.M)
+    return stability_limit(lin.M, lin.K, lin.C, D)
 
 
 def idle_stages(m: mujoco.MjModel) -> int:
@@ -239,8 +277,8 @@ def _choose_integration(rig: Rig) -> None:
     implicit-Euler-like ``discrete`` integrator (about omega dt / 2).
 
     ``dt = "auto"``: the largest whole fraction T / n of the sample period T
-    (``sample_period``) within ``DT_MARGIN`` of the stability limit of the fastest mode, damping
-    included (``stability_limit``), at most ``DT_MAX`` and the arm's pin limit."""
+    (``sample_period``) within ``DT_MARGIN`` of each link's stability limit, damping included
+    (``modal_stability_limit``), at most ``DT_MAX`` and the arm's pin limit."""
     sim = rig.scenario.simulation
     integrator = "Euler" if sim.integrator == "auto" else sim.integrator
     rig.spec.option.integrator = INTEGRATORS[integrator]

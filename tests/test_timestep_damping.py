@@ -22,8 +22,13 @@ def one_step_map(omega, zeta_e, zeta_i, h):
 
 @pytest.mark.parametrize("zeta_e, zeta_i", [(0.0, 0.0), (0.2, 0.0), (0.0, 0.2), (0.05, 0.3)])
 def test_stability_limit_is_where_the_one_step_map_reaches_the_unit_circle(zeta_e, zeta_i):
+    """One mode: the map written out by hand, and the closed form omega h = 2 (sqrt(1 + z^2) + z),
+    z = zeta_i - zeta_e (|trace| < 1 + det of the map)."""
     omega = 1000.0
-    h = stability_limit(np.array([omega]), np.array([zeta_e]), np.array([zeta_i]))
+    c_e, c_i = 2 * zeta_e * omega, 2 * zeta_i * omega
+    h = stability_limit(np.eye(1), np.array([[omega**2]]), np.array([[c_e + c_i]]), np.array([[c_i]]))
+    z = zeta_i - zeta_e
+    assert h == pytest.approx(2.0 / omega * (np.sqrt(1 + z**2) + z), rel=1e-6)  # radius <= 1 + 1e-6 (rigid modes)
     radius = [max(abs(np.linalg.eigvals(one_step_map(omega, zeta_e, zeta_i, f * h)))) for f in (0.99, 1.01)]
     assert radius[0] <= 1.0 + 1e-12 < radius[1], radius
 
@@ -67,13 +72,18 @@ def test_undamped_chain_is_stable_just_below_the_limit_and_diverges_just_above()
 
 
 def test_listed_ratios_exact_and_higher_modes_stiffness_proportional():
-    """Linearised: modes 1-3 carry the requested ratios, modes above zeta_3 omega_i / omega_3."""
+    """Linearised: modes 1-3 carry the requested ratios, modes above zeta_3 omega_i / omega_3
+    plus the top-mode hinge damper's d phi_ij^2 / (2 omega_i), which makes the top mode about
+    critical and leaves the modes that resolve the beam (at 20 elements, 4-6) within 1 %."""
     r = build("seed004_clamped_chain")
     modes, bending = r.bending_modes("beam")
     zeta, omega = modes.damping_ratio[bending], modes.omega[bending]
     requested = np.array(r.scenario.links["beam"].damping_ratios)
     assert np.allclose(zeta[:3], requested, rtol=1e-6)
-    assert np.allclose(zeta[3:], requested[-1] * omega[3:] / omega[2], rtol=1e-6)
+    proportional = requested[-1] * omega[3:] / omega[2]
+    assert np.all(zeta[3:] >= proportional * (1 - 1e-6))
+    assert np.allclose(zeta[3:6], proportional[:3], rtol=1e-2)
+    assert zeta[-1] == pytest.approx(1.0, abs=0.25)
 
 
 def test_unlisted_modes_decay_at_the_stiffness_proportional_rate():
@@ -117,3 +127,13 @@ def test_a_model_that_can_touch_keeps_collision_and_constraints():
     m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size="1"/><body><freejoint/>'
                                        '<geom size="0.1" pos="0 0 2"/></body></worldbody></mujoco>')
     assert idle_stages(m) == 0
+
+
+def test_damped_coarse_chain_is_stable_just_below_its_exact_limit_and_diverges_just_above():
+    """7 elements with the top-mode hinge damper (which couples the modes): the bisected limit
+    of the one-step map is the one MuJoCo shows, and it lets the chain step at 1 ms."""
+    r = build("seed004_clamped_chain", "links.beam.elements=7")
+    limit = modal_stability_limit(r, "beam")
+    assert r.model.opt.timestep == pytest.approx(1e-3) and 1e-3 <= DT_MARGIN * limit
+    assert not _grows(r.model, 0.97 * limit)
+    assert _grows(r.model, 1.03 * limit)
