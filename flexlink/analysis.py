@@ -16,7 +16,8 @@ import mujoco
 import numpy as np
 import scipy.linalg
 
-from flexlink import analytic, fem
+from flexlink import fem
+from flexlink.link_modes import analytic_modes, analytic_root
 from flexlink.rig import Rig
 
 REFERENCE_ELEMENTS = 40  # Hermite elements: the first modes converge to ~1e-7 (fourth order)
@@ -24,28 +25,6 @@ REFERENCE_ELEMENTS = 40  # Hermite elements: the first modes converge to ~1e-7 (
 
 class ModesError(ValueError):
     """A request the model cannot answer (more modes than it has)."""
-
-
-def analytic_root(rig: Rig, name: str) -> tuple[analytic.End, str]:
-    """The root end the analytic solution uses, and its label: the declared one, with the
-    reflected inertia of a drive on the hub's own joint (the last mount joint; a shoulder's
-    drive does not turn the elbow) added to a hub, and a root that friction holds locked
-    (``Rig.mount_state``)."""
-    root = rig.scenario.links[name].root
-    end = root.end()
-    held = rig.mount_state(name)[0]
-    if isinstance(end, analytic.Hub):
-        joints = rig.mount_joints[name]
-        armature = float(rig.model.dof_armature[rig.model.joint(joints[-1]).dofadr[0]]) if joints else 0.0
-        end = analytic.Hub(end.inertia + armature, end.offset, end.locked or held)
-    elif isinstance(end, analytic.Pinned) and held:
-        end = analytic.Clamped()
-    return end, f"{root.kind} root{' (held by friction)' if held else ''}"
-
-
-def analytic_modes(rig: Rig, name: str, n: int | None = None) -> analytic.Modes:
-    spec = rig.scenario.links[name]
-    return analytic.modes(spec.beam(), analytic_root(rig, name)[0], spec.tip.end(), n or spec.modes)
 
 
 def mount_dofs(rig: Rig, name: str) -> list[int]:

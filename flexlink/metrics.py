@@ -32,6 +32,7 @@ import numpy as np
 import scipy.signal
 
 from flexlink.instruments.sensors import LinkSensorConfig
+from flexlink.link_modes import analytic_modes
 from flexlink.signals import StepCommand
 
 RISE_BAND = (0.1, 0.9)
@@ -220,8 +221,6 @@ def resolution_warnings(exp, duration: float) -> list[str]:
     """Warnings for a run too short for its spectra to resolve the modes its links report: a
     Hann window of length T has a main lobe 2/T wide on either side, so the first mode needs
     f_1 > 2/T (apart from the static part) and neighbouring modes a spacing above 2/T."""
-    from flexlink.analysis import analytic_modes
-
     out = []
     if not vibration_channels(exp):
         return out

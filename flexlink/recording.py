@@ -37,7 +37,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from flexlink import metrics
-from flexlink.analysis import analytic_modes
+from flexlink.link_modes import analytic_modes
 from flexlink.links.base import modal_projection
 
 TIMELINE = "sim_time"

@@ -22,7 +22,7 @@ import numpy as np
 from pydantic import Field
 
 from flexlink import lti
-from flexlink.analysis import analytic_modes
+from flexlink.link_modes import analytic_modes
 from flexlink.controllers.base import Controller, ControllerConfig
 
 ELASTIC_HZ = 1e-3  # modes of the linearisation below this are rigid-body modes

@@ -27,7 +27,7 @@ import scipy.linalg
 from pydantic import Field, model_validator
 from scipy.signal import cont2discrete
 
-from flexlink.analysis import analytic_modes
+from flexlink.link_modes import analytic_modes
 from flexlink.controllers.base import Controller, ControllerConfig
 from flexlink.instruments import piezo
 

@@ -18,7 +18,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from flexlink import analytic
-from flexlink.analysis import analytic_modes
+from flexlink.link_modes import analytic_modes
 from flexlink.beam import Rectangle
 from flexlink.instruments import piezo
 from flexlink.instruments.base import InstrumentError, PiezoLayerConfig, PiezoPreset, Sensor, SensorConfig
