@@ -34,6 +34,7 @@ import numpy as np
 from flexlink import divergence
 from flexlink import rig as rig_mod
 from flexlink import scenario as scenario_mod
+from flexlink.controllers.base import Plant
 from flexlink.errors import ScenarioError, keyed
 from flexlink.instruments.base import InstrumentError
 from flexlink.registry import ACTUATORS, CONTROLLERS, SENSORS
@@ -92,9 +93,11 @@ class Experiment:
             for name, inst in getattr(self, section).items():
                 with self._keyed(section, name):
                     inst.bind(self.rig)
+        plant = Plant(self.rig, self.sensors, self.actuators)
         for name, ctrl in self.controllers.items():
             with self._keyed("controllers", name):
                 ctrl.bind(self.rig)
+                ctrl.design(plant)
         self.dt = self.rig.model.opt.timestep
         self._wire()
         self._step: int | None = None

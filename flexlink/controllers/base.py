@@ -6,10 +6,14 @@ actuator in ``outputs`` (held between samples, zero-order hold; several controll
 on one actuator add), followed by the kind's extra signals (``signal_names``). Every output is
 published on the bus, commands as ``<controller>.<actuator>``, so other controllers and the
 recording can read them (python-control's named ports, ``iosys.py``, and ``summing_junction``).
+
+A law designed on the rig's linear model gets the ``Plant`` (the rig with its bound sensors and
+actuators, what ``flexlink.lti`` linearises) in ``design``, after ``bind``.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Annotated, ClassVar
 
 import numpy as np
@@ -38,6 +42,22 @@ class ControllerConfig(BaseModel):
         if active is not None and not active[0] < active[1]:
             raise ValueError(f"[t_on, t_off] needs t_on < t_off, got {list(active)}")
         return active
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The rig with its bound sensors and actuators, before any controller is bound: what a
+    controller's design sees of the experiment (``flexlink.lti`` takes it as it takes an
+    ``Experiment``)."""
+
+    rig: object
+    sensors: dict
+    actuators: dict
+
+    @property
+    def channels(self) -> list[str]:
+        """The sensor channels, in the experiment's order."""
+        return [channel for sensor in self.sensors.values() for channel in sensor.channel_names()]
 
 
 class Controller:
@@ -89,6 +109,10 @@ class Controller:
 
     def bind(self, rig) -> None:
         """Take what the law needs from the built rig, e.g. an arm's kinematics (default: nothing)."""
+
+    def design(self, plant: Plant) -> None:
+        """Design the law on the plant, e.g. on its linearisation (``flexlink.lti``), after
+        ``bind`` (default: nothing)."""
 
     def reset(self) -> None:
         """Clear internal state before a run."""

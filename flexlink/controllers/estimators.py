@@ -152,8 +152,8 @@ class LQEConfig(ControllerConfig):
 
 class LQE(Controller):
     """Steady-state Kalman filter of a link's modal coordinates (``kalman_design``), designed
-    at bind on the rig's own linearisation; each step is the measurement update and the
-    prediction of ``KalmanFilter``."""
+    on the plant's linearisation (``Controller.design``); each step is the measurement update
+    and the prediction of ``KalmanFilter``."""
 
     Config = LQEConfig
 
@@ -172,11 +172,8 @@ class LQE(Controller):
         q = [f"q{i + 1}" for i in range(self.config.modes)]
         return q + [f"{n}_rate" for n in q]
 
-    def bind(self, rig):
-        from flexlink.loop import Experiment  # the design drives the rig's instruments, not its controllers
-
+    def design(self, plant):
         c = self.config
-        plant = Experiment(rig.scenario.model_copy(update={"controllers": {}}))
         for k, name in enumerate(c.actuators):
             if name not in plant.actuators:
                 raise ValueError(f"actuators[{k}]: no actuator {name!r}")
