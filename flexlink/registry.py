@@ -1,7 +1,9 @@
-"""Kind-name registries for arms, sensors, actuators and controllers.
+"""Kind-name registries for arms, sensors, actuators and controllers, and the design functions
+of the ``statespace`` controller kind.
 
 Every kind, built-in or third-party, arrives through a Python entry point in the groups
-``flexlink.arms``, ``flexlink.sensors``, ``flexlink.actuators`` and ``flexlink.controllers``
+``flexlink.arms``, ``flexlink.sensors``, ``flexlink.actuators``, ``flexlink.controllers`` and
+``flexlink.designs``
 (``[project.entry-points."flexlink.sensors"] my_gauge = "pkg.module:MyGauge"``; flexlink's own
 are listed in its ``pyproject.toml``), so the registry imports no layer above it. ``register``
 adds a kind at run time (tests, notebooks). Scenarios only ever name kinds: no code is evaluated
@@ -21,7 +23,7 @@ class Registry:
         self._loaded = False
 
     def register(self, kind: str):
-        """Class decorator: register ``cls`` under ``kind`` and set ``cls.kind``."""
+        """Decorator: register a class (or a design function) under ``kind`` and set its ``kind``."""
 
         def decorate(cls):
             if kind in self._kinds:
@@ -57,3 +59,4 @@ ARMS = Registry("arm", "flexlink.arms")
 SENSORS = Registry("sensor", "flexlink.sensors")
 ACTUATORS = Registry("actuator", "flexlink.actuators")
 CONTROLLERS = Registry("controller", "flexlink.controllers")
+DESIGNS = Registry("controller design", "flexlink.designs")
