@@ -47,6 +47,10 @@ by ``kind``:
   ``of`` between the windows ``before`` and ``after`` ([t0, t1]) of one run;
 * ``reduction``: 100 (1 - m / m_baseline) [%] of the metric ``of`` of this run against the run
   ``baseline`` (default: the file's);
+* ``amplitude_error``: seed 002's maximum amplitude error [%] of an estimate ``series`` against
+  a ``reference`` series of the same run (an estimator's output against a true value the rig
+  measures independently, e.g. ``modal_coordinate`` sensors), 100 max |series - reference| /
+  max |reference| over [t0, t1] at the estimate's instants (``metrics.amplitude_error_pct``);
 * ``difference``: the metric ``of`` of this run minus that of the run ``minus``.
 
 Tolerances (``tolerance``, every bound given must hold): ``rel`` (|sim - paper| <= rel |paper|),
@@ -150,6 +154,20 @@ class AttenuationMetric(_Strict):
         return metrics.reduction_pct(self.of.evaluate(run, *self.after), self.of.evaluate(run, *self.before))
 
 
+class AmplitudeErrorMetric(_Strict):
+    kind: Literal["amplitude_error"]
+    series: str  # the estimate
+    reference: str  # the true value, an independent series of the same run
+    t0: float | None = None
+    t1: float | None = None
+
+    def label(self) -> str:
+        return f"amplitude_error({self.series} vs {self.reference}{_span(self.t0, self.t1)})"
+
+    def evaluate(self, run: RunData):
+        return metrics.amplitude_error_pct(*run.series(self.series), *run.series(self.reference), self.t0, self.t1)
+
+
 def _tag(value) -> str | None:
     """The union member a metric table validates as: its ``kind``; a string names a metric."""
     if isinstance(value, str):
@@ -166,7 +184,7 @@ def _metrics(*classes) -> object:
     return Annotated[Union[tuple(members)], Discriminator(_tag)]
 
 
-SingleRun = _metrics(WindowMetric, SpectralMetric, AttenuationMetric)
+SingleRun = _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric)
 
 
 def _label(spec) -> str:
@@ -193,7 +211,7 @@ class ReductionMetric(_Strict):
 
 class DifferenceMetric(_Strict):
     kind: Literal["difference"]
-    of: _metrics(WindowMetric, SpectralMetric, AttenuationMetric, ReductionMetric)
+    of: _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric, ReductionMetric)
     minus: str
 
     def label(self, baseline: str | None = None) -> str:
@@ -201,7 +219,8 @@ class DifferenceMetric(_Strict):
         return f"{inner} minus {self.minus}"
 
 
-RowMetric = _metrics(WindowMetric, SpectralMetric, AttenuationMetric, ReductionMetric, DifferenceMetric)
+RowMetric = _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric, ReductionMetric,
+                     DifferenceMetric)
 
 
 # ---- the file -----------------------------------------------------------------------------
@@ -506,7 +525,7 @@ def plot(loaded: Loaded, comparison: Comparison, path: Path) -> None:
     rep = loaded.reproduction
     spec = rep.plot
     names = (spec.runs if spec and spec.runs else list(rep.runs))
-    series = spec.series if spec else sorted({leaf.series for r in rep.rows for leaf in _leaves(r.metric)})
+    series = spec.series if spec else sorted({key for r in rep.rows for leaf in _leaves(r.metric) for key in _keys(leaf)})
     if not series:
         raise keyed(loaded.source, "plot.series", "nothing to plot (give [plot] series = [...])")
     fig, axes = plt.subplots(len(series), len(names), figsize=(3.2 * len(names), 2.4 * len(series)),
@@ -534,8 +553,13 @@ def plot(loaded: Loaded, comparison: Comparison, path: Path) -> None:
 
 
 def _leaves(m):
-    """The window and spectral metric tables inside a row's metric."""
-    if isinstance(m, (WindowMetric, SpectralMetric)):
+    """The metric tables on series (window, spectral, amplitude error) inside a row's metric."""
+    if isinstance(m, (WindowMetric, SpectralMetric, AmplitudeErrorMetric)):
         yield m
     elif isinstance(m, (AttenuationMetric, ReductionMetric, DifferenceMetric)):
         yield from _leaves(m.of)
+
+
+def _keys(leaf) -> list[str]:
+    """The series a leaf metric reads."""
+    return [leaf.series, leaf.reference] if isinstance(leaf, AmplitudeErrorMetric) else [leaf.series]

@@ -19,7 +19,8 @@ an overshoot when the response never reached the target, a non-finite number.
 
 Building blocks for reproductions (``flexlink.compare``): windowed statistics over
 [t0, t1] (``window_stat``), the reduction of a metric against a baseline and the attenuation
-between two windows (``reduction_pct``), Welch's PSD (``welch_psd``) and the spectral peak
+between two windows (``reduction_pct``), the maximum amplitude error of an estimate against a
+reference series (``amplitude_error_pct``), Welch's PSD (``welch_psd``) and the spectral peak
 nearest each given frequency (``nearest_peaks``).
 """
 
@@ -272,6 +273,26 @@ def reduction_pct(value: Value, reference: Value) -> float | Undefined:
     if reference == 0.0:
         return Undefined("the reference value is 0")
     return _finite(100.0 * (1.0 - value / reference))
+
+
+def amplitude_error_pct(t, y, t_ref, y_ref, t0: float | None = None, t1: float | None = None) -> float | Undefined:
+    """Seed 002's "maximum amplitude error" of an estimate y against the reference y_ref over
+    [t0, t1] (the LQE against the true modal coordinates, Figs. 8-9): the largest |y - y_ref|
+    relative to the largest |y_ref|, 100 max |y - y_ref| / max |y_ref| [%], at the instants of
+    y; the reference must be sampled at each of them (a record rate that is a multiple of the
+    estimate's rate), so no interpolation enters the error."""
+    tw, yw = window(t, y, t0, t1)
+    if len(tw) == 0:
+        return Undefined(f"no samples in [{t0}, {t1}] s")
+    t_ref, y_ref = np.asarray(t_ref, float), np.asarray(y_ref, float)
+    k = np.clip(np.searchsorted(t_ref, tw - 1e-9), 0, max(len(t_ref) - 1, 0))
+    missing = int(np.sum(np.abs(t_ref[k] - tw) > 1e-9)) if len(t_ref) else len(tw)
+    if missing:
+        return Undefined(f"the reference is not sampled at {missing} of the {len(tw)} instants of the estimate")
+    scale = peak(y_ref[k])
+    if scale == 0.0:
+        return Undefined("the reference is 0 over the window")
+    return _finite(100.0 * peak(yw - y_ref[k]) / scale)
 
 
 def welch_psd(t, y, segment: float | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -181,3 +181,23 @@ def test_spectral_attenuation_reduction_and_difference_rows_on_known_signals():
     # a window outside the run is undefined, with the reason
     missing = row_value({"kind": "window", "series": "sensors/x", "t0": 5.0, "t1": 6.0})
     assert isinstance(missing, metrics.Undefined) and "no samples" in missing.reason
+
+
+def test_amplitude_error_row_compares_two_series_of_one_run():
+    """An estimate "controllers/e/q" at 100 Hz equal to 0.9 times the reference "sensors/q"
+    (1 kHz) from 1 s on, and to it before: 10 % over the run, 0 % over 0-0.99 s."""
+    from flexlink.loop import Result, Series
+
+    t_ref, t = np.arange(0, 2, 1e-3), np.arange(0, 2, 1e-2)
+    q = lambda t: np.sin(2 * np.pi * 2 * t)  # noqa: E731
+    result = Result({"sensors/q": Series(t_ref, q(t_ref)), "controllers/e/q": Series(t, np.where(t < 1, 1.0, 0.9) * q(t))},
+                    2.0, np.zeros(1), np.zeros(1))
+    run = compare.RunData("r", result, {}, {}, None)
+    rep = compare.Reproduction.model_validate({
+        "name": "s", "runs": {"r": {"scenario": "x"}},
+        "rows": [{"run": "r", "metric": {"kind": "amplitude_error", "series": "controllers/e/q", "reference": "sensors/q",
+                                         "t1": t1}, "paper": 10, "tolerance": {"max": 15}, "source": "-"}
+                 for t1 in (None, 0.99)]})
+    values = [compare._row_value(rep, row, {"r": run}, "s.toml", "rows[0].metric") for row in rep.rows]
+    assert values == [pytest.approx(10.0, rel=1e-9), pytest.approx(0.0, abs=1e-12)]
+    assert rep.label(rep.rows[1]) == "amplitude_error(controllers/e/q vs sensors/q, -0.99 s)"

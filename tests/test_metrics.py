@@ -134,3 +134,27 @@ def test_peaks_are_matched_to_the_nearest_target_not_by_position():
     # position by position the third peak would be 113 Hz
     assert metrics.spectral_peaks(f, a)[-1] == pytest.approx(113.0, abs=0.05)
     assert metrics.error_pct([3.31, 56.0, 113.0], [3.3, 48.0])[1] == pytest.approx(100 * (56 / 48 - 1))
+
+
+def test_amplitude_error_of_an_estimate_against_its_reference():
+    """Seed 002's maximum amplitude error, 100 max |y - y_ref| / max |y_ref|: an estimate at
+    100 Hz of a 1 Hz sine recorded at 1 kHz. Scaled by 1.1: 10 %. Late by tau = 20 ms:
+    |sin(w (t - tau)) - sin(w t)| = 2 |cos(w (t - tau / 2)) sin(w tau / 2)|, largest
+    2 sin(w tau / 2) on the 100 Hz grid (at t = tau / 2 + k / 2 s): 12.56 %."""
+    w, tau = 2 * np.pi, 0.02
+    t_ref = np.arange(0, 4, 1e-3)
+    ref = np.sin(w * t_ref)
+    t = np.arange(0, 4, 1e-2)
+    assert metrics.amplitude_error_pct(t, 1.1 * np.sin(w * t), t_ref, ref) == pytest.approx(10.0, rel=1e-9)
+    late = metrics.amplitude_error_pct(t, np.sin(w * (t - tau)), t_ref, ref)
+    assert late == pytest.approx(100 * 2 * np.sin(w * tau / 2), rel=1e-9)
+    # the window: an estimate that is exact from 2 s on
+    wrong_early = np.where(t < 2, 0.0, np.sin(w * t))
+    assert metrics.amplitude_error_pct(t, wrong_early, t_ref, ref, 2.0) == pytest.approx(0.0, abs=1e-12)
+    assert metrics.amplitude_error_pct(t, wrong_early, t_ref, ref) == pytest.approx(100.0, rel=1e-9)
+    # instants the reference does not have (300 Hz against 1 kHz) are refused, not interpolated
+    t3 = np.arange(0, 4, 1 / 300)
+    off_grid = metrics.amplitude_error_pct(t3, np.sin(w * t3), t_ref, ref)
+    assert isinstance(off_grid, metrics.Undefined) and "not sampled at" in off_grid.reason
+    zero = metrics.amplitude_error_pct(t, np.sin(w * t), t_ref, 0 * ref)
+    assert isinstance(zero, metrics.Undefined) and "is 0" in zero.reason

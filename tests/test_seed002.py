@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS, experiment
 
-from flexlink import analysis, lti
+from flexlink import analysis, lti, metrics
 from flexlink.beam import anticlastic_rigidity_ratio, searle_parameter
 from flexlink.controllers import estimators
 from flexlink.errors import ScenarioError
@@ -123,14 +123,11 @@ def test_modal_films_select_their_modes(films):
 
 def _lqe_errors(result) -> np.ndarray:
     """Largest |lqe.q_i - q_i| over the run, relative to the largest |q_i|, at the estimator's
-    instants (the true coordinates are sampled at every record instant, these among them)."""
-    errors = []
-    for i in (1, 2):
-        t = result.t(f"controllers/lqe/q{i}")
-        truth_t = result.t(f"sensors/q{i}_true")
-        truth = result[f"sensors/q{i}_true"][np.searchsorted(truth_t, t - 1e-9)]
-        errors.append(np.abs(result[f"controllers/lqe/q{i}"] - truth).max() / np.abs(truth).max())
-    return np.array(errors)
+    instants (the true coordinates are sampled at every record instant, these among them):
+    ``metrics.amplitude_error_pct``, what reproductions/seed002.toml gates."""
+    return 0.01 * np.array([metrics.amplitude_error_pct(result.t(f"controllers/lqe/q{i}"), result[f"controllers/lqe/q{i}"],
+                                                        result.t(f"sensors/q{i}_true"), result[f"sensors/q{i}_true"])
+                            for i in (1, 2)])
 
 
 def test_lqe_tracks_the_modal_coordinates_in_the_one_link_experiment(one_link):
