@@ -13,6 +13,9 @@ prototypes are put in series as LTI parts. Offset, noise, saturation and ADC qua
 left out (they are not linear), and so is Coulomb friction (joint frictionloss is switched off
 while differentiating, as in ``flexlink.modal``).
 
+The functions take an ``Experiment`` or the ``Plant`` a controller's ``design`` gets (its
+rig and bound instruments: they read ``rig``, ``sensors``, ``actuators`` and ``channels``).
+
 ``reduce`` (balanced truncation, ``control.balred``; the rigid-body and any unstable part are
 kept) and ``discretize`` (zero-order hold at a controller rate, as the loop holds commands)
 work on the result; ``summary`` gives poles, damping and DC gain for the ``flexlink lti``
