@@ -46,7 +46,7 @@ class ControllerConfig(BaseModel):
 
 @dataclass(frozen=True)
 class Plant:
-    """The rig with its bound sensors and actuators, before any controller is bound: what a
+    """The rig with its bound sensors and actuators, without the controllers: what a
     controller's design sees of the experiment (``flexlink.lti`` takes it as it takes an
     ``Experiment``)."""
 
