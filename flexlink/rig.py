@@ -170,7 +170,8 @@ def _add_modal_dampers(rig: Rig, name: str, ratios: list[float]) -> None:
         _set_stiffness_damping(rig, name, beta, modes.omega[listed[-1]], listed[-1])
     extra = beta * modes.omega[listed] ** 2
     if rig.links[name].discretization == "chain" and len(bending) > len(ratios):
-        extra = extra + _top_mode_damper(rig, name, modes, bending[-1])[listed]
+        target = 2.0 * np.asarray(ratios) * modes.omega[listed]
+        extra = extra + _top_mode_damper(rig, name, modes, bending[-1], beta, listed, target)[listed]
     joint_names = [rig.model.joint(rig.model.dof_jntid[d]).name for d in rig.system_dofs(name)]
     for i, (coef, damping) in enumerate(modal.modal_dampers(modes, listed, ratios)):
         tendon = rig.spec.add_tendon(name=f"{name}_mode{i + 1}_damper")
@@ -180,15 +181,32 @@ def _add_modal_dampers(rig: Rig, name: str, ratios: list[float]) -> None:
                 tendon.wrap_joint(joint, float(c))
 
 
-def _top_mode_damper(rig: Rig, name: str, modes: modal.ModelModes, top: int) -> np.ndarray:
-    """Joint damping on the hinge where the chain's highest mode is largest (see
-    ``_add_modal_dampers``); returns its modal damping d phi_ij^2 for every mode i."""
-    dofs = rig.system_dofs(name)
+def _top_mode_damper(rig: Rig, name: str, modes: modal.ModelModes, top: int, beta: float,
+                     listed: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Joint damping d on the hinge j where the chain's highest mode is largest (see
+    ``_add_modal_dampers``): d = 2 TOP_MODE_DAMPING omega_n / phi_nj^2, or less where the
+    dampers together would not be passive. In the modes the damping matrix is
+    beta Omega^2 + d p p^T (p = phi_.j) with the tendons setting the listed diagonal to
+    ``target``; it is positive semidefinite for d in [0, d*] (it is affine in d and so at 0),
+    and d is capped at d* by bisection (a stiff, coarse chain whose top mode lies far above the
+    listed ones). Returns the modal damping d phi_ij^2 of every mode i."""
     j = int(np.argmax(np.abs(modes.shapes[:, top])))
-    d = 2.0 * TOP_MODE_DAMPING * modes.omega[top] / modes.shapes[j, top] ** 2
-    joint = rig.spec.joint(rig.model.joint(rig.model.dof_jntid[dofs[j]]).name)
-    joint.damping[0] += d
-    return d * modes.shapes[j] ** 2
+    p = modes.shapes[j]
+
+    def passive(d):
+        C = np.diag(beta * modes.omega**2) + d * np.outer(p, p)
+        C[listed, listed] = target
+        return np.linalg.eigvalsh(C)[0] >= -1e-9 * np.abs(C).max()
+
+    d = 2.0 * TOP_MODE_DAMPING * modes.omega[top] / p[top] ** 2
+    if not passive(d):
+        lo, hi = 0.0, d
+        for _ in range(50):
+            lo, hi = ((lo + hi) / 2, hi) if passive((lo + hi) / 2) else (lo, (lo + hi) / 2)
+        d = lo
+    dof = rig.system_dofs(name)[j]
+    rig.spec.joint(rig.model.joint(rig.model.dof_jntid[dof]).name).damping[0] += d
+    return d * p**2
 
 
 def _set_stiffness_damping(rig: Rig, name: str, beta: float, omega: float, mode: int) -> None:

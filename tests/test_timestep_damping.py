@@ -137,3 +137,20 @@ def test_damped_coarse_chain_is_stable_just_below_its_exact_limit_and_diverges_j
     assert r.model.opt.timestep == pytest.approx(1e-3) and 1e-3 <= DT_MARGIN * limit
     assert not _grows(r.model, 0.97 * limit)
     assert _grows(r.model, 1.03 * limit)
+
+
+@pytest.mark.parametrize("overrides", [
+    ("links.beam.elements=7",),
+    ("links.beam.elements=20",),
+    # stiff and coarse: the top mode far above the listed ones, the hinge damper capped
+    ('links.beam.root={ kind = "hub", inertia = 0.01 }', "links.beam.material.young=209e13", "links.beam.elements=4"),
+])
+def test_the_dampers_together_are_passive_and_the_listed_ratios_exact(overrides):
+    """The linearised damping matrix (hinge dampers, tendons) is positive semidefinite: the
+    dampers never feed energy in, whatever the modes do together."""
+    r = build("seed004_clamped_chain", *overrides)
+    lin = modal.linearise(r.model, r.system_dofs("beam"))
+    # at the cap it is singular; finite differences (eps 1e-7) leave ~1e-9 of the entries
+    assert np.linalg.eigvalsh(lin.C)[0] >= -1e-8 * np.abs(lin.C).max()
+    modes, bending = r.bending_modes("beam")
+    assert np.allclose(modes.damping_ratio[bending[:3]], r.scenario.links["beam"].damping_ratios, rtol=1e-6)
