@@ -157,7 +157,8 @@ def _add_modal_dampers(rig: Rig, name: str, ratios: list[float]) -> None:
     chain's highest mode is a zig-zag of its last pieces that resolves nothing of the beam but
     sets the stable timestep (``stability_limit``): the hinge where it is largest gets joint
     damping d = 2 TOP_MODE_DAMPING omega_n / phi_nj^2 (zeta_n = 1 to first order; MuJoCo's
-    Euler integrates it implicitly), ``_top_mode_damper``. The modal tendons then add what the
+    Euler integrates it implicitly), capped where the dampers would stop being passive
+    (``_top_mode_damper``). The modal tendons then add what the
     listed modes lack, 2 zeta_i omega_i - beta omega_i^2 - d phi_ij^2 (negative where a listed
     mode lies below the line zeta_k omega / omega_k: the sum stays exact); the hinge damper's
     small coupling of the modes, d phi_ij phi_kj, is left."""
@@ -249,10 +250,17 @@ def stability_limit(M: np.ndarray, K: np.ndarray, C: np.ndarray, D: np.ndarray) 
     zeta_e (tests/test_timestep_damping.py): implicit damping raises it, explicit damping (the
     tendons) lowers it, and damping that couples the modes (a chain's top-mode hinge damper)
     moves it where no modal formula says."""
+    # on the oscillating modes (omega^2 > 0) only: a rigid mode (a free hub) has nothing to
+    # lose, and a direction the linearisation finds statically unstable (the 3-PRR's soft pins
+    # seen without their constraint) no step size mends
+    omega2, shapes = scipy.linalg.eigh(K, M)
+    keep = omega2 > 1e-12 * omega2.max()
+    P = shapes[:, keep]
+    M, K, C, D = (P.T @ X @ P for X in (M, K, C, D))
+
     def stable(h):
         return np.max(np.abs(np.linalg.eigvals(euler_map(M, K, C, D, h)))) <= 1.0 + 1e-6
 
-    omega2 = scipy.linalg.eigh(K, M, eigvals_only=True)
     lo, hi = 0.0, 2.0 / np.sqrt(omega2.max())
     while stable(hi):
         lo, hi = hi, 1.5 * hi
