@@ -418,8 +418,9 @@ def identify(path: ScenarioArg,
     found = _checked(path, lambda: identification.identify(u, y, dt, na, nb, nk, band_hz=band))
     report = {"scenario": exp.scenario.name, "input": input_, "output": output, **found.report()}
     if targets:
-        grid = np.concatenate([-np.logspace(-4, 0, 9)[::-1], [0.0], np.logspace(-4, 0, 9)])
-        report["pid"] = _checked(path, lambda: identification.tune_pid(found.model, targets, grid, np.r_[0.0, np.logspace(-8, -3, 11)]))
+        def signed(lo, hi, n):  # both signs: a pair on opposite faces has a negative gain
+            return np.concatenate([-np.logspace(lo, hi, n)[::-1], [0.0], np.logspace(lo, hi, n)])
+        report["pid"] = _checked(path, lambda: identification.tune_pid(found.model, targets, signed(-4, 0, 9), signed(-8, -3, 11)))
     if design:
         made = _checked(path, lambda: identification.design_lqg(found.model, band))
         with _failing_on(OSError), files.atomic_output(controller) as tmp:
