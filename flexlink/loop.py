@@ -25,6 +25,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 from math import lcm
 from pathlib import Path
 
@@ -164,19 +165,11 @@ class Experiment:
             ctrl.input_index = np.array([slots[s] for s in ctrl.inputs], dtype=int)
         self.order = self._dependency_order()
 
-        # commands: actuator i receives the bus slots in route_slot[route_actuator == i]
+        # commands: actuator i receives the bus slots drivers[i], in scenario order; the bus
+        # holds the summed commands after the slots
         self.actuator_index = {name: i for i, name in enumerate(self.actuators)}
-        routes = [(self.actuator_index[act], ctrl.output_slots[k])
-                  for ctrl in self.controllers.values() for k, act in enumerate(ctrl.config.outputs)]
-        self._route_actuator = np.array([a for a, _ in routes], dtype=int)
-        self._route_slot = np.array([s for _, s in routes], dtype=int)
-        # one driver or none per actuator (the common case): a gather instead of a sum, from
-        # slot ``zero`` (an extra bus slot that stays 0) for undriven actuators
-        single = len(set(self._route_actuator.tolist())) == len(routes)
-        self._gather = None
-        if single:
-            self._gather = np.full(len(self.actuators), len(slots), dtype=int)
-            self._gather[self._route_actuator] = self._route_slot
+        self._drivers = [[int(ctrl.output_slots[k]) for ctrl in self.controllers.values()
+                          for k, out in enumerate(ctrl.config.outputs) if out == act] for act in self.actuators]
 
         clocks: dict[int, Clock] = {}
         for name, ctrl in self.controllers.items():
@@ -199,15 +192,14 @@ class Experiment:
                                   for c in self.clocks}
         self._periods = [c.period for c in self.clocks]
         self._hyperperiod = lcm(*self._periods)
-        self._schedule: dict[int, tuple] = {}
+        self._phases: dict[int, _Phase] = {}
         m = self.rig.model
         self._acc_sensors = bool(np.any(m.sensor_needstage == mujoco.mjtStage.mjSTAGE_ACC))
         # mj_step = mj_step1 + mj_step2 for these integrators (mj_step2 integrates by Euler)
         self._split = m.opt.integrator in (mujoco.mjtIntegrator.mjINT_EULER, mujoco.mjtIntegrator.mjINT_IMPLICIT,
                                            mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
         self._open = False  # mj_step1 done at the current state, mj_step2 pending
-        self._actuator_list = list(self.actuators.values())
-        self._adds_qfrc = any(act.adds_qfrc for act in self._actuator_list)
+        self._adds_qfrc = any(act.adds_qfrc for act in self.actuators.values())
 
     def _dependency_order(self) -> list:
         """Controllers in an order where each follows those whose signals it reads; within
@@ -229,21 +221,41 @@ class Experiment:
             raise self._error(key, f"1/rate = {1 / rate:g} s must be a whole multiple of the timestep dt = {self.dt:g} s")
         return period
 
-    def _due(self, step: int) -> tuple:
-        """(clocks due at physics step ``step``, their controllers in dependency order, steps
-        to the next sample instant); the pattern repeats every ``_hyperperiod`` steps."""
+    def _due(self, step: int) -> _Phase:
+        """What the sample instant at physics step ``step`` does; the pattern repeats every
+        ``_hyperperiod`` steps, so each phase is planned once per run."""
         phase = step % self._hyperperiod
-        if phase not in self._schedule:
-            k = [i for i, p in enumerate(self._periods) if phase % p == 0]
-            clocks = [self.clocks[i] for i in k]
-            batches, readers = _readers([s for c in clocks for s in c.sensors], self.sensor_slots)
+        plan = self._phases.get(phase)
+        if plan is None:
+            clocks = [c for c in self.clocks if phase % c.period == 0]
+            sensors = [s for c in clocks for s in c.sensors]
+            products, reads = _reads(sensors, self.sensor_slots, self.bus, self.rig.data)
             members = {id(c) for clk in clocks for c in clk.controllers}
-            gap = min(p - phase % p for p in self._periods)
-            # a sensor read from sensordata may need the acceleration stage (accelerometers)
-            accelerations = bool(readers) and self._acc_sensors
-            self._schedule[phase] = (batches, readers, [c for c in self.order if id(c) in members], gap,
-                                     [log for log in self._logs if phase % log.clock.period == 0], accelerations)
-        return self._schedule[phase]
+            plan = self._phases[phase] = _Phase(
+                gap=min(p - phase % p for p in self._periods),
+                # a sensor read from sensordata may need the acceleration stage (accelerometers)
+                accelerations=self._acc_sensors and any(s.linear_readout() is None for s in sensors),
+                products=products, reads=reads,
+                controllers=[self._runners[id(c)] for c in self.order if id(c) in members],
+                logs=[log for log in self._logs if phase % log.clock.period == 0])
+        return plan
+
+    def _runner(self, ctrl) -> Callable[[float], None]:
+        """``ctrl`` stepped at the sample instant t on the bus: its inputs gathered, its outputs
+        written back one sample late with a computation delay, zeros outside its active window."""
+        bus, step, inputs, outputs = self.bus, ctrl.step, ctrl.input_index, ctrl.output_slots
+        compute = _delayed(step) if ctrl.config.delay else step
+        window = ctrl.config.active
+
+        def run(t: float) -> None:
+            if window is not None and not window[0] <= t < window[1]:
+                bus[outputs] = 0.0
+                return
+            y = compute(t, bus[inputs])
+            if y is not None:
+                bus[outputs] = y
+
+        return run
 
     # ---- the run state --------------------------------------------------------------------
     def start(self, seed: int | None = None, *, on_sample: SampleCallback | None = None,
@@ -263,13 +275,16 @@ class Experiment:
             sensor.realise(clock.rate, np.random.default_rng(rng_seed))
         for ctrl in self.controllers.values():
             ctrl.reset()
-        self._pending: dict[str, np.ndarray | None] = {}  # outputs held back by a computation delay
-        self.bus = np.zeros(len(self.slots) + 1)  # the last slot stays 0 (undriven actuators)
-        self.commands = np.zeros(len(self.actuators))
-        self._external = np.zeros(len(self.actuators))
+        self.bus = np.zeros(len(self.slots) + len(self.actuators))  # the slots, then the commands
+        self._external = [0.0] * len(self.actuators)
         self._qfrc = np.zeros(m.nv)
+        self._writers = [(len(self.slots) + i, self._drivers[i], act.writer(d, self._qfrc))
+                         for i, act in enumerate(self.actuators.values())]
+        self._runners = {id(c): self._runner(c) for c in self.order}  # they hold the bus
         self._logs = [_ClockLog(c, self) for c in self.clocks]
-        self._schedule.clear()  # it holds the logs
+        for log in self._logs:
+            log.reserve(0)
+        self._phases.clear()  # they hold the runners, the logs and the chains
         self._on_sample, self._on_series = on_sample, on_series
         self._flush_every = max(1, int(round(series_every / self.dt)))
         self._next_flush = self._flush_every
@@ -303,8 +318,7 @@ class Experiment:
         m, d = self.rig.model, self.rig.data
         with divergence.Watch() as watch:
             while self._step < target:
-                gap = self._due(self._step)[3]
-                n = min(gap, target - self._step)
+                n = min(self._next, target) - self._step
                 rest = n
                 if self._open:  # the sample instant's step1 stands: finish its step
                     mujoco.mj_step2(m, d)
@@ -315,7 +329,7 @@ class Experiment:
                 if watch.messages:
                     divergence.check(self, watch.messages, (self._step + n) * self.dt)
                 self._step += n
-                if n == gap:
+                if self._step == self._next:
                     self._instant()
             if watch.messages:  # from the last sample instant's mj_step1
                 divergence.check(self, watch.messages, self._step * self.dt)
@@ -324,7 +338,8 @@ class Experiment:
         """Sample the due sensors, step the due controllers, apply the summed commands, log."""
         step, m, d, bus = self._step, self.rig.model, self.rig.data, self.bus
         t = step * self.dt
-        batches, readers, controllers, _, logs, accelerations = self._due(step)
+        plan = self._due(step)
+        self._next = step + plan.gap
         # positions, site frames and sensordata of the state at t (mj_step leaves those of
         # the last substep's start). mj_step1 computes them once for the sample and for the
         # step that follows (mj_step2 in ``advance``, with the new commands); an accelerometer
@@ -332,29 +347,18 @@ class Experiment:
         if self._split:
             mujoco.mj_step1(m, d)
             self._open = True
-            if accelerations:
+            if plan.accelerations:
                 mujoco.mj_forwardSkip(m, d, mujoco.mjtStage.mjSTAGE_VEL, 0)
         else:
             mujoco.mj_forward(m, d)
-        qpos = d.qpos
-        for slots, W, adr, chains in batches:
-            bus[slots] = W @ qpos[adr]
-            for slot, chain in chains:
-                bus[slot] = chain(bus[slot])
-        for slot, sample in readers:
-            bus[slot] = sample(d)
-        for ctrl in controllers:
-            window = ctrl.config.active
-            if window is not None and not window[0] <= t < window[1]:
-                bus[ctrl.output_slots] = 0.0
-                continue
-            y = ctrl.step(t, bus[ctrl.input_index])
-            if ctrl.config.delay:
-                y, self._pending[ctrl.name] = self._pending.get(ctrl.name), y
-            if y is not None:
-                bus[ctrl.output_slots] = y
+        for product in plan.products:
+            product()
+        for slot, sample in plan.reads:
+            bus[slot] = sample()
+        for run in plan.controllers:
+            run(t)
         self._apply()
-        for log in logs:
+        for log in plan.logs:
             log.write(t)
         if self._on_sample is not None:
             self._on_sample(t, d)
@@ -363,21 +367,20 @@ class Experiment:
             self.flush()
 
     def _apply(self) -> None:
-        """Each actuator's command: its drivers' contributions and the external one, added."""
-        if not self.actuators:
-            return
-        if self._gather is not None:
-            self.commands = self.bus[self._gather] + self._external
-        else:
-            self.commands = np.bincount(self._route_actuator, weights=self.bus[self._route_slot],
-                                        minlength=len(self.actuators)) + self._external
-        d, qfrc, commands = self.rig.data, self._qfrc, self.commands
+        """Each actuator's command: its drivers' contributions and then the external one,
+        added, into the bus after the slots, and applied."""
+        bus, external = self.bus, self._external
         if self._adds_qfrc:
-            qfrc[:] = 0.0
-        for i, act in enumerate(self._actuator_list):
-            act.apply(d, commands[i], qfrc)
+            self._qfrc[:] = 0.0
+        for (slot, drivers, write), extra in zip(self._writers, external):
+            command = 0.0
+            for s in drivers:
+                command += bus.item(s)
+            command += extra
+            bus[slot] = command
+            write(command)
         if self._adds_qfrc:
-            d.qfrc_applied[:] = qfrc
+            self.rig.data.qfrc_applied[:] = self._qfrc
 
     def inject(self, commands: dict[str, float]) -> None:
         """External command contributions by actuator name (a learning agent's action), held
@@ -386,14 +389,15 @@ class Experiment:
         for name, value in commands.items():
             if name not in self.actuator_index:
                 raise KeyError(f"no actuator {name!r} (actuators: {', '.join(self.actuators)})")
-            self._external[self.actuator_index[name]] = value
+            self._external[self.actuator_index[name]] = float(value)
         self._apply()
 
     def observe(self) -> dict[str, float]:
         """The latest value of every bus slot and actuator command, keyed like the Result."""
         self._started()
-        out = dict(zip(self.slot_keys, self.bus[: len(self.slot_keys)].tolist()))
-        out.update({f"actuators/{name}": float(self.commands[i]) for name, i in self.actuator_index.items()})
+        values = self.bus.tolist()
+        out = dict(zip(self.slot_keys, values))
+        out.update({f"actuators/{name}": values[len(self.slots) + i] for name, i in self.actuator_index.items()})
         return out
 
     def flush(self) -> None:
@@ -421,31 +425,78 @@ class Experiment:
         return self.result()
 
 
-def _readers(sensors: list, sensor_slots: dict) -> tuple[list, list]:
-    """The due sensors as (batches, readers): the linear link sensors (``linear_readout``) of
-    each link as one matrix product (slots, gain x W, qpos addresses, [(slot, electrical chain)]
-    for the chains that are not neutral), and the others as (slot, sample)."""
+@dataclass
+class _Phase:
+    """What a sample instant at one phase of the hyperperiod does, bound to the run's bus."""
+
+    gap: int  # physics steps to the next sample instant
+    accelerations: bool  # a sensor read needs the acceleration stage
+    products: list  # product() of the linear link sensors, writing their bus slots
+    reads: list  # (bus index, sample()) of the chains after a product and the other sensors
+    controllers: list  # run(t) of the due controllers, in dependency order
+    logs: list
+
+
+def _reads(sensors: list, sensor_slots: dict, bus: np.ndarray, data: mujoco.MjData) -> tuple[list, list]:
+    """The due sensors as (products, reads): the linear link sensors (``linear_readout``) of
+    each link as one matrix product into their bus slots, and then (slot, sample()) for their
+    chains that are not neutral and for every other sensor. A one-channel sensor's slot is a
+    number, so its value and its chain are floats."""
     groups: dict[tuple, list] = {}
-    readers = []
+    reads = []
     for sensor in sensors:
         linear = sensor.linear_readout()
-        slot = sensor_slots[sensor.name]
+        slot = _index(sensor_slots[sensor.name])
         if linear is None:
-            readers.append((slot, sensor.sample))
+            reads.append((slot, _then(sensor.reader(data), sensor.chain.path(len(sensor.channels)))))
         else:
             groups.setdefault(tuple(linear[2]), []).append((slot, sensor, linear))
-    batches = []
+    products = []
     for adr, members in groups.items():
-        slots = np.concatenate([np.arange(sl.start, sl.stop) for sl, _, _ in members])
-        # a one-channel sensor's chain gets its slot as a number, so it runs on floats
-        chains = [(sl.start if sl.stop - sl.start == 1 else sl, sensor.chain)
-                  for sl, sensor, _ in members if not sensor.chain.neutral]
+        slots = np.concatenate([np.arange(sl.start, sl.stop) for sl in (sensor_slots[s.name] for _, s, _ in members)])
         W = np.vstack([gain[:, None] * W for _, _, (gain, W, _) in members])
-        adr = np.array(adr)
-        if np.all(np.diff(adr) == 1):  # contiguous (a chain's hinges): a view, not a copy
-            adr = slice(int(adr[0]), int(adr[-1]) + 1)
-        batches.append((slots, W, adr, chains))
-    return batches, readers
+        products.append(_product(W, data.qpos, _contiguous(np.array(adr)), bus, _contiguous(slots)))
+        raw = (partial(bus.item if isinstance(slot, int) else bus.__getitem__, slot) for slot, _, _ in members)
+        reads += [(slot, _then(value, sensor.chain.path(len(sensor.channels))))
+                  for value, (slot, sensor, _) in zip(raw, members) if not sensor.chain.neutral]
+    return products, reads
+
+
+def _product(W: np.ndarray, qpos: np.ndarray, adr: np.ndarray | slice, bus: np.ndarray,
+             index: np.ndarray | slice) -> Callable[[], None]:
+    """bus[index] = W @ qpos[adr]: in place, on views made once, where both are in a row."""
+    if isinstance(adr, slice) and isinstance(index, slice):
+        return partial(W.dot, qpos[adr], bus[index])
+    return lambda: bus.__setitem__(index, W.dot(qpos[adr]))
+
+
+def _index(slots: slice) -> int | slice:
+    """A sensor's bus slots: a number for one channel."""
+    return slots.start if slots.stop - slots.start == 1 else slots
+
+
+def _contiguous(index: np.ndarray) -> np.ndarray | slice:
+    """Indices in a row as a slice (a view, not a copy)."""
+    if len(index) and np.all(np.diff(index) == 1):
+        return slice(int(index[0]), int(index[-1]) + 1)
+    return index
+
+
+def _then(measure: Callable[[], object], chain: Callable | None) -> Callable[[], object]:
+    """A sample: the measurement through the chain (None: a neutral one)."""
+    return measure if chain is None else lambda: chain(measure())
+
+
+def _delayed(step: Callable) -> Callable:
+    """``step`` with a one-sample computation delay: each call returns the outputs of the call
+    before (None at the first)."""
+    held = [None]
+
+    def late(t, inputs):
+        y, held[0] = held[0], step(t, inputs)
+        return y
+
+    return late
 
 
 class _ClockLog:
@@ -458,11 +509,10 @@ class _ClockLog:
         self.sensor_cols = [i for s in clock.sensors for i in range(slots[s.name].start, slots[s.name].stop)]
         self.cols = np.array(self.sensor_cols + [i for c in clock.controllers for i in c.output_slots], dtype=int)
         self.acts = np.array(exp._logged_actuators[id(clock)], dtype=int)
-        # whole rows of the bus and the commands (a contiguous copy per instant); the columns
-        # are picked when the series are read
+        # whole rows of the bus, commands included (one contiguous copy per instant); the
+        # columns are picked when the series are read
         self.t = np.empty(0)
-        self.y = np.empty((0, len(exp.slots) + 1))
-        self.u = np.empty((0, len(exp.actuators)))
+        self.y = np.empty((0, len(exp.bus)))
         self.k = 0
         self.sent = 0
 
@@ -471,29 +521,27 @@ class _ClockLog:
         n = step // self.clock.period + 1
         if n > len(self.t):
             n = max(n, 2 * len(self.t))
-            for name in ("t", "y", "u"):
+            for name in ("t", "y"):
                 old = getattr(self, name)
                 new = np.empty((n, *old.shape[1:]))
                 new[: self.k] = old[: self.k]
                 setattr(self, name, new)
 
     def write(self, t: float) -> None:
-        if self.k == len(self.t):
-            self.reserve((self.k + 1) * self.clock.period)
+        """A row at t (room reserved by ``reserve``)."""
         k = self.k
         self.t[k] = t
         self.y[k] = self.exp.bus
-        self.u[k] = self.exp.commands
         self.k = k + 1
 
     def series(self, start: int = 0) -> dict[str, Series]:
         """The rows from ``start`` on, keyed like the Result."""
         rows = slice(start, self.k)
         t = self.t[rows].copy()
-        keys, names = self.exp.slot_keys, list(self.exp.actuators)
+        keys, names, first = self.exp.slot_keys, list(self.exp.actuators), len(self.exp.slots)
         n = len(self.sensor_cols)
         out = {keys[i]: Series(t, self.y[rows, i].copy()) for i in self.cols[:n]}
-        out.update({f"actuators/{names[i]}": Series(t, self.u[rows, i].copy()) for i in self.acts})
+        out.update({f"actuators/{names[i]}": Series(t, self.y[rows, first + i].copy()) for i in self.acts})
         out.update({keys[i]: Series(t, self.y[rows, i].copy()) for i in self.cols[n:]})
         return out
 

@@ -47,9 +47,10 @@ class PID(Controller):
 
     def step(self, t, inputs):
         c = self.config
-        y = float(inputs[0])
+        inputs = inputs.tolist()
+        y = inputs[0]
         if len(inputs) == 2:  # the rate port is connected
-            rate = float(inputs[1])
+            rate = inputs[1]
         else:
             rate = 0.0 if self.previous is None else (y - self.previous) / self.dt
             self.previous = y

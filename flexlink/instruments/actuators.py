@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import Annotated, Literal
 
 import mujoco
@@ -92,8 +93,8 @@ class Motor(Actuator):
     def bind(self, rig):
         self._id = rig.model.actuator(f"{self.name}_motor").id
 
-    def apply(self, data, command, qfrc):
-        data.ctrl[self._id] = command
+    def writer(self, data, qfrc):
+        return partial(data.ctrl.__setitem__, self._id)
 
     def command_range(self):
         c = self.config

@@ -9,6 +9,8 @@ instants. Instruments reach the structure only through the link interface and na
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+from functools import partial
 from typing import Annotated, Any, ClassVar, Literal
 
 import mujoco
@@ -109,8 +111,15 @@ class Sensor(Instrument):
     def channel_names(self) -> list[str]:
         return [self.name if not c else f"{self.name}.{c}" for c in self.channels]
 
-    def measure(self, data: mujoco.MjData) -> np.ndarray:
-        raise NotImplementedError
+    def measure(self, data: mujoco.MjData) -> float | np.ndarray:
+        """The transducer output: a float for one channel, an array of the channels otherwise.
+        A kind defines ``measure`` or ``reader``."""
+        return self.reader(data)()
+
+    def reader(self, data: mujoco.MjData) -> Callable[[], float | np.ndarray]:
+        """``measure`` bound to ``data``, as the loop calls it at every sample instant; a kind
+        may define it instead, holding the arrays of ``data`` it reads."""
+        return partial(self.measure, data)
 
     def linear_readout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """(gain (channels,), W (channels, k), qpos addresses (k,)) where ``measure`` is
@@ -153,7 +162,13 @@ class Actuator(Instrument):
     adds_qfrc: ClassVar[bool] = True
 
     def apply(self, data: mujoco.MjData, command: float, qfrc: np.ndarray) -> None:
-        raise NotImplementedError
+        """Act with ``command`` on ``data``. A kind defines ``apply`` or ``writer``."""
+        self.writer(data, qfrc)(command)
+
+    def writer(self, data: mujoco.MjData, qfrc: np.ndarray) -> Callable[[float], None]:
+        """``apply`` bound to ``data`` and ``qfrc``, as the loop calls it at every sample instant;
+        a kind may define it instead, holding the arrays of ``data`` it writes."""
+        return lambda command: self.apply(data, command, qfrc)
 
     def command_range(self) -> tuple[float, float]:
         """(min, max) of the commands that act: beyond it the actuator saturates (default:

@@ -9,6 +9,7 @@ x30 amplifier of seed 000 section 6 or the constants K_s, K_a of seed 004 eqs. 1
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
 from typing import Annotated
 
 import numpy as np
@@ -97,8 +98,7 @@ class RealisedChain:
             if fc is not None
         ]
         self.neutral = config == ElectricalChain()
-        self._noise: list[float] = []  # a block of noise samples for the scalar path
-        self._drawn = 0
+        self._noise = _noise_stream(rng, config.noise_std).__next__  # the scalar path's noise samples
         if config.adc_bits is not None:
             lo, hi = config.adc_range
             self.lsb = (hi - lo) / 2**config.adc_bits
@@ -109,10 +109,21 @@ class RealisedChain:
             f.reset()
 
     def __call__(self, x):
-        if self.neutral:  # the loop calls every chain at every sample: skip the no-op stages
+        if self.neutral:
             return x
         if np.ndim(x) == 0:
             return self._scalar(float(x))
+        return self._vector(x)
+
+    def path(self, channels: int) -> Callable[[float], float] | Callable[[np.ndarray], np.ndarray] | None:
+        """The chain for a sensor of ``channels`` channels, as the loop calls it at every
+        sample: a function of a float for one channel, of an array for several; None when
+        the chain is neutral (every stage a no-op)."""
+        if self.neutral:
+            return None
+        return self._scalar if channels == 1 else self._vector
+
+    def _vector(self, x: np.ndarray) -> np.ndarray:
         c = self.config
         y = c.gain * np.asarray(x, dtype=float)
         for f in self._filters:
@@ -135,10 +146,7 @@ class RealisedChain:
             y = f(y)
         y = y + c.offset
         if c.noise_std > 0:
-            if self._drawn == len(self._noise):
-                self._noise, self._drawn = self.rng.normal(0.0, c.noise_std, size=NOISE_BLOCK).tolist(), 0
-            y = y + self._noise[self._drawn]
-            self._drawn += 1
+            y = y + self._noise()
         if c.saturation is not None:
             y = min(max(y, c.saturation[0]), c.saturation[1])
         if c.adc_bits is not None:
@@ -151,3 +159,10 @@ class RealisedChain:
         lo, _ = self.config.adc_range
         k = np.clip(np.round((y - lo) / self.lsb), 0, 2**self.config.adc_bits - 1)
         return lo + k * self.lsb
+
+
+def _noise_stream(rng: np.random.Generator, std: float) -> Iterator[float]:
+    """Gaussian samples of ``std`` drawn from ``rng`` in blocks of ``NOISE_BLOCK``: the sequence
+    that one draw per sample gives."""
+    while True:
+        yield from rng.normal(0.0, std, size=NOISE_BLOCK).tolist()

@@ -11,6 +11,7 @@ gravity.
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import Annotated, ClassVar, Literal
 
 import mujoco
@@ -40,11 +41,11 @@ class JointSensor(Sensor):
 
     def bind(self, rig):
         joint = self.joint_of(rig, self.config.joint)
-        self._adr = joint.qposadr[0] if self.config.quantity == "position" else joint.dofadr[0]
+        self._adr = int(joint.qposadr[0] if self.config.quantity == "position" else joint.dofadr[0])
         self._array = "qpos" if self.config.quantity == "position" else "qvel"
 
-    def measure(self, data):
-        return getattr(data, self._array)[self._adr]
+    def reader(self, data):
+        return partial(getattr(data, self._array).item, self._adr)
 
 
 class EncoderConfig(SensorConfig):
@@ -59,11 +60,12 @@ class Encoder(Sensor):
     Config = EncoderConfig
 
     def bind(self, rig):
-        self._adr = self.joint_of(rig, self.config.joint).qposadr[0]
+        self._adr = int(self.joint_of(rig, self.config.joint).qposadr[0])
         self._count = math.radians(self.config.resolution_deg)
 
-    def measure(self, data):
-        return math.floor(data.qpos[self._adr] / self._count + 1e-9) * self._count
+    def reader(self, data):
+        angle, count = partial(data.qpos.item, self._adr), self._count
+        return lambda: math.floor(angle() / count + 1e-9) * count
 
     def measure_linear(self, data):
         return data.qpos[self._adr]
@@ -81,10 +83,11 @@ class Tachometer(Sensor):
     Config = TachometerConfig
 
     def bind(self, rig):
-        self._adr = self.joint_of(rig, self.config.joint).dofadr[0]
+        self._adr = int(self.joint_of(rig, self.config.joint).dofadr[0])
 
-    def measure(self, data):
-        return self.config.gain * data.qvel[self._adr]
+    def reader(self, data):
+        rate, gain = partial(data.qvel.item, self._adr), self.config.gain
+        return lambda: gain * rate()
 
 
 
@@ -367,9 +370,16 @@ class Accelerometer(LinkSensor):
         self._index = np.array([[adr + a for a in self._axes] for adr in self._adr])
         self._weights = self.config.K_a * np.array([p.weight for p in self._probes])
 
-    def measure(self, data):
+    def reader(self, data):
+        if self._turning and self._index.size == 1:  # one probe, one axis (a chain link): one product
+            value, weight = partial(data.sensordata.item, int(self._index[0, 0])), float(self._weights[0])
+            return lambda: weight * value()
+        return partial(self._measure, data)
+
+    def _measure(self, data):
         if self._turning:
-            return self._weights @ data.sensordata[self._index]
+            acc = self._weights @ data.sensordata[self._index]
+            return acc if len(acc) > 1 else float(acc[0])
         acc = np.zeros(2)
         slope = None
         for probe, adr in zip(self._probes, self._adr):
@@ -380,7 +390,8 @@ class Accelerometer(LinkSensor):
                 c, s = math.cos(slope), math.sin(slope)
                 a = np.array([c * a[0] + s * a[1], -s * a[0] + c * a[1]])
             acc += probe.weight * a
-        return self.config.K_a * acc[self._axes]
+        acc = self.config.K_a * acc[self._axes]
+        return acc if len(acc) > 1 else float(acc[0])
 
 
 class TipPositionConfig(LinkSensorConfig):
