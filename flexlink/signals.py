@@ -41,6 +41,10 @@ class _Signal(BaseModel):
     # the same arithmetic as ``_evaluate`` on one float, without numpy's overhead (optional)
     _scalar: ClassVar[Callable[[float], float] | None] = None
 
+    def scalar(self) -> Callable[[float], float]:
+        """The signal as a function of one float time, as a controller calls it at every sample."""
+        return self if self._scalar is None else self._scalar
+
     def bind(self, rig, rate: float) -> _Signal:
         """The signal as a controller sampling it at ``rate`` [Hz] on the built ``rig`` uses it
         (design values taken from the model, times on the sample grid); default: itself."""

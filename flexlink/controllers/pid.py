@@ -36,10 +36,12 @@ class PID(Controller):
 
     def __init__(self, name, config):
         self.reference = config.reference  # bound to the rig and the rate in ``bind``
+        self._reference = self.reference.scalar()
         super().__init__(name, config)
 
     def bind(self, rig):
         self.reference = bound(self.config.reference, rig, self.config.rate, "reference")
+        self._reference = self.reference.scalar()
 
     def reset(self) -> None:
         self.integral = 0.0
@@ -54,7 +56,7 @@ class PID(Controller):
         else:
             rate = 0.0 if self.previous is None else (y - self.previous) / self.dt
             self.previous = y
-        error = float(self.reference(t)) - y
+        error = self._reference(t) - y
         u = c.kp * error + c.ki * (self.integral + error * self.dt) - c.kd * rate
         limit = c.output_limit
         if limit is None or abs(u) < limit:
@@ -76,10 +78,12 @@ class OpenLoop(Controller):
 
     def __init__(self, name, config):
         self.signal = config.signal  # bound to the rig and the rate in ``bind``
+        self._signal = self.signal.scalar()
         super().__init__(name, config)
 
     def bind(self, rig):
         self.signal = bound(self.config.signal, rig, self.config.rate, "signal")
+        self._signal = self.signal.scalar()
 
     def step(self, t, inputs):
-        return np.full(len(self.config.outputs), float(self.signal(t)))
+        return np.array([self._signal(t)] * len(self.config.outputs))

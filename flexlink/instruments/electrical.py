@@ -98,10 +98,10 @@ class RealisedChain:
             if fc is not None
         ]
         self.neutral = config == ElectricalChain()
-        self._noise = _noise_stream(rng, config.noise_std).__next__  # the scalar path's noise samples
         if config.adc_bits is not None:
             lo, hi = config.adc_range
             self.lsb = (hi - lo) / 2**config.adc_bits
+        self._scalar = self._scalar_path()
 
     def reset(self) -> None:
         """Zero the filter states (the noise generator runs on)."""
@@ -137,21 +137,29 @@ class RealisedChain:
             y = self._quantise(y)
         return y
 
-    def _scalar(self, x: float) -> float:
-        """The same stages in float arithmetic (a single channel, once per sample instant); the
-        noise is drawn from the generator in blocks, which gives the same sequence."""
+    def _scalar_path(self) -> Callable[[float], float]:
+        """The same stages in float arithmetic (a single channel, once per sample instant), on
+        the stage constants held by the function; the noise is drawn from the generator in
+        blocks, which gives the same sequence."""
         c = self.config
-        y = c.gain * x
-        for f in self._filters:
-            y = f(y)
-        y = y + c.offset
-        if c.noise_std > 0:
-            y = y + self._noise()
-        if c.saturation is not None:
-            y = min(max(y, c.saturation[0]), c.saturation[1])
-        if c.adc_bits is not None:
-            y = float(self._quantise(y))
-        return y
+        gain, offset, filters, saturation = c.gain, c.offset, self._filters, c.saturation
+        noise = _noise_stream(self.rng, c.noise_std).__next__ if c.noise_std > 0 else None
+        quantise = self._quantise if c.adc_bits is not None else None
+
+        def scalar(x: float) -> float:
+            y = gain * x
+            for f in filters:
+                y = f(y)
+            y = y + offset
+            if noise is not None:
+                y = y + noise()
+            if saturation is not None:
+                y = min(max(y, saturation[0]), saturation[1])
+            if quantise is not None:
+                y = float(quantise(y))
+            return y
+
+        return scalar
 
     def _quantise(self, y):
         """Mid-tread ADC: codes k = 0 .. 2^bits - 1 at min + k LSB, LSB = (max - min) / 2^bits;
