@@ -111,9 +111,16 @@ class StepResponse:
 
     def __call__(self, k: np.ndarray) -> np.ndarray:
         k = np.asarray(k, dtype=int)
-        need = int(k.max(initial=0)) + 1
+        self._extend(int(k.max(initial=0)) + 1)
+        return self.y[k]
+
+    def at(self, k: int) -> float:
+        """y[k] for one index k >= 0."""
+        self._extend(k + 1)
+        return self.y.item(k)
+
+    def _extend(self, need: int) -> None:
         if need > len(self.y):
             more = max(need, 2 * len(self.y), 1024) - len(self.y)
             y, self.state = scipy.signal.sosfilt(self.sos, np.ones(more), zi=self.state)
             self.y = np.concatenate([self.y, y])
-        return self.y[k]

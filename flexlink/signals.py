@@ -259,6 +259,27 @@ class ShapedStep(_FromModel):
         reached = (t[..., None] - self.t0 - imp.times) >= -_TIME_TOLERANCE
         return self.amplitude * np.sum(np.where(reached, imp.amplitudes, 0.0), axis=-1)
 
+    @cached_property
+    def _levels(self) -> tuple[list[float], list[float]]:
+        """(impulse times, the value with the first n of them reached, n = 0 .. N, summed as
+        ``_evaluate`` sums them)."""
+        imp = self.impulses
+        first = np.arange(len(imp.times))
+        levels = [float(self.amplitude * np.sum(np.where(first < n, imp.amplitudes, 0.0), axis=-1))
+                  for n in range(len(first) + 1)]
+        return imp.times.tolist(), levels
+
+    def _scalar(self, t):
+        times, levels = self._levels
+        x, low, high = t - self.t0, 0, len(times)
+        while low < high:  # the impulses reached form a prefix (the times ascend): count them
+            mid = (low + high) // 2
+            if x - times[mid] >= -_TIME_TOLERANCE:
+                low = mid + 1
+            else:
+                high = mid
+        return levels[low]
+
 
 class LowpassStep(_FromModel):
     """The step through an n-th order Butterworth low-pass discretised at ``sample_rate``
@@ -303,6 +324,11 @@ class LowpassStep(_FromModel):
         response = self.response
         k = np.floor((t - self.t0) * self.sample_rate + 1e-6)
         return np.where(k >= 0, self.amplitude * response(np.maximum(k, 0).astype(int)), 0.0)
+
+    def _scalar(self, t):
+        response = self.response
+        k = math.floor((t - self.t0) * self.sample_rate + 1e-6)
+        return self.amplitude * response.at(k) if k >= 0 else 0.0
 
 
 Signal = Annotated[

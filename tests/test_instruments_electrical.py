@@ -145,3 +145,13 @@ def test_a_scalar_channel_gives_the_same_samples_as_a_vector_one():
     vector = chain.realise(1000.0, np.random.default_rng(11))
     x = 0.004 * np.sin(np.arange(3000) / 7.0)
     np.testing.assert_array_equal([scalar(v) for v in x], [vector(np.array([v]))[0] for v in x])
+
+
+def test_the_float_adc_rounds_and_clips_as_the_array_one():
+    """Mid-tread codes in float arithmetic: the array path's values bit for bit, at the half-LSB
+    points (round half to even), beyond the range and for values that are not finite."""
+    chain = ElectricalChain(adc_range=(-1.0, 3.0), adc_bits=6).realise(1000.0, np.random.default_rng(0))
+    x = np.concatenate([-1.0 + (np.arange(-3, 2**6 + 3) + 0.5) * chain.lsb, np.linspace(-4.0, 6.0, 1001),
+                        [np.inf, -np.inf, np.nan, -0.0]])
+    vector = chain(x)
+    assert vector.tobytes() == np.array([chain(float(v)) for v in x]).tobytes()

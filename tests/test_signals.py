@@ -90,3 +90,21 @@ def test_point_to_point_is_rest_to_rest():
 def test_invalid_signals_are_rejected_with_a_clear_message(data, message):
     with pytest.raises(ValidationError, match=message):
         parse_signal(data)
+
+
+@pytest.mark.parametrize("data", [
+    {"kind": "shaped_step", "shaper": "zvdd", "frequencies_hz": [3.3, 19.0, 48.0], "damping": [0.005, 0.0036, 0.003],
+     "sample_rate": 1000.0, "amplitude": 0.785, "t0": 0.1},
+    {"kind": "shaped_step", "shaper": "zv", "frequencies_hz": [3.3], "amplitude": -2.0},
+    {"kind": "lowpass_step", "order": 3, "cutoff_hz": 1.65, "sample_rate": 1000.0, "amplitude": 0.785, "t0": 0.1},
+])
+def test_a_float_time_gives_the_array_path_value_bit_for_bit(data):
+    """The per-sample float path of a shaped or filtered step (what a controller calls) and the
+    array path agree exactly, on the sample grid, at the impulse times and between."""
+    signal = parse_signal(data)
+    grid = np.arange(0.0, 1.5, 1e-3)
+    t = np.concatenate([grid, np.random.default_rng(1).uniform(-0.05, 1.5, 2000)])
+    if data["kind"] == "shaped_step":
+        t = np.concatenate([t, (signal.t0 + signal.impulses.times + np.array([[-1e-12], [0.0], [1e-12]])).ravel()])
+    at = signal.scalar()
+    assert np.array(signal(t)).tobytes() == np.array([at(float(x)) for x in t]).tobytes()

@@ -144,7 +144,7 @@ class RealisedChain:
         c = self.config
         gain, offset, filters, saturation = c.gain, c.offset, self._filters, c.saturation
         noise = _noise_stream(self.rng, c.noise_std).__next__ if c.noise_std > 0 else None
-        quantise = self._quantise if c.adc_bits is not None else None
+        quantise = self._quantise_float if c.adc_bits is not None else None
 
         def scalar(x: float) -> float:
             y = gain * x
@@ -156,7 +156,7 @@ class RealisedChain:
             if saturation is not None:
                 y = min(max(y, saturation[0]), saturation[1])
             if quantise is not None:
-                y = float(quantise(y))
+                y = quantise(y)
             return y
 
         return scalar
@@ -166,6 +166,14 @@ class RealisedChain:
         for a symmetric range the levels are the integer multiples of LSB, zero included."""
         lo, _ = self.config.adc_range
         k = np.clip(np.round((y - lo) / self.lsb), 0, 2**self.config.adc_bits - 1)
+        return lo + k * self.lsb
+
+    def _quantise_float(self, y: float) -> float:
+        """``_quantise`` in float arithmetic (round half to even, as numpy rounds; a value that
+        is not finite clipped as numpy clips it)."""
+        lo, _ = self.config.adc_range
+        v = (y - lo) / self.lsb
+        k = min(max(round(v) if math.isfinite(v) else v, 0), 2**self.config.adc_bits - 1)
         return lo + k * self.lsb
 
 
