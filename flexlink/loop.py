@@ -453,12 +453,12 @@ def _reads(sensors: list, sensor_slots: dict, bus: np.ndarray, data: mujoco.MjDa
             groups.setdefault(tuple(linear[2]), []).append((slot, sensor, linear))
     products = []
     for adr, members in groups.items():
-        slots = np.concatenate([np.arange(sl.start, sl.stop) for sl in (sensor_slots[s.name] for _, s, _ in members)])
+        spans = [sensor_slots[sensor.name] for _, sensor, _ in members]
+        slots = np.concatenate([np.arange(span.start, span.stop) for span in spans])
         W = np.vstack([gain[:, None] * W for _, _, (gain, W, _) in members])
         products.append(_product(W, data.qpos, _contiguous(np.array(adr)), bus, _contiguous(slots)))
-        raw = (partial(bus.item if isinstance(slot, int) else bus.__getitem__, slot) for slot, _, _ in members)
-        reads += [(slot, _then(value, sensor.chain.path(len(sensor.channels))))
-                  for value, (slot, sensor, _) in zip(raw, members) if not sensor.chain.neutral]
+        reads += [(slot, _then(_held(bus, slot), sensor.chain.path(len(sensor.channels))))
+                  for slot, sensor, _ in members if not sensor.chain.neutral]
     return products, reads
 
 
@@ -468,6 +468,11 @@ def _product(W: np.ndarray, qpos: np.ndarray, adr: np.ndarray | slice, bus: np.n
     if isinstance(adr, slice) and isinstance(index, slice):
         return partial(W.dot, qpos[adr], bus[index])
     return lambda: bus.__setitem__(index, W.dot(qpos[adr]))
+
+
+def _held(bus: np.ndarray, slot: int | slice) -> Callable[[], float | np.ndarray]:
+    """What the bus holds at ``slot``: a float for one channel."""
+    return partial(bus.item, slot) if isinstance(slot, int) else partial(bus.__getitem__, slot)
 
 
 def _index(slots: slice) -> int | slice:

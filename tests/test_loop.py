@@ -182,3 +182,49 @@ record_rate = 100
     assert len(chunks) == 3  # at 0.2, 0.4 and the end 0.55 s
     t = np.concatenate([c["sensors/gauge"].t for c in chunks])
     np.testing.assert_array_equal(t, result.t("sensors/gauge"))
+
+
+def test_sensors_land_in_their_slots_whatever_the_scenario_order(tmp_path):
+    """Two gauges of one link read in one product although a joint sensor sits between their
+    bus slots, and a two-axis accelerometer through a chain that is not neutral (its array
+    path): the last sample of each is the sensor's reading of the final state."""
+    exp = experiment(tmp_path, "seed004_clamped_chain", """
+[simulation]
+duration = 0.05
+[sensors.near]
+kind = "strain_gauge"
+link = "beam"
+x = 0.045
+K_s = 1.0
+electrical = { gain = 2.0 }
+[sensors.hinge]
+kind = "joint"
+joint = "beam_hinge1"
+[sensors.far]
+kind = "strain_gauge"
+link = "beam"
+x = 0.3
+K_s = 1.0
+electrical = { gain = -3.0 }
+[sensors.tip]
+kind = "accelerometer"
+link = "beam"
+axes = ["x", "y"]
+electrical = { gain = 2.0 }
+[actuators.force]
+kind = "joint_force"
+joint = "beam_hinge0"
+[controllers.drive]
+kind = "open_loop"
+rate = 1000
+outputs = ["force"]
+signal = { kind = "sine", amplitude = 0.002, frequency_hz = 20.0 }
+""", "links.beam.elements=4")
+    result = exp.run()
+    d, s = exp.rig.data, exp.sensors
+    assert [exp.slots[k] for k in ("near", "hinge", "far")] == [0, 1, 2]
+    expected = {"near": 2.0 * s["near"].measure(d), "hinge": s["hinge"].measure(d), "far": -3.0 * s["far"].measure(d),
+                "tip.x": 2.0 * s["tip"].measure(d)[0], "tip.y": 2.0 * s["tip"].measure(d)[1]}
+    for channel, value in expected.items():
+        assert value != 0.0
+        assert result[f"sensors/{channel}"][-1] == pytest.approx(value, rel=1e-12)
