@@ -6,12 +6,12 @@ so it does not load the chain's bending modes; the 3D flex rod sags out of plane
 is why the air-supported LSM scenarios set it to zero.
 
 Building compiles (1) the structure, pinned tips' constraints included, and what the
-instruments attach (motors, sites); (2) with modal-damping
-tendons designed per link from the linearisation of (1); (3) with the timestep chosen from the
-stability limit of the one-step map. A link's dampers are designed on its own system at the reference configuration
-qpos0: its dofs and mount joints, every other dof held, pinned tips as exact constraints — in
-the coupled arms the LSM's outer link with shoulder and elbow, a 3-PRR link with its revolute
-and its tip on the platform, which the other (held) links fix. The tendons are fixed tendons
+instruments attach (motors, sites); (2) with modal-damping tendons designed per link from the
+linearisation of (1); (3) with the timestep chosen from the stability limit of its one-step
+map. A link's dampers are designed on its own system at the reference configuration qpos0:
+its dofs and mount joints, every other dof held, pinned tips as exact constraints — in the
+coupled arms the LSM's outer link with shoulder and elbow, a 3-PRR link with its revolute and
+its tip on the platform, which the other (held) links fix. The tendons are fixed tendons
 over those joints, so the damping matrix is constant in joint space: modal at qpos0, and only
 approximately so in other configurations or where the other links move too.
 """
@@ -262,7 +262,9 @@ def stability_limit(M: np.ndarray, K: np.ndarray, C: np.ndarray, D: np.ndarray) 
         return np.max(np.abs(np.linalg.eigvals(euler_map(M, K, C, D, h)))) <= 1.0 + 1e-6
 
     lo, hi = 0.0, 2.0 / np.sqrt(omega2.max())
-    while stable(hi):
+    for _ in range(60):  # implicit damping can hold a mode at any step: then 1.5^60 x is "any"
+        if not stable(hi):
+            break
         lo, hi = hi, 1.5 * hi
     for _ in range(40):
         mid = 0.5 * (lo + hi)
@@ -270,7 +272,7 @@ def stability_limit(M: np.ndarray, K: np.ndarray, C: np.ndarray, D: np.ndarray) 
     return lo
 
 
-def modal_stability_limit(rig: Rig, name: str) -> float:
+def link_stability_limit(rig: Rig, name: str) -> float:
     """``stability_limit`` of a link's unconstrained system (the soft pins' own dynamics count
     here), its joint damping implicit as MuJoCo's Euler treats it."""
     m = rig.model
@@ -304,7 +306,7 @@ def _choose_integration(rig: Rig) -> None:
 
     ``dt = "auto"``: the largest whole fraction T / n of the sample period T
     (``sample_period``) within ``DT_MARGIN`` of each link's stability limit, damping included
-    (``modal_stability_limit``), at most ``DT_MAX`` and the arm's pin limit."""
+    (``link_stability_limit``), at most ``DT_MAX`` and the arm's pin limit."""
     sim = rig.scenario.simulation
     integrator = "Euler" if sim.integrator == "auto" else sim.integrator
     rig.spec.option.integrator = INTEGRATORS[integrator]
@@ -315,7 +317,7 @@ def _choose_integration(rig: Rig) -> None:
     rig.spec.option.disableflags |= idle_stages(rig.model)
     if sim.dt == "auto":
         rig.model.opt.integrator = INTEGRATORS[integrator]
-        limit = min(modal_stability_limit(rig, n) for n in rig.links)
+        limit = min(link_stability_limit(rig, n) for n in rig.links)
         dt_max = min(DT_MAX, DT_MARGIN * limit, rig.arm.timestep_limit or DT_MAX)
         period = sample_period(rig.scenario)
         dt = period / math.ceil(period / dt_max * (1 - 1e-12))

@@ -9,7 +9,7 @@ from conftest import SCENARIOS, build
 
 from flexlink import modal
 from flexlink.loop import Experiment
-from flexlink.rig import DT_MARGIN, idle_stages, modal_stability_limit, sample_period, stability_limit
+from flexlink.rig import DT_MARGIN, idle_stages, link_stability_limit, sample_period, stability_limit
 
 
 def one_step_map(omega, zeta_e, zeta_i, h):
@@ -39,7 +39,7 @@ def test_auto_timestep_is_the_largest_fraction_of_the_sample_period_within_the_m
     assert period == pytest.approx(1e-3)  # PD at 1 kHz, recording at 1 kHz
     n = round(period / dt)
     assert n * dt == pytest.approx(period, rel=1e-12)
-    assert dt <= DT_MARGIN * modal_stability_limit(r, "beam") < period / (n - 1)
+    assert dt <= DT_MARGIN * link_stability_limit(r, "beam") < period / (n - 1)
     # the bound holds with the (implicit) stiffness-proportional damping, above 2 / omega_max
     omega = modal.model_modes(modal.linearise(r.model, r.system_dofs("beam"))).omega
     assert dt > DT_MARGIN * 2.0 / omega.max()
@@ -133,7 +133,7 @@ def test_damped_coarse_chain_is_stable_just_below_its_exact_limit_and_diverges_j
     """7 elements with the top-mode hinge damper (which couples the modes): the bisected limit
     of the one-step map is the one MuJoCo shows, and it lets the chain step at 1 ms."""
     r = build("seed004_clamped_chain", "links.beam.elements=7")
-    limit = modal_stability_limit(r, "beam")
+    limit = link_stability_limit(r, "beam")
     assert r.model.opt.timestep == pytest.approx(1e-3) and 1e-3 <= DT_MARGIN * limit
     assert not _grows(r.model, 0.97 * limit)
     assert _grows(r.model, 1.03 * limit)
