@@ -42,17 +42,15 @@ def test_seven_elements_keep_modes_1_to_3_within_half_a_percent(case):
     assert np.all(np.abs(errors) < 0.5), errors
 
 
-def test_clamp_gamma_makes_the_clamped_pinned_chain_exact_and_tends_to_the_l2_root():
+def test_clamp_gamma_makes_the_clamped_pinned_chain_exact_and_grows_with_the_element_count():
     """Through MuJoCo (not the closure's own small model): the n-element chain clamped at the
     root and pinned at the tip has the Euler-Bernoulli first mode, beta L = 3.9266; and gamma_n
-    increases towards a limit near 0.408 (Richardson from 200 and 400 elements, error ~ 1/n)."""
+    increases with n (its limit is not asserted: only the code's own values would give it)."""
     for n in (4, 7, 12):
         table = mode_table(build("seed004_clamped_chain", 'links.beam.tip={ kind = "pinned" }',
                                  f"links.beam.elements={n}"), "beam", 1)
         assert abs(table["error_pct"][0]) < 1e-4, (n, table["error_pct"])  # 1e-6: finite-difference linearisation
-    gammas = [clamp_gamma(n) for n in (7, 20, 200, 400)]
-    assert np.all(np.diff(gammas) > 0)
-    assert 2 * gammas[3] - gammas[2] == pytest.approx(0.408, abs=1e-3)
+    assert np.all(np.diff([clamp_gamma(n) for n in (7, 20, 200, 400)]) > 0)
 
 
 @pytest.mark.parametrize("elements", [6, 10, 20])
