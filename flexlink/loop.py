@@ -22,7 +22,7 @@ qpos0 at rest and re-initialise the instruments' filters and generators, ``advan
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
@@ -37,6 +37,7 @@ from flexlink import rig as rig_mod
 from flexlink import scenario as scenario_mod
 from flexlink.controllers.base import Plant
 from flexlink.errors import ScenarioError, keyed
+from flexlink.instruments import electrical
 from flexlink.instruments.base import InstrumentError
 from flexlink.registry import ACTUATORS, CONTROLLERS, SENSORS
 from flexlink.scenario import Scenario
@@ -159,7 +160,7 @@ class Experiment:
                     raise self._error(f"controllers.{name}", f"bus slot {slot!r} is already a sensor channel")
                 slots[slot] = len(slots)
                 key.append(f"controllers/{name}/{port}")
-            ctrl.output_slots = np.arange(first, len(slots))
+            ctrl.output_slots = range(first, len(slots))
         self.slots, self.slot_keys = slots, key
         for name, ctrl in self.controllers.items():
             for k, slot in enumerate(ctrl.inputs):
@@ -198,10 +199,11 @@ class Experiment:
         self._phases: dict[int, _Phase] = {}
         m = self.rig.model
         self._acc_sensors = bool(np.any(m.sensor_needstage == mujoco.mjtStage.mjSTAGE_ACC))
-        # mj_step = mj_step1 + mj_step2 for these integrators (mj_step2 integrates by Euler)
+        # mj_step = mj_step1 + mj_step2 for these integrators (not for RK4)
         self._split = m.opt.integrator in (mujoco.mjtIntegrator.mjINT_EULER, mujoco.mjtIntegrator.mjINT_IMPLICIT,
                                            mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
-        self._open = False  # mj_step1 done at the current state, mj_step2 pending
+        self._open = False  # mj_step1 done at the current state, its step to be finished
+        self._finish = self._finisher()
         self._adds_qfrc = any(act.adds_qfrc for act in self.actuators.values())
 
     def _dependency_order(self) -> list:
@@ -232,29 +234,74 @@ class Experiment:
         if plan is None:
             clocks = [c for c in self.clocks if phase % c.period == 0]
             sensors = [s for c in clocks for s in c.sensors]
-            products, reads = _reads(sensors, self.sensor_slots, self.bus, self.rig.data)
+            # by clock, so that each product reads the same sensors in every phase
+            products, reads = [], []
+            for clock in clocks:
+                more = _reads(clock.sensors, self.sensor_slots, self.bus, self.rig.data, self._noise)
+                products += more[0]
+                reads += more[1]
             members = {id(c) for clk in clocks for c in clk.controllers}
+            # a sensor read from sensordata may need the acceleration stage (accelerometers)
+            accelerations = self._acc_sensors and any(s.linear_readout() is None for s in sensors)
             plan = self._phases[phase] = _Phase(
                 gap=min(p - phase % p for p in self._periods),
-                # a sensor read from sensordata may need the acceleration stage (accelerometers)
-                accelerations=self._acc_sensors and any(s.linear_readout() is None for s in sensors),
+                forward=self._forward(accelerations),
                 products=products, reads=reads,
                 controllers=[self._runners[id(c)] for c in self.order if id(c) in members],
-                logs=[log for log in self._logs if phase % log.clock.period == 0])
+                logs=[log.write for log in self._logs if phase % log.clock.period == 0])
         return plan
 
+    def _finisher(self) -> Callable[[], None]:
+        """The rest of a step begun by a sample instant's ``mj_step1``: ``mj_step2``, less its
+        acceleration-stage sensors where the model has some (their sample at t is taken, and
+        the step does not need them; the state that follows is the same bit for bit)."""
+        m, d = self.rig.model, self.rig.data
+        if not self._acc_sensors:
+            return partial(mujoco.mj_step2, m, d)
+        stage, check, velocities = mujoco.mj_forwardSkip, mujoco.mj_checkAcc, int(mujoco.mjtStage.mjSTAGE_VEL)
+        integrate = mujoco.mj_Euler if m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER else mujoco.mj_implicit
+
+        def finish() -> None:
+            stage(m, d, velocities, 1)
+            check(m, d)
+            integrate(m, d)
+
+        return finish
+
+    def _forward(self, accelerations: bool) -> Callable[[], None]:
+        """The forward pass of a sample instant: ``mj_step1`` (the step it begins is finished
+        in ``advance``, ``_finisher``), and the acceleration stage under the commands held
+        until t where a sensor reads it; ``mj_forward`` for the other integrators."""
+        m, d = self.rig.model, self.rig.data
+        if not self._split:
+            return partial(mujoco.mj_forward, m, d)
+        if not accelerations:
+            return partial(mujoco.mj_step1, m, d)
+        step1, stage, velocities = mujoco.mj_step1, mujoco.mj_forwardSkip, int(mujoco.mjtStage.mjSTAGE_VEL)
+
+        def forward() -> None:
+            step1(m, d)
+            stage(m, d, velocities, 0)  # an int: pybind's enum conversion costs more than the call
+
+        return forward
+
     def _runner(self, ctrl) -> Callable[[float], None]:
-        """``ctrl`` stepped at the sample instant t on the bus: its inputs gathered, its outputs
-        written back one sample late with a computation delay, zeros outside its active window."""
-        bus, step, inputs, outputs = self.bus, ctrl.step, ctrl.input_index, ctrl.output_slots
-        compute = _delayed(step) if ctrl.config.delay else step
-        window = ctrl.config.active
+        """``ctrl`` stepped at the sample instant t on the bus (its ``law``): its outputs
+        written back, one sample late with a computation delay, zeros outside its active
+        window."""
+        bus, window = self.bus, ctrl.config.active
+        outputs = slice(ctrl.output_slots.start, ctrl.output_slots.stop)
+        law = ctrl.law(bus, ctrl.input_index)
+        compute = _delayed(law) if ctrl.config.delay else law
+
+        if window is None and not ctrl.config.delay:
+            return lambda t: bus.__setitem__(outputs, law(t))
 
         def run(t: float) -> None:
             if window is not None and not window[0] <= t < window[1]:
                 bus[outputs] = 0.0
                 return
-            y = compute(t, bus[inputs])
+            y = compute(t)
             if y is not None:
                 bus[outputs] = y
 
@@ -288,6 +335,7 @@ class Experiment:
         for log in self._logs:
             log.reserve(0)
         self._phases.clear()  # they hold the runners, the logs and the chains
+        self._noise: dict[tuple, Iterator] = {}  # the products' noise streams
         self._on_sample, self._on_series = on_sample, on_series
         self._flush_every = max(1, int(round(series_every / self.dt)))
         self._next_flush = self._flush_every
@@ -318,42 +366,39 @@ class Experiment:
             raise ValueError(f"cannot advance backwards to step {target} from step {self._step}")
         for log in self._logs:
             log.reserve(target)
-        m, d = self.rig.model, self.rig.data
+        m, d, step, finish = self.rig.model, self.rig.data, mujoco.mj_step, self._finish
         with divergence.Watch() as watch:
-            while self._step < target:
-                n = min(self._next, target) - self._step
-                rest = n
+            messages = watch.messages
+            k = self._step
+            while k < target:
+                n = min(self._next, target) - k
                 if self._open:  # the sample instant's step1 stands: finish its step
-                    mujoco.mj_step2(m, d)
+                    finish()
                     self._open = False
-                    rest -= 1
-                if rest:
-                    mujoco.mj_step(m, d, nstep=rest)
-                if watch.messages:
-                    divergence.check(self, watch.messages, (self._step + n) * self.dt)
-                self._step += n
-                if self._step == self._next:
+                    if n > 1:
+                        step(m, d, nstep=n - 1)
+                else:
+                    step(m, d, nstep=n)
+                if messages:
+                    divergence.check(self, messages, (k + n) * self.dt)
+                k = self._step = k + n
+                if k == self._next:
                     self._instant()
-            if watch.messages:  # from the last sample instant's mj_step1
-                divergence.check(self, watch.messages, self._step * self.dt)
+            if messages:  # from the last sample instant's mj_step1
+                divergence.check(self, messages, self._step * self.dt)
 
     def _instant(self) -> None:
         """Sample the due sensors, step the due controllers, apply the summed commands, log."""
-        step, m, d, bus = self._step, self.rig.model, self.rig.data, self.bus
+        step, bus = self._step, self.bus
         t = step * self.dt
-        plan = self._due(step)
+        plan = self._phases.get(step % self._hyperperiod) or self._due(step)
         self._next = step + plan.gap
         # positions, site frames and sensordata of the state at t (mj_step leaves those of
         # the last substep's start). mj_step1 computes them once for the sample and for the
-        # step that follows (mj_step2 in ``advance``, with the new commands); an accelerometer
+        # step that follows (finished in ``advance``, with the new commands); an accelerometer
         # reads the acceleration under the commands held until t, as mj_forward gives it
-        if self._split:
-            mujoco.mj_step1(m, d)
-            self._open = True
-            if plan.accelerations:
-                mujoco.mj_forwardSkip(m, d, mujoco.mjtStage.mjSTAGE_VEL, 0)
-        else:
-            mujoco.mj_forward(m, d)
+        plan.forward()
+        self._open = self._split
         for product in plan.products:
             product()
         for slot, sample in plan.reads:
@@ -361,10 +406,10 @@ class Experiment:
         for run in plan.controllers:
             run(t)
         self._apply()
-        for log in plan.logs:
-            log.write(t)
+        for write in plan.logs:
+            write()
         if self._on_sample is not None:
-            self._on_sample(t, d)
+            self._on_sample(t, self.rig.data)
         if self._on_series is not None and step >= self._next_flush:
             self._next_flush += self._flush_every
             self.flush()
@@ -372,13 +417,13 @@ class Experiment:
     def _apply(self) -> None:
         """Each actuator's command: its drivers' contributions and then the external one,
         added, into the bus after the slots, and applied."""
-        bus, external = self.bus, self._external
+        bus, item = self.bus, self.bus.item
         if self._adds_qfrc:
             self._qfrc[:] = 0.0
-        for (slot, drivers, write), extra in zip(self._writers, external):
+        for (slot, drivers, write), extra in zip(self._writers, self._external):
             command = 0.0
             for s in drivers:
-                command += bus.item(s)
+                command += item(s)
             command += extra
             bus[slot] = command
             write(command)
@@ -433,18 +478,21 @@ class _Phase:
     """What a sample instant at one phase of the hyperperiod does, bound to the run's bus."""
 
     gap: int  # physics steps to the next sample instant
-    accelerations: bool  # a sensor read needs the acceleration stage
+    forward: Callable[[], None]  # the forward pass at the instant
     products: list  # product() of the linear link sensors, writing their bus slots
     reads: list  # (bus index, sample()) of the chains after a product and the other sensors
     controllers: list  # run(t) of the due controllers, in dependency order
-    logs: list
+    logs: list  # write() of the clocks' logs
 
 
-def _reads(sensors: list, sensor_slots: dict, bus: np.ndarray, data: mujoco.MjData) -> tuple[list, list]:
-    """The due sensors as (products, reads): the linear link sensors (``linear_readout``) of
-    each link as one matrix product into their bus slots, and then (slot, sample()) for their
-    chains that are not neutral and for every other sensor. A one-channel sensor's slot is a
-    number, so its value and its chain are floats."""
+def _reads(sensors: list, sensor_slots: dict, bus: np.ndarray, data: mujoco.MjData,
+           streams: dict) -> tuple[list, list]:
+    """The sensors of one clock as (products, reads): the linear link sensors
+    (``linear_readout``) of each link as one matrix product into their bus slots, through
+    their chains too where those are affine (``RealisedChain.affine``), and then (slot,
+    sample()) for the other chains after a product that are not neutral and for every other
+    sensor. A one-channel sensor's slot is a number, so its value and its chain are floats.
+    ``streams`` holds the run's noise streams of the products, by their sensors."""
     groups: dict[tuple, list] = {}
     reads = []
     for sensor in sensors:
@@ -459,18 +507,46 @@ def _reads(sensors: list, sensor_slots: dict, bus: np.ndarray, data: mujoco.MjDa
         spans = [sensor_slots[sensor.name] for _, sensor, _ in members]
         slots = np.concatenate([np.arange(span.start, span.stop) for span in spans])
         W = np.vstack([gain[:, None] * W for _, _, (gain, W, _) in members])
-        products.append(_product(W, data.qpos, _contiguous(np.array(adr)), bus, _contiguous(slots)))
+        affine = [sensor.chain.affine() for _, sensor, _ in members]
+        through = [(sensor.chain if a is not None else None, len(sensor.channels))
+                   for a, (_, sensor, _) in zip(affine, members)]  # the chains the product takes
+        gain = np.concatenate([np.full(n, a[0] if a else 1.0) for a, (_, n) in zip(affine, through)])
+        offset = np.concatenate([np.full(n, a[1] if a else 0.0) for a, (_, n) in zip(affine, through)])
+        noise = None
+        if any(chain is not None and chain.config.noise_std > 0 for chain, _ in through):
+            # one stream for these sensors, in every phase of their clock
+            key = tuple(sensor.name for _, sensor, _ in members)
+            noise = streams.setdefault(key, electrical.noise_rows(through))
+        products += _product(W, data.qpos, _contiguous(np.array(adr)), bus, _contiguous(slots), gain, offset, noise)
         reads += [(slot, _then(_held(bus, slot), sensor.chain.path(len(sensor.channels))))
-                  for slot, sensor, _ in members if not sensor.chain.neutral]
+                  for a, (slot, sensor, _) in zip(affine, members) if a is None and not sensor.chain.neutral]
     return products, reads
 
 
-def _product(W: np.ndarray, qpos: np.ndarray, adr: np.ndarray | slice, bus: np.ndarray,
-             index: np.ndarray | slice) -> Callable[[], None]:
-    """bus[index] = W @ qpos[adr]: in place, on views made once, where both are in a row."""
-    if isinstance(adr, slice) and isinstance(index, slice):
-        return partial(W.dot, qpos[adr], bus[index])
-    return lambda: bus.__setitem__(index, W.dot(qpos[adr]))
+def _product(W: np.ndarray, qpos: np.ndarray, adr: np.ndarray | slice, bus: np.ndarray, index: np.ndarray | slice,
+             gain: np.ndarray, offset: np.ndarray, noise: Iterator[np.ndarray] | None) -> list[Callable[[], None]]:
+    """bus[index] = gain (W qpos[adr]) + offset + noise, element by element as the chains
+    compute it, as steps in place on views made once (where the indices are in a row)."""
+    y = bus[index] if isinstance(index, slice) else np.empty(len(W))
+    add = np.add
+    if isinstance(adr, slice):
+        dot, q = W.dot, qpos[adr]
+        if noise is not None and isinstance(index, slice) and np.all(gain == 1.0) and np.all(offset == 0.0):
+            draw = noise.__next__
+            return [lambda: add(dot(q, y), draw(), y)]  # the common case in one step
+        steps = [partial(dot, q, y)]
+    else:
+        steps = [lambda: W.dot(qpos[adr], y)]
+    if np.any(gain != 1.0):
+        steps.append(partial(np.multiply, y, gain, y))
+    if np.any(offset != 0.0):
+        steps.append(partial(add, y, offset, y))
+    if noise is not None:
+        draw = noise.__next__
+        steps.append(lambda: add(y, draw(), y))
+    if not isinstance(index, slice):
+        steps.append(lambda: bus.__setitem__(index, y))
+    return steps
 
 
 def _held(bus: np.ndarray, slot: int | slice) -> Callable[[], float | np.ndarray]:
@@ -495,13 +571,13 @@ def _then(measure: Callable[[], object], chain: Callable | None) -> Callable[[],
     return measure if chain is None else lambda: chain(measure())
 
 
-def _delayed(step: Callable) -> Callable:
-    """``step`` with a one-sample computation delay: each call returns the outputs of the call
+def _delayed(law: Callable) -> Callable:
+    """``law`` with a one-sample computation delay: each call returns the outputs of the call
     before (None at the first)."""
     held = [None]
 
-    def late(t, inputs):
-        y, held[0] = held[0], step(t, inputs)
+    def late(t):
+        y, held[0] = held[0], law(t)
         return y
 
     return late
@@ -509,7 +585,8 @@ def _delayed(step: Callable) -> Callable:
 
 class _ClockLog:
     """Rows of one clock's sensor channels, its controllers' outputs and the commands of the
-    actuators it drives fastest; grown as the run goes."""
+    actuators it drives fastest; grown as the run goes. Row k is the clock's sample instant k,
+    at physics step k * period."""
 
     def __init__(self, clock: Clock, exp: Experiment):
         self.clock, self.exp = clock, exp
@@ -519,7 +596,7 @@ class _ClockLog:
         self.acts = np.array(exp._logged_actuators[id(clock)], dtype=int)
         # whole rows of the bus, commands included (one contiguous copy per instant); the
         # columns are picked when the series are read
-        self.t = np.empty(0)
+        self.bus = exp.bus
         self.y = np.empty((0, len(exp.bus)))
         self.k = 0
         self.sent = 0
@@ -527,25 +604,21 @@ class _ClockLog:
     def reserve(self, step: int) -> None:
         """Room for the rows up to physics step ``step`` (at least doubling when it grows)."""
         n = step // self.clock.period + 1
-        if n > len(self.t):
-            n = max(n, 2 * len(self.t))
-            for name in ("t", "y"):
-                old = getattr(self, name)
-                new = np.empty((n, *old.shape[1:]))
-                new[: self.k] = old[: self.k]
-                setattr(self, name, new)
+        if n > len(self.y):
+            y = np.empty((max(n, 2 * len(self.y)), self.y.shape[1]))
+            y[: self.k] = self.y[: self.k]
+            self.y = y
 
-    def write(self, t: float) -> None:
-        """A row at t (room reserved by ``reserve``)."""
+    def write(self) -> None:
+        """The bus as the next row (room reserved by ``reserve``)."""
         k = self.k
-        self.t[k] = t
-        self.y[k] = self.exp.bus
+        self.y[k] = self.bus
         self.k = k + 1
 
     def series(self, start: int = 0) -> dict[str, Series]:
         """The rows from ``start`` on, keyed like the Result."""
         rows = slice(start, self.k)
-        t = self.t[rows].copy()
+        t = np.arange(start, self.k) * self.clock.period * self.exp.dt  # as the loop's step * dt
         keys, names, first = self.exp.slot_keys, list(self.exp.actuators), len(self.exp.slots)
         n = len(self.sensor_cols)
         out = {keys[i]: Series(t, self.y[rows, i].copy()) for i in self.cols[:n]}

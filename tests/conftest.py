@@ -30,19 +30,20 @@ def seed004_chain() -> rig.Rig:
     return build("seed004_clamped_chain")
 
 
-def log_physics_steps(monkeypatch, record) -> None:
-    """Call ``record(data)`` as every physics step starts: the loop steps with ``mj_step`` and
-    finishes a sample instant's step (``mj_step1`` ran there) with ``mj_step2``."""
-    step, step2 = mujoco.mj_step, mujoco.mj_step2
+def log_physics_steps(monkeypatch, exp, record) -> None:
+    """Call ``record(data)`` as every physics step of ``exp`` starts: the loop steps with
+    ``mj_step`` and finishes a sample instant's step (``mj_step1`` ran there) with its
+    ``_finish``."""
+    step, finish = mujoco.mj_step, exp._finish
 
     def logged_step(m, d, nstep=1):
         for _ in range(nstep):
             record(d)
             step(m, d)
 
-    def logged_step2(m, d):
-        record(d)
-        step2(m, d)
+    def logged_finish():
+        record(exp.rig.data)
+        finish()
 
     monkeypatch.setattr(mujoco, "mj_step", logged_step)
-    monkeypatch.setattr(mujoco, "mj_step2", logged_step2)
+    monkeypatch.setattr(exp, "_finish", logged_finish)

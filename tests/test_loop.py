@@ -7,6 +7,7 @@ import pytest
 from conftest import experiment, log_physics_steps
 
 from flexlink.controllers import Controller, ControllerConfig
+from flexlink.instruments.sensors import StrainGauge
 from flexlink.registry import CONTROLLERS
 from flexlink.scenario import ScenarioError
 
@@ -62,7 +63,7 @@ def run_logged(exp, monkeypatch):
     log = []
     motor = exp.rig.model.actuator("motor_motor").id
     dof = exp.rig.model.joint("beam_hinge1").dofadr[0]
-    log_physics_steps(monkeypatch, lambda d: log.append((d.time, d.ctrl[motor], d.qfrc_applied[dof])))
+    log_physics_steps(monkeypatch, exp, lambda d: log.append((d.time, d.ctrl[motor], d.qfrc_applied[dof])))
     result = exp.run()
     t, ctrl, qfrc = map(np.array, zip(*log))
     return result, t, ctrl, qfrc
@@ -228,3 +229,51 @@ signal = { kind = "sine", amplitude = 0.002, frequency_hz = 20.0 }
     for channel, value in expected.items():
         assert value != 0.0
         assert result[f"sensors/{channel}"][-1] == pytest.approx(value, rel=1e-12)
+
+
+def test_gauges_in_one_product_sample_their_own_chains(tmp_path, monkeypatch):
+    """Gauges of one link on two clocks (a 1 kHz PID reads one, the 500 Hz record clock takes
+    two more), through chains with gain, offset and noise, and one with a low-pass that the
+    product cannot take: the series equal those of each gauge read on its own through its
+    chain (the product off), to rounding; so each keeps its own noise stream, and the noise fed
+    back through the PID moves the beam the same way."""
+    tables = """
+[simulation]
+duration = 0.05
+record_rate = 500
+[sensors.near]
+kind = "strain_gauge"
+link = "beam"
+x = 0.045
+K_s = 1.0
+electrical = { gain = 2.0, offset = 0.1, noise_std = 1e-3 }
+[sensors.mid]
+kind = "strain_gauge"
+link = "beam"
+x = 0.2
+K_s = 1.0
+electrical = { noise_std = 2e-3, lowpass_hz = 100.0 }
+[sensors.far]
+kind = "strain_gauge"
+link = "beam"
+x = 0.3
+K_s = 1.0
+electrical = { noise_std = 2e-3 }
+[actuators.force]
+kind = "joint_force"
+joint = "beam_hinge0"
+[controllers.servo]
+kind = "pid"
+rate = 1000
+inputs = ["near"]
+outputs = ["force"]
+kp = 0.05
+reference = { kind = "step", amplitude = 0.2 }
+"""
+    batched = experiment(tmp_path, "seed004_clamped_chain", tables, "links.beam.elements=4").run()
+    monkeypatch.setattr(StrainGauge, "linear_readout", lambda self: None)
+    alone = experiment(tmp_path, "seed004_clamped_chain", tables, "links.beam.elements=4").run()
+    assert batched.keys() == alone.keys()
+    for key in batched.keys():
+        np.testing.assert_allclose(batched[key], alone[key], rtol=1e-9, atol=1e-12)
+    assert np.std(np.diff(batched["sensors/far"])) > 1e-3  # the noise is there

@@ -74,7 +74,7 @@ def applied_force(exp, monkeypatch):
     """Run, logging (t, qfrc_applied on hinge 1) as every physics step starts."""
     log = []
     dof = exp.rig.model.joint("beam_hinge1").dofadr[0]
-    log_physics_steps(monkeypatch, lambda d: log.append((d.time, d.qfrc_applied[dof])))
+    log_physics_steps(monkeypatch, exp, lambda d: log.append((d.time, d.qfrc_applied[dof])))
     result = exp.run()
     t, qfrc = map(np.array, zip(*log))
     return result, t, qfrc

@@ -13,6 +13,7 @@ actuators, what ``flexlink.lti`` linearises) in ``design``, after ``bind``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated, ClassVar
 
@@ -120,3 +121,11 @@ class Controller:
     def step(self, t: float, inputs: np.ndarray) -> np.ndarray:
         """The outputs (``output_names``) from the inputs sampled at t, in port order."""
         raise NotImplementedError
+
+    def law(self, bus: np.ndarray, inputs: np.ndarray) -> Callable[[float], np.ndarray | float]:
+        """``step`` bound to the experiment's signal bus, as the loop calls it at every sample
+        instant: a function of t that reads the input slots ``inputs`` of ``bus`` and returns the
+        outputs (a float stands for one output). A kind may return a faster function with the
+        same arithmetic."""
+        step = self.step
+        return lambda t: step(t, bus[inputs])

@@ -48,12 +48,20 @@ class PID(Controller):
         self.previous: float | None = None
 
     def step(self, t, inputs):
+        return np.array([self._update(t, *inputs.tolist())])
+
+    def law(self, bus, inputs):
+        update, item, slots = self._update, bus.item, inputs.tolist()
+        if len(slots) == 2:  # the rate port is connected
+            y, rate = slots
+            return lambda t: update(t, item(y), item(rate))
+        y = slots[0]
+        return lambda t: update(t, item(y))
+
+    def _update(self, t: float, y: float, rate: float | None = None) -> float:
+        """The command u at t from the measurement y and, connected, its rate."""
         c = self.config
-        inputs = inputs.tolist()
-        y = inputs[0]
-        if len(inputs) == 2:  # the rate port is connected
-            rate = inputs[1]
-        else:
+        if rate is None:
             rate = 0.0 if self.previous is None else (y - self.previous) / self.dt
             self.previous = y
         error = self._reference(t) - y
@@ -62,8 +70,8 @@ class PID(Controller):
         if limit is None or abs(u) < limit:
             self.integral += error * self.dt
         else:
-            u = float(np.clip(u, -limit, limit))
-        return np.array([u])
+            u = min(max(u, -limit), limit)
+        return u
 
 
 class OpenLoopConfig(ControllerConfig):

@@ -180,6 +180,7 @@ class PZTActuator(Actuator):
             raise InstrumentError("width", f"patch width {c.width} m exceeds the beam width {beam.section.width} m")
         patch = piezo.PiezoPatch(c.layer(), c.x1, c.x2, c.width)
         self.moment_per_volt = piezo.patch_moment_per_volt(beam, patch, c.faces, c.model)
+        self._add_moment = self._link.moment_pair_operator(c.x1, c.x2)
 
     def patch_voltage(self, command: float) -> float:
         v = self.config.gain * command
@@ -193,8 +194,7 @@ class PZTActuator(Actuator):
         return tuple(sorted((limits[0] / gain, limits[1] / gain)))
 
     def apply(self, data, command, qfrc):
-        moment = self.moment_per_volt * self.patch_voltage(command)
-        qfrc += self._link.moment_pair_qfrc(data, self.config.x1, self.config.x2, moment)
+        self._add_moment(data, self.moment_per_volt * self.patch_voltage(command), qfrc)
 
 
 class ExciterConfig(InstrumentConfig):

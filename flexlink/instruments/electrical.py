@@ -123,6 +123,14 @@ class RealisedChain:
             return None
         return self._scalar if channels == 1 else self._vector
 
+    def affine(self) -> tuple[float, float] | None:
+        """(gain, offset) when the chain is y = gain x + offset + noise, with no filter,
+        saturation or ADC, so that it can act on a matrix product's rows; None otherwise."""
+        c = self.config
+        if self._filters or c.saturation is not None or c.adc_bits is not None:
+            return None
+        return c.gain, c.offset
+
     def _vector(self, x: np.ndarray) -> np.ndarray:
         c = self.config
         y = c.gain * np.asarray(x, dtype=float)
@@ -182,3 +190,14 @@ def _noise_stream(rng: np.random.Generator, std: float) -> Iterator[float]:
     that one draw per sample gives."""
     while True:
         yield from rng.normal(0.0, std, size=NOISE_BLOCK).tolist()
+
+
+def noise_rows(chains: list[tuple[RealisedChain | None, int]]) -> Iterator[np.ndarray]:
+    """The noise of several chains side by side, a row per sample: chain j's ``channels``
+    columns drawn from its own generator in blocks of ``NOISE_BLOCK`` samples (the sequence
+    its per-sample draws give), zeros for a chain without noise (or None)."""
+    while True:
+        yield from np.hstack([
+            chain.rng.normal(0.0, chain.config.noise_std, size=(NOISE_BLOCK, channels))
+            if chain is not None and chain.config.noise_std > 0 else np.zeros((NOISE_BLOCK, channels))
+            for chain, channels in chains])

@@ -64,8 +64,8 @@ class Encoder(Sensor):
         self._count = math.radians(self.config.resolution_deg)
 
     def reader(self, data):
-        angle, count = partial(data.qpos.item, self._adr), self._count
-        return lambda: math.floor(angle() / count + 1e-9) * count
+        item, adr, count, floor = data.qpos.item, self._adr, self._count, math.floor
+        return lambda: floor(item(adr) / count + 1e-9) * count
 
     def measure_linear(self, data):
         return data.qpos[self._adr]
@@ -86,8 +86,8 @@ class Tachometer(Sensor):
         self._adr = int(self.joint_of(rig, self.config.joint).dofadr[0])
 
     def reader(self, data):
-        rate, gain = partial(data.qvel.item, self._adr), self.config.gain
-        return lambda: gain * rate()
+        item, adr, gain = data.qvel.item, self._adr, self.config.gain
+        return lambda: gain * item(adr)
 
 
 
@@ -372,8 +372,8 @@ class Accelerometer(LinkSensor):
 
     def reader(self, data):
         if self._turning and self._index.size == 1:  # one probe, one axis (a chain link): one product
-            value, weight = partial(data.sensordata.item, int(self._index[0, 0])), float(self._weights[0])
-            return lambda: weight * value()
+            item, adr, weight = data.sensordata.item, int(self._index[0, 0]), float(self._weights[0])
+            return lambda: weight * item(adr)
         return partial(self._measure, data)
 
     def _measure(self, data):

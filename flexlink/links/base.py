@@ -141,6 +141,12 @@ class Link(ABC):
         Crawley & de Luis); the resulting static curvature there is M / EI.
         """
 
+    def moment_pair_operator(self, x1: float, x2: float) -> Callable[[mujoco.MjData, float, np.ndarray], None]:
+        """An adder of the moment pair's generalised force on the fixed span [x1, x2] to a
+        qfrc array, ``add(data, moment, qfrc)``, for actuators applied in the loop; a
+        discretization may precompute it (the chain's is a fixed pattern on its hinges)."""
+        return lambda data, moment, qfrc: np.add(qfrc, self.moment_pair_qfrc(data, x1, x2, moment), out=qfrc)
+
     def panel_breaks(self) -> np.ndarray:
         """Points where the curvature reconstruction may have a kink (quadrature panels of film
         sensors end there): every half element."""

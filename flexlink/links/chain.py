@@ -219,7 +219,16 @@ class ChainLink(Link):
         return nodal[j] + np.gradient(nodal, self.hinge_x, axis=0)[j] * (x - self.hinge_x[j])[:, None]
 
     def moment_pair_qfrc(self, data, x1, x2, moment):
-        frac = self.region_overlap(self.cell_bounds[:-1], self.cell_bounds[1:], x1, x2)
+        """Each hinge takes M times the share of its cell inside [x1, x2]."""
         qfrc = np.zeros(self.model.nv)
-        qfrc[self._hinge_dof] = moment * frac
+        self.moment_pair_operator(x1, x2)(data, moment, qfrc)
         return qfrc
+
+    def moment_pair_operator(self, x1, x2):
+        """The shares do not depend on the state: computed once."""
+        dofs, frac = self._hinge_dof, self.region_overlap(self.cell_bounds[:-1], self.cell_bounds[1:], x1, x2)
+
+        def add(data, moment, qfrc):
+            qfrc[dofs] += moment * frac
+
+        return add
