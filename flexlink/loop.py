@@ -289,8 +289,8 @@ class Experiment:
         """``ctrl`` stepped at the sample instant t on the bus (its ``law``): its outputs
         written back, one sample late with a computation delay, zeros outside its active
         window."""
-        bus, window = self.bus, ctrl.config.active
-        outputs = slice(ctrl.output_slots.start, ctrl.output_slots.stop)
+        bus, window, slots = self.bus, ctrl.config.active, ctrl.output_slots
+        outputs = slots.start if len(slots) == 1 else slice(slots.start, slots.stop)  # a float for one
         law = ctrl.law(bus, ctrl.input_index)
         compute = _delayed(law) if ctrl.config.delay else law
 

@@ -125,7 +125,9 @@ class Controller:
     def law(self, bus: np.ndarray, inputs: np.ndarray) -> Callable[[float], np.ndarray | float]:
         """``step`` bound to the experiment's signal bus, as the loop calls it at every sample
         instant: a function of t that reads the input slots ``inputs`` of ``bus`` and returns the
-        outputs (a float stands for one output). A kind may return a faster function with the
-        same arithmetic."""
+        outputs, a float where there is one output (``output_names``). A kind may return a
+        faster function with the same arithmetic."""
         step = self.step
+        if len(self.output_names()) == 1:
+            return lambda t: step(t, bus[inputs]).item(0)
         return lambda t: step(t, bus[inputs])
