@@ -326,6 +326,7 @@ class Experiment:
         for ctrl in self.controllers.values():
             ctrl.reset()
         self.bus = np.zeros(len(self.slots) + len(self.actuators))  # the slots, then the commands
+        self._floats = memoryview(self.bus)  # its items as floats, faster than numpy's
         self._external = [0.0] * len(self.actuators)
         self._qfrc = np.zeros(m.nv)
         self._writers = [(len(self.slots) + i, self._drivers[i], act.writer(d, self._qfrc))
@@ -417,13 +418,13 @@ class Experiment:
     def _apply(self) -> None:
         """Each actuator's command: its drivers' contributions and then the external one,
         added, into the bus after the slots, and applied."""
-        bus, item = self.bus, self.bus.item
+        bus = self._floats
         if self._adds_qfrc:
             self._qfrc[:] = 0.0
         for (slot, drivers, write), extra in zip(self._writers, self._external):
             command = 0.0
             for s in drivers:
-                command += item(s)
+                command += bus[s]
             command += extra
             bus[slot] = command
             write(command)
@@ -551,7 +552,7 @@ def _product(W: np.ndarray, qpos: np.ndarray, adr: np.ndarray | slice, bus: np.n
 
 def _held(bus: np.ndarray, slot: int | slice) -> Callable[[], float | np.ndarray]:
     """What the bus holds at ``slot``: a float for one channel."""
-    return partial(bus.item, slot) if isinstance(slot, int) else partial(bus.__getitem__, slot)
+    return partial(memoryview(bus).__getitem__, slot) if isinstance(slot, int) else partial(bus.__getitem__, slot)
 
 
 def _index(slots: slice) -> int | slice:

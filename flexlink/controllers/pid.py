@@ -51,12 +51,12 @@ class PID(Controller):
         return np.array([self._update(t, *inputs.tolist())])
 
     def law(self, bus, inputs):
-        update, item, slots = self._update, bus.item, inputs.tolist()
+        update, values, slots = self._update, memoryview(bus), inputs.tolist()  # floats
         if len(slots) == 2:  # the rate port is connected
             y, rate = slots
-            return lambda t: update(t, item(y), item(rate))
+            return lambda t: update(t, values[y], values[rate])
         y = slots[0]
-        return lambda t: update(t, item(y))
+        return lambda t: update(t, values[y])
 
     def _update(self, t: float, y: float, rate: float | None = None) -> float:
         """The command u at t from the measurement y and, connected, its rate."""

@@ -94,7 +94,7 @@ class Motor(Actuator):
         self._id = rig.model.actuator(f"{self.name}_motor").id
 
     def writer(self, data, qfrc):
-        return partial(data.ctrl.__setitem__, self._id)
+        return partial(memoryview(data.ctrl).__setitem__, self._id)  # a float, faster than numpy
 
     def command_range(self):
         c = self.config

@@ -45,7 +45,8 @@ class JointSensor(Sensor):
         self._array = "qpos" if self.config.quantity == "position" else "qvel"
 
     def reader(self, data):
-        return partial(getattr(data, self._array).item, self._adr)
+        values, adr = memoryview(getattr(data, self._array)), self._adr  # floats, faster than numpy's item
+        return lambda: values[adr]
 
 
 class EncoderConfig(SensorConfig):
@@ -64,8 +65,8 @@ class Encoder(Sensor):
         self._count = math.radians(self.config.resolution_deg)
 
     def reader(self, data):
-        item, adr, count, floor = data.qpos.item, self._adr, self._count, math.floor
-        return lambda: floor(item(adr) / count + 1e-9) * count
+        qpos, adr, count, floor = memoryview(data.qpos), self._adr, self._count, math.floor
+        return lambda: floor(qpos[adr] / count + 1e-9) * count
 
     def measure_linear(self, data):
         return data.qpos[self._adr]
@@ -86,8 +87,8 @@ class Tachometer(Sensor):
         self._adr = int(self.joint_of(rig, self.config.joint).dofadr[0])
 
     def reader(self, data):
-        item, adr, gain = data.qvel.item, self._adr, self.config.gain
-        return lambda: gain * item(adr)
+        qvel, adr, gain = memoryview(data.qvel), self._adr, self.config.gain
+        return lambda: gain * qvel[adr]
 
 
 
@@ -372,8 +373,8 @@ class Accelerometer(LinkSensor):
 
     def reader(self, data):
         if self._turning and self._index.size == 1:  # one probe, one axis (a chain link): one product
-            item, adr, weight = data.sensordata.item, int(self._index[0, 0]), float(self._weights[0])
-            return lambda: weight * item(adr)
+            values, adr, weight = memoryview(data.sensordata), int(self._index[0, 0]), float(self._weights[0])
+            return lambda: weight * values[adr]
         return partial(self._measure, data)
 
     def _measure(self, data):
