@@ -1,13 +1,16 @@
 """The experiment loop: controller clocks, zero-order hold, computation delay, determinism."""
 
+from functools import partial
 from typing import Literal
 
+import mujoco
 import numpy as np
 import pytest
-from conftest import experiment, log_physics_steps
+from conftest import SCENARIOS, experiment, log_physics_steps
 
 from flexlink.controllers import Controller, ControllerConfig
 from flexlink.instruments.sensors import StrainGauge
+from flexlink.loop import Experiment
 from flexlink.registry import CONTROLLERS
 from flexlink.scenario import ScenarioError
 
@@ -277,3 +280,29 @@ reference = { kind = "step", amplitude = 0.2 }
     for key in batched.keys():
         np.testing.assert_allclose(batched[key], alone[key], rtol=1e-9, atol=1e-12)
     assert np.std(np.diff(batched["sensors/far"])) > 1e-3  # the noise is there
+
+
+@pytest.mark.parametrize("integrator", ["mjINT_EULER", "mjINT_IMPLICIT", "mjINT_IMPLICITFAST"])
+def test_an_instant_step_is_finished_as_mj_step2_finishes_it(integrator):
+    """The seed-004 PD rig has an accelerometer, so the loop finishes a sample instant's step
+    without the acceleration-stage sensors: from a moving state, with new commands after the
+    sample, the state that follows is mj_step2's bit for bit, for each integrator it is used
+    with."""
+    exp = Experiment.from_file(SCENARIOS / "seed004_single_link_pd_chain.toml",
+                               ["links.beam.elements=6", "simulation.duration=0.3"])
+    exp.run()
+    m, d = exp.rig.model, exp.rig.data
+    q, v = d.qpos.copy(), d.qvel.copy()
+    m.opt.integrator = getattr(mujoco.mjtIntegrator, integrator)
+    states = []
+    for finish in (partial(mujoco.mj_step2, m, d), exp._finisher()):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:], d.qvel[:] = q, v
+        mujoco.mj_step1(m, d)
+        mujoco.mj_forwardSkip(m, d, mujoco.mjtStage.mjSTAGE_VEL, 0)
+        d.ctrl[:] = 0.1
+        finish()
+        states.append((d.qpos.copy(), d.qvel.copy(), d.time))
+    assert np.any(states[0][1] != v)
+    for a, b in zip(*states):
+        assert np.array_equal(a, b)
