@@ -7,8 +7,9 @@ interleaved, in CPU time (robust to other load on the machine). The headline fig
 cost per sample instant: ``Experiment.run`` over a replay of the same motion with the same
 MuJoCo calls (the commands the run applied, recorded once; at each instant the loop's forward
 pass, the commands written and the step finished as the loop does it, then ``mj_step`` to the
-next instant; it reproduces the run bit for bit, so MuJoCo does the same work), per instant;
-target <= 10 us. Also the run against one ``mj_step(model, data, nstep)`` call for the
+next instant; it reproduces the run bit for bit, so MuJoCo does the same work), per instant,
+best against best and as the median of the interleaved repetitions' differences; target
+<= 10 us. Also the run against one ``mj_step(model, data, nstep)`` call for the
 same simulated time from the state the run left (bare stepping: the real-time factors; the
 difference to the replay is MuJoCo's cost on a different motion, e.g. the hub at rest), and the
 cost per call of each instrument and controller as the loop calls them.
@@ -135,8 +136,10 @@ def main() -> None:
           f"{len(exp.sensors)} sensors, clocks {[c.rate for c in exp.clocks]} Hz; best of {args.repeat}; "
           f"the replay reproduces the run bit for bit: {'yes' if exact else 'NO'}")
     overhead = (min(t[1] for t in loop) - min(t[1] for t in again)) / instants * 1e6
+    paired = float(np.median([a[1] - b[1] for a, b in zip(loop, again)])) / instants * 1e6
     print(f"Python per sample instant: {overhead:.1f} us CPU (target <= 10 us): the run's CPU time over the "
-          f"replay of its MuJoCo calls")
+          f"replay of its MuJoCo calls, best against best; {paired:.1f} us as the median of the "
+          f"repetitions' differences (robust to a drift of the machine's speed)")
     for k, clock in enumerate(("wall", "CPU")):
         t_loop, t_bare, t_replay = (min(t[k] for t in times) for times in (loop, base, again))
         print(f"{clock:4s}  bare mj_step {t_bare:7.3f} s ({t_bare / steps * 1e6:.2f} us/step), replay {t_replay:7.3f} s, "

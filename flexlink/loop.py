@@ -262,36 +262,29 @@ class Experiment:
         integrate = mujoco.mj_Euler if m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER else mujoco.mj_implicit
 
         def finish() -> None:
-            stage(m, d, velocities, 1)
+            stage(m, d, velocities, 1)  # an int: pybind's enum conversion costs more than the call
             check(m, d)
             integrate(m, d)
 
         return finish
 
     def _forward(self, accelerations: bool) -> Callable[[], None]:
-        """The forward pass of a sample instant: ``mj_step1`` (the step it begins is finished
-        in ``advance``, ``_finisher``), and the acceleration stage under the commands held
-        until t where a sensor reads it; ``mj_forward`` for the other integrators."""
+        """The forward pass of a sample instant, which begins its step (finished in
+        ``advance``, ``_finisher``): ``mj_step1``, or where a sensor reads the acceleration
+        under the commands held until t, ``mj_forward``, which is mj_step1's stages and that
+        one in one call (without mj_step1's checks of qpos and qvel: a value gone bad shows in
+        qacc, which the finisher checks); ``mj_forward`` for the other integrators."""
         m, d = self.rig.model, self.rig.data
-        if not self._split:
-            return partial(mujoco.mj_forward, m, d)
-        if not accelerations:
-            return partial(mujoco.mj_step1, m, d)
-        step1, stage, velocities = mujoco.mj_step1, mujoco.mj_forwardSkip, int(mujoco.mjtStage.mjSTAGE_VEL)
-
-        def forward() -> None:
-            step1(m, d)
-            stage(m, d, velocities, 0)  # an int: pybind's enum conversion costs more than the call
-
-        return forward
+        return partial(mujoco.mj_forward if accelerations or not self._split else mujoco.mj_step1, m, d)
 
     def _runner(self, ctrl) -> Callable[[float], None]:
         """``ctrl`` stepped at the sample instant t on the bus (its ``law``): its outputs
         written back, one sample late with a computation delay, zeros outside its active
         window."""
-        bus, window, slots = self.bus, ctrl.config.active, ctrl.output_slots
-        outputs = slots.start if len(slots) == 1 else slice(slots.start, slots.stop)  # a float for one
-        law = ctrl.law(bus, ctrl.input_index)
+        window, slots = ctrl.config.active, ctrl.output_slots
+        # one output is a float, written as one (faster than numpy's item assignment)
+        bus, outputs = (self._floats, slots.start) if len(slots) == 1 else (self.bus, slice(slots.start, slots.stop))
+        law = ctrl.law(self.bus, ctrl.input_index)
         compute = _delayed(law) if ctrl.config.delay else law
 
         if window is None and not ctrl.config.delay:
@@ -372,7 +365,7 @@ class Experiment:
             messages = watch.messages
             k = self._step
             while k < target:
-                n = min(self._next, target) - k
+                n = (self._next if self._next < target else target) - k
                 if self._open:  # the sample instant's step1 stands: finish its step
                     finish()
                     self._open = False
@@ -402,8 +395,8 @@ class Experiment:
         self._open = self._split
         for product in plan.products:
             product()
-        for slot, sample in plan.reads:
-            bus[slot] = sample()
+        for values, slot, sample in plan.reads:
+            values[slot] = sample()
         for run in plan.controllers:
             run(t)
         self._apply()
@@ -481,7 +474,7 @@ class _Phase:
     gap: int  # physics steps to the next sample instant
     forward: Callable[[], None]  # the forward pass at the instant
     products: list  # product() of the linear link sensors, writing their bus slots
-    reads: list  # (bus index, sample()) of the chains after a product and the other sensors
+    reads: list  # (bus or its floats, index, sample()) of the chains after a product and the other sensors
     controllers: list  # run(t) of the due controllers, in dependency order
     logs: list  # write() of the clocks' logs
 
@@ -490,17 +483,19 @@ def _reads(sensors: list, sensor_slots: dict, bus: np.ndarray, data: mujoco.MjDa
            streams: dict) -> tuple[list, list]:
     """The sensors of one clock as (products, reads): the linear link sensors
     (``linear_readout``) of each link as one matrix product into their bus slots, through
-    their chains too where those are affine (``RealisedChain.affine``), and then (slot,
-    sample()) for the other chains after a product that are not neutral and for every other
-    sensor. A one-channel sensor's slot is a number, so its value and its chain are floats.
-    ``streams`` holds the run's noise streams of the products, by their sensors."""
+    their chains too where those are affine (``RealisedChain.affine``), and then (bus or its
+    floats, slot, sample()) for the other chains after a product that are not neutral and for
+    every other sensor. A one-channel sensor's slot is a number, so its value and its chain are
+    floats. ``streams`` holds the run's noise streams of the products, by their sensors."""
     groups: dict[tuple, list] = {}
     reads = []
+    floats = memoryview(bus)  # a one-channel slot is written as a float, faster than numpy's
     for sensor in sensors:
         linear = sensor.linear_readout()
         slot = _index(sensor_slots[sensor.name])
         if linear is None:
-            reads.append((slot, _then(sensor.reader(data), sensor.chain.path(len(sensor.channels)))))
+            reads.append((floats if isinstance(slot, int) else bus, slot,
+                          _then(sensor.reader(data), sensor.chain.path(len(sensor.channels)))))
         else:
             groups.setdefault(tuple(linear[2]), []).append((slot, sensor, linear))
     products = []
@@ -519,13 +514,13 @@ def _reads(sensors: list, sensor_slots: dict, bus: np.ndarray, data: mujoco.MjDa
             key = tuple(sensor.name for _, sensor, _ in members)
             noise = streams.setdefault(key, electrical.noise_rows(through))
         products += _product(W, data.qpos, _contiguous(np.array(adr)), bus, _contiguous(slots), gain, offset, noise)
-        reads += [(slot, _then(_held(bus, slot), sensor.chain.path(len(sensor.channels))))
+        reads += [(floats if isinstance(slot, int) else bus, slot, _then(_held(bus, slot), sensor.chain.path(len(sensor.channels))))
                   for a, (slot, sensor, _) in zip(affine, members) if a is None and not sensor.chain.neutral]
     return products, reads
 
 
 def _product(W: np.ndarray, qpos: np.ndarray, adr: np.ndarray | slice, bus: np.ndarray, index: np.ndarray | slice,
-             gain: np.ndarray, offset: np.ndarray, noise: Iterator[np.ndarray] | None) -> list[Callable[[], None]]:
+             gain: np.ndarray, offset: np.ndarray, noise: Iterator[list] | None) -> list[Callable[[], None]]:
     """bus[index] = gain (W qpos[adr]) + offset + noise, element by element as the chains
     compute it, as steps in place on views made once (where the indices are in a row)."""
     y = bus[index] if isinstance(index, slice) else np.empty(len(W))
@@ -533,8 +528,16 @@ def _product(W: np.ndarray, qpos: np.ndarray, adr: np.ndarray | slice, bus: np.n
     if isinstance(adr, slice):
         dot, q = W.dot, qpos[adr]
         if noise is not None and isinstance(index, slice) and np.all(gain == 1.0) and np.all(offset == 0.0):
-            draw = noise.__next__
-            return [lambda: add(dot(q, y), draw(), y)]  # the common case in one step
+            # the common case in one step; the noise added as floats, which costs less than a
+            # numpy call for the few channels of a link
+            draw, floats, span = noise.__next__, memoryview(bus), range(index.start, index.stop)
+
+            def product() -> None:
+                dot(q, y)
+                for i, n in zip(span, draw()):
+                    floats[i] += n
+
+            return [product]
         steps = [partial(dot, q, y)]
     else:
         steps = [lambda: W.dot(qpos[adr], y)]

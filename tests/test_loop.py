@@ -298,8 +298,7 @@ def test_an_instant_step_is_finished_as_mj_step2_finishes_it(integrator):
     for finish in (partial(mujoco.mj_step2, m, d), exp._finisher()):
         mujoco.mj_resetData(m, d)
         d.qpos[:], d.qvel[:] = q, v
-        mujoco.mj_step1(m, d)
-        mujoco.mj_forwardSkip(m, d, mujoco.mjtStage.mjSTAGE_VEL, 0)
+        mujoco.mj_forward(m, d)  # the instant's forward pass where an accelerometer is read
         d.ctrl[:] = 0.1
         finish()
         states.append((d.qpos.copy(), d.qvel.copy(), d.time))

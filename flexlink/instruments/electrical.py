@@ -192,12 +192,12 @@ def _noise_stream(rng: np.random.Generator, std: float) -> Iterator[float]:
         yield from rng.normal(0.0, std, size=NOISE_BLOCK).tolist()
 
 
-def noise_rows(chains: list[tuple[RealisedChain | None, int]]) -> Iterator[np.ndarray]:
-    """The noise of several chains side by side, a row per sample: chain j's ``channels``
-    columns drawn from its own generator in blocks of ``NOISE_BLOCK`` samples (the sequence
-    its per-sample draws give), zeros for a chain without noise (or None)."""
+def noise_rows(chains: list[tuple[RealisedChain | None, int]]) -> Iterator[list[float]]:
+    """The noise of several chains side by side, a row (a list of floats) per sample: chain j's
+    ``channels`` columns drawn from its own generator in blocks of ``NOISE_BLOCK`` samples (the
+    sequence its per-sample draws give), zeros for a chain without noise (or None)."""
     while True:
         yield from np.hstack([
             chain.rng.normal(0.0, chain.config.noise_std, size=(NOISE_BLOCK, channels))
             if chain is not None and chain.config.noise_std > 0 else np.zeros((NOISE_BLOCK, channels))
-            for chain, channels in chains])
+            for chain, channels in chains]).tolist()
