@@ -489,13 +489,16 @@ def _reads(sensors: list, sensor_slots: dict, bus: np.ndarray, data: mujoco.MjDa
     floats. ``streams`` holds the run's noise streams of the products, by their sensors."""
     groups: dict[tuple, list] = {}
     reads = []
-    floats = memoryview(bus)  # a one-channel slot is written as a float, faster than numpy's
+    floats = memoryview(bus)  # a one-channel slot is read and written as a float, faster than numpy's
+
+    def at(slot: int | slice):
+        return floats if isinstance(slot, int) else bus
+
     for sensor in sensors:
         linear = sensor.linear_readout()
         slot = _index(sensor_slots[sensor.name])
         if linear is None:
-            reads.append((floats if isinstance(slot, int) else bus, slot,
-                          _then(sensor.reader(data), sensor.chain.path(len(sensor.channels)))))
+            reads.append((at(slot), slot, _then(sensor.reader(data), sensor.chain.path(len(sensor.channels)))))
         else:
             groups.setdefault(tuple(linear[2]), []).append((slot, sensor, linear))
     products = []
@@ -514,7 +517,7 @@ def _reads(sensors: list, sensor_slots: dict, bus: np.ndarray, data: mujoco.MjDa
             key = tuple(sensor.name for _, sensor, _ in members)
             noise = streams.setdefault(key, electrical.noise_rows(through))
         products += _product(W, data.qpos, _contiguous(np.array(adr)), bus, _contiguous(slots), gain, offset, noise)
-        reads += [(floats if isinstance(slot, int) else bus, slot, _then(_held(bus, slot), sensor.chain.path(len(sensor.channels))))
+        reads += [(at(slot), slot, _then(partial(at(slot).__getitem__, slot), sensor.chain.path(len(sensor.channels))))
                   for a, (slot, sensor, _) in zip(affine, members) if a is None and not sensor.chain.neutral]
     return products, reads
 
@@ -551,11 +554,6 @@ def _product(W: np.ndarray, qpos: np.ndarray, adr: np.ndarray | slice, bus: np.n
     if not isinstance(index, slice):
         steps.append(lambda: bus.__setitem__(index, y))
     return steps
-
-
-def _held(bus: np.ndarray, slot: int | slice) -> Callable[[], float | np.ndarray]:
-    """What the bus holds at ``slot``: a float for one channel."""
-    return partial(memoryview(bus).__getitem__, slot) if isinstance(slot, int) else partial(bus.__getitem__, slot)
 
 
 def _index(slots: slice) -> int | slice:
