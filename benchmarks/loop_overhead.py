@@ -72,8 +72,8 @@ def replay(exp: Experiment, steps: list, commands: list) -> None:
     the loop finishes it, and ``mj_step`` on to the next instant."""
     m, d = exp.rig.model, exp.rig.data
     mujoco.mj_resetData(m, d)
-    ctrl, qfrc, step, finish = d.ctrl, d.qfrc_applied, mujoco.mj_step, exp._finish
-    forwards = [exp._due(s).forward for s in steps]
+    ctrl, qfrc, step, finish = d.ctrl, d.qfrc_applied, mujoco.mj_step, exp.stepping.finish
+    forwards = [exp.phase(s).forward for s in steps]
     for forward, (u, f), n in zip(forwards, commands, np.diff(steps).tolist()):
         forward()
         ctrl[:] = u
@@ -103,10 +103,10 @@ def breakdown(exp: Experiment) -> dict[str, float]:
         if s.linear_readout() is None:
             read, chain = s.reader(d), s.chain.path(len(s.channels)) or (lambda x: x)
             out[f"sensor {n}"] = per_call_us(lambda read=read, chain=chain: chain(read()))
-    products = exp._due(0).products
+    products = exp.phase(0).products
     linear = [n for n, s in exp.sensors.items() if s.linear_readout() is not None]
     out[f"linear sensors {', '.join(linear)}"] = per_call_us(lambda: [step() for step in products])
-    out |= {f"controller {n}": per_call_us(partial(c.law(exp.bus, c.input_index), 0.5))
+    out |= {f"controller {n}": per_call_us(partial(c.law(exp.bus, exp.layout.inputs[n]), 0.5))
             for n, c in exp.controllers.items()}
     out |= {f"actuator {n}": per_call_us(lambda w=a.writer(d, qfrc): w(0.0)) for n, a in exp.actuators.items()}
     return out

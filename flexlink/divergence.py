@@ -45,7 +45,7 @@ def check(exp, messages: list[str], t: float) -> None:
     instability; pass the others on as Python warnings. ``t``: the end of the steps taken."""
     unstable = [m for m in messages if UNSTABLE.search(m)]
     for other in (m for m in messages if not UNSTABLE.search(m)):
-        warnings.warn(f"MuJoCo: {other}", RuntimeWarning, stacklevel=3)
+        warnings.warn(f"MuJoCo: {other}", RuntimeWarning, stacklevel=4)  # the caller of Experiment.advance
     messages.clear()
     if unstable:
         raise DivergenceError(describe(exp, unstable[0], t))

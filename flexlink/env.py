@@ -37,6 +37,7 @@ from dm_env import specs
 
 from flexlink.errors import ScenarioError
 from flexlink.loop import Experiment
+from flexlink.schedule import period
 
 TERMS = ("tip_vibration", "tracking_error", "effort")
 
@@ -67,10 +68,7 @@ class FlexlinkEnv(dm_env.Environment):
         self._observation_names = list(observations)
         if not rate > 0:
             raise ScenarioError(f"{source}: rate: must be > 0, got {rate}")
-        self.ticks = round(1.0 / (rate * exp.dt))
-        if self.ticks < 1 or abs(self.ticks * exp.dt * rate - 1.0) > 1e-9:
-            raise ScenarioError(f"{source}: rate: 1/rate = {1 / rate:g} s must be a whole multiple of the timestep "
-                                f"dt = {exp.dt:g} s")
+        self.ticks = period(rate, exp.dt, source, "rate")
         self.rate = rate
         self.duration = exp.scenario.simulation.duration if duration is None else duration
         self.steps = round(self.duration * rate)

@@ -206,6 +206,12 @@ class Scenario(Strict):
     def source(self) -> str:
         return self._source
 
+    def read_from(self, source: str, update: dict) -> Scenario:
+        """A copy with ``update`` (as ``model_copy``) that names ``source`` as its file."""
+        copy = self.model_copy(update=update)
+        copy._source = source
+        return copy
+
 
 def _parse_value(text: str) -> Any:
     """A --set value is a TOML value (``40``, ``"flex"``, ``[0.01, 0.02]``); bare words are strings."""
@@ -276,9 +282,7 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     if problems:
         problems.sort(key=lambda line: ": unknown key" not in line)  # above what the value would break
         raise ScenarioError("\n".join(_unique_keys(problems)))
-    scenario = scenario.model_copy(update=configs)
-    scenario._source = source
-    return scenario
+    return scenario.read_from(source, configs)
 
 
 REGISTRIES = {"sensors": SENSORS, "actuators": ACTUATORS, "controllers": CONTROLLERS}

@@ -33,8 +33,8 @@ def seed004_chain() -> rig.Rig:
 def log_physics_steps(monkeypatch, exp, record) -> None:
     """Call ``record(data)`` as every physics step of ``exp`` starts: the loop steps with
     ``mj_step`` and finishes a sample instant's step (``mj_step1`` ran there) with its
-    ``_finish``."""
-    step, finish = mujoco.mj_step, exp._finish
+    stepping's ``finish``."""
+    step, finish = mujoco.mj_step, exp.stepping.finish
 
     def logged_step(m, d, nstep=1):
         for _ in range(nstep):
@@ -46,4 +46,4 @@ def log_physics_steps(monkeypatch, exp, record) -> None:
         finish()
 
     monkeypatch.setattr(mujoco, "mj_step", logged_step)
-    monkeypatch.setattr(exp, "_finish", logged_finish)
+    monkeypatch.setattr(exp.stepping, "finish", logged_finish)

@@ -295,7 +295,7 @@ def test_an_instant_step_is_finished_as_mj_step2_finishes_it(integrator):
     q, v = d.qpos.copy(), d.qvel.copy()
     m.opt.integrator = getattr(mujoco.mjtIntegrator, integrator)
     states = []
-    for finish in (partial(mujoco.mj_step2, m, d), exp._finisher()):
+    for finish in (partial(mujoco.mj_step2, m, d), exp.stepping.finisher()):
         mujoco.mj_resetData(m, d)
         d.qpos[:], d.qvel[:] = q, v
         mujoco.mj_forward(m, d)  # the instant's forward pass where an accelerometer is read
