@@ -3,8 +3,8 @@
 Modules, arrows (one per importing module and imported module, function-level imports
 included, as ``tests/test_imports.py`` reads them) and layers (the longest import path from a
 module down to one that imports no flexlink module, plus one); then, with ``--path SCENARIO``,
-the chain of flexlink functions (module.function) on the stack at ``flexlink run SCENARIO``'s
-``mujoco.mj_step`` calls, one line per distinct chain.
+the chains of flexlink functions (module.function) on the stack at ``flexlink run SCENARIO``'s
+calls of ``mujoco.mj_step`` and the stages of a step, one line per distinct chain.
 
     python benchmarks/import_graph.py [--package DIR] [--path scenarios/x.toml] [--arrows]
 """
@@ -41,25 +41,34 @@ def layers(g: dict[str, set[str]]) -> dict[str, int]:
     return {n: depth(n) for n in g}
 
 
-def call_paths(scenario: Path) -> list[str]:
-    """The distinct chains of flexlink functions on the stack at each ``mujoco.mj_step`` call of
-    ``flexlink run scenario`` (metrics written to a temporary folder)."""
-    import traceback
+def call_paths(scenario: Path, stages: tuple[str, ...] = ("mj_step", "mj_step1", "mj_step2", "mj_forward")) -> list[str]:
+    """The distinct chains of flexlink functions (module.qualified name) on the stack at each
+    call of MuJoCo's ``stages`` during ``flexlink run scenario`` (metrics written to a
+    temporary folder), with their counts."""
+    import inspect
 
     import mujoco
 
     from flexlink import cli
 
     chains: dict[str, int] = {}
-    step = mujoco.mj_step
+    originals = {name: getattr(mujoco, name) for name in stages}
 
-    def traced(*args, **kwargs):
-        frames = [f for f in traceback.extract_stack()[:-1] if "/flexlink/" in f.filename]
-        chain = " -> ".join(f"{Path(f.filename).stem}.{f.name}" for f in frames) + " -> mujoco.mj_step"
-        chains[chain] = chains.get(chain, 0) + 1
-        return step(*args, **kwargs)
+    def traced(name: str):
+        def call(*args, **kwargs):
+            frames, frame = [], inspect.currentframe().f_back
+            while frame is not None:
+                module = frame.f_globals.get("__name__", "")
+                if module.startswith("flexlink"):
+                    frames.append(f"{module.removeprefix('flexlink.')}.{frame.f_code.co_qualname}")
+                frame = frame.f_back
+            chain = " -> ".join([*reversed(frames), f"mujoco.{name}"])
+            chains[chain] = chains.get(chain, 0) + 1
+            return originals[name](*args, **kwargs)
+        return call
 
-    mujoco.mj_step = traced
+    for name in stages:
+        setattr(mujoco, name, traced(name))
     try:
         with tempfile.TemporaryDirectory() as tmp:
             sys.argv = ["flexlink", "run", str(scenario), "--metrics", f"{tmp}/m.json"]
@@ -68,14 +77,15 @@ def call_paths(scenario: Path) -> list[str]:
             except SystemExit:
                 pass
     finally:
-        mujoco.mj_step = step
+        for name, fn in originals.items():
+            setattr(mujoco, name, fn)
     return [f"{n:6d} calls: {c}" for c, n in chains.items()]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--package", type=Path, default=ROOT / "flexlink")
-    parser.add_argument("--path", type=Path, help="scenario whose calls to mj_step to trace")
+    parser.add_argument("--path", type=Path, help="scenario whose calls of mj_step to trace")
     parser.add_argument("--arrows", action="store_true", help="list every arrow")
     args = parser.parse_args()
     g = graph(args.package.resolve())
