@@ -105,7 +105,7 @@ class Experiment:
         for ctrl in self.controllers.values():
             ctrl.reset()
         self._bus = bus = np.zeros(layout.size)  # the slots, then the commands
-        self._floats = floats = memoryview(bus)  # its items as floats, faster than numpy's
+        floats = memoryview(bus)  # its items as floats, faster than numpy's
         self._commands = Commands(layout, self.actuators, bus, floats, d)
         self._apply = self._commands.apply
         self._runners = {id(c): runner(c, bus, floats, layout.outputs[c.name], layout.inputs[c.name])
