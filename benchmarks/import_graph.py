@@ -41,7 +41,10 @@ def layers(g: dict[str, set[str]]) -> dict[str, int]:
     return {n: depth(n) for n in g}
 
 
-def call_paths(scenario: Path, stages: tuple[str, ...] = ("mj_step", "mj_step1", "mj_step2", "mj_forward")) -> list[str]:
+STAGES = ("mj_step", "mj_step1", "mj_step2", "mj_forward")
+
+
+def call_paths(scenario: Path, stages: tuple[str, ...] = STAGES) -> list[str]:
     """The distinct chains of flexlink functions (module.qualified name) on the stack at each
     call of MuJoCo's ``stages`` during ``flexlink run scenario`` (metrics written to a
     temporary folder), with their counts."""
@@ -92,7 +95,8 @@ def main() -> None:
     depth = layers(g)
     print(f"{len(g)} modules, {sum(map(len, g.values()))} arrows, {max(depth.values())} layers")
     for level in range(1, max(depth.values()) + 1):
-        print(f"  layer {level}: {' '.join(sorted(n.removeprefix('flexlink.') for n, d in depth.items() if d == level))}")
+        names = sorted(n.removeprefix("flexlink.") for n, d in depth.items() if d == level)
+        print(f"  layer {level}: {' '.join(names)}")
     if args.arrows:
         for n in sorted(g):
             print(f"  {n} -> {', '.join(sorted(g[n]))}")
