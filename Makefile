@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test setup
+.PHONY: demo test setup remote-client
 setup: $(VENV)/.installed
 
 $(VENV)/.installed: pyproject.toml
@@ -19,3 +19,11 @@ demo: setup
 
 test: setup
 	$(BIN)/python -m pytest -q
+
+# the seed-004 PD as a C client of `flexlink serve` (docs/protocol.md); no FMA contraction, so
+# its arithmetic is Python's, bit for bit
+CC ?= cc
+remote-client: examples/remote/pd_client
+
+examples/remote/pd_client: examples/remote/pd_client.c
+	$(CC) -O2 -std=c99 -Wall -Wextra -ffp-contract=off -o $@ $< -lm

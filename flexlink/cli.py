@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -206,23 +207,36 @@ def _print_metrics(rows) -> None:
     console.print(table)
 
 
-@app.command()
-def run(path: ScenarioArg,
-        save: Annotated[Optional[Path], typer.Option(
-            "--save", help="Write the rerun recording to this .rrd file (its folder is created).")] = None,
-        spawn: Annotated[bool, typer.Option("--spawn", help="Stream to a new rerun viewer.")] = False,
-        connect: Annotated[Optional[str], typer.Option(
-            "--connect", help="Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")] = None,
-        duration: Annotated[Optional[float], typer.Option("--duration", help="Seconds (default: the scenario's).")] = None,
-        metrics_out: Annotated[Optional[Path], typer.Option(
-            "--metrics", help="Metrics JSON (default: <stem>.metrics.json beside the recording, else metrics.json here).")] = None,
-        force: Annotated[bool, typer.Option(
-            "--force", help="Run even if the estimated wall time is beyond the limit (10 min).")] = False,
-        set_: SetOpt = None) -> None:
-    """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON.
-    Exit status: 0 done, 2 bad input, 3 the simulation diverged, 130/143 interrupted."""
-    from flexlink import budget, metrics, recording
-    from flexlink.runner import Watchers, run_one
+# the options of ``run`` that ``serve`` shares
+SaveOpt = Annotated[Optional[Path], typer.Option(
+    "--save", help="Write the rerun recording to this .rrd file (its folder is created).")]
+SpawnOpt = Annotated[bool, typer.Option("--spawn", help="Stream to a new rerun viewer.")]
+ConnectOpt = Annotated[Optional[str], typer.Option(
+    "--connect", help="Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")]
+DurationOpt = Annotated[Optional[float], typer.Option("--duration", help="Seconds (default: the scenario's).")]
+MetricsOpt = Annotated[Optional[Path], typer.Option(
+    "--metrics", help="Metrics JSON (default: <stem>.metrics.json beside the recording, else metrics.json here).")]
+
+
+@dataclass
+class _RunOutputs:
+    """Where a run's outputs go: ``watch(exp)`` opens its recorder and progress bar, ``json``
+    is the metrics' temporary, ``lost`` collects viewers that failed after the run."""
+
+    watch: object
+    json: Path
+    metrics: Path
+    save: Path | None
+    lost: list[str]
+
+
+@contextmanager
+def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_out: Path | None,
+                 duration: float | None):
+    """The checked outputs of ``run`` and ``serve`` (one sink; folders created), written
+    atomically when the block succeeds (``atomic_output``)."""
+    from flexlink import recording
+    from flexlink.runner import Watchers
 
     sinks = [flag for flag, given in (("--save", save), ("--spawn", spawn), ("--connect", connect)) if given]
     if len(sinks) > 1:
@@ -254,20 +268,44 @@ def run(path: ScenarioArg,
                 shown = exp.scenario.simulation.duration if duration is None else duration
                 yield Watchers(recorder, inner.enter_context(_progress(shown)))
 
-        record = run_one(path, set_ or [], duration, watch=watch, wall_limit_s=None if force else budget.WALL_LIMIT_S)
-        if not record.ok:
-            fail(record.error, 3 if record.status == "diverged" else 2)
-        json_tmp.write_text(json.dumps(record.report(), indent=2, allow_nan=False) + "\n")
+        yield _RunOutputs(watch, json_tmp, metrics_out, save, lost)
+
+
+def _report_run(path: Path, record, outputs: _RunOutputs) -> None:
+    """Print a finished run's warnings, its metrics beside the paper's and what was written."""
+    from flexlink import metrics
+
     for warning in record.warnings:
         print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
-    for message in lost:
+    for message in outputs.lost:
         print(f"flexlink: warning: {message}; the metrics are kept", file=sys.stderr)
     rows = metrics.comparison(record.metrics, record.paper)
     if rows:
         _print_metrics(rows)
     else:
         print("no metrics: the scenario has no link sensors, actuators, step references or [paper] figures")
-    print(f"wrote {metrics_out}" + (f" and {save} ({save.stat().st_size / 1e3:.0f} kB)" if save else ""))
+    save = outputs.save
+    print(f"wrote {outputs.metrics}" + (f" and {save} ({save.stat().st_size / 1e3:.0f} kB)" if save else ""))
+
+
+@app.command()
+def run(path: ScenarioArg, save: SaveOpt = None, spawn: SpawnOpt = False, connect: ConnectOpt = None,
+        duration: DurationOpt = None, metrics_out: MetricsOpt = None,
+        force: Annotated[bool, typer.Option(
+            "--force", help="Run even if the estimated wall time is beyond the limit (10 min).")] = False,
+        set_: SetOpt = None) -> None:
+    """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON.
+    Exit status: 0 done, 2 bad input, 3 the simulation diverged, 130/143 interrupted."""
+    from flexlink import budget
+    from flexlink.runner import run_one
+
+    with _run_outputs(save, spawn, connect, metrics_out, duration) as outputs:
+        record = run_one(path, set_ or [], duration, watch=outputs.watch,
+                         wall_limit_s=None if force else budget.WALL_LIMIT_S)
+        if not record.ok:
+            fail(record.error, 3 if record.status == "diverged" else 2)
+        outputs.json.write_text(json.dumps(record.report(), indent=2, allow_nan=False) + "\n")
+    _report_run(path, record, outputs)
 
 
 def _scenario_folder(folder: Path | None) -> Path:
@@ -619,6 +657,74 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
             print(f"note: {note}")
     if strict and result.failed:
         raise typer.Exit(1)
+
+
+# ---- a controller outside the process ---------------------------------------------------------
+@app.command()
+def serve(path: ScenarioArg,
+          port: Annotated[int, typer.Option("--port", min=0, max=65535, help="TCP port (0: one the OS picks).")] = 0,
+          host: Annotated[str, typer.Option("--host", help="Address to listen on (another than 127.0.0.1 opens it "
+                                                           "to the network).")] = "127.0.0.1",
+          replace: Annotated[Optional[list[str]], typer.Option(
+              "--replace", help="A scenario controller the client stands in for (repeatable).")] = None,
+          clock: Annotated[Optional[str], typer.Option(
+              "--clock", help="Served clock: a controller or a rate in Hz (default: the replaced controller's rate, "
+                              "else simulation.record_rate).")] = None,
+          realtime: Annotated[bool, typer.Option(
+              "--realtime", help="Pace simulated time to the wall clock; a late command is held and counted.")] = False,
+          observe: Annotated[Optional[list[str]], typer.Option(
+              "--observe", help="Also send this controller bus port, <controller>.<port> (repeatable).")] = None,
+          timeout: Annotated[float, typer.Option(
+              "--timeout", min=0.001, help="Seconds to wait for the client: to connect, and for each command in lockstep.")] = 30.0,
+          save: SaveOpt = None, spawn: SpawnOpt = False, connect: ConnectOpt = None,
+          duration: DurationOpt = None, metrics_out: MetricsOpt = None, set_: SetOpt = None) -> None:
+    """Serve a scenario to one controller outside the process over TCP (docs/protocol.md): at
+    every served instant the observation goes out and the client's command comes back (lockstep:
+    simulated time waits for it). Outputs as ``flexlink run``'s; a run the client ends early is
+    written up to then and marked incomplete. Exit status: 0 done, 2 bad input, 3 the simulation
+    diverged, 4 the client failed (a bad frame, a value out of range, silence, a disconnect)."""
+    from flexlink import metrics, remote
+    from flexlink.divergence import DivergenceError
+    from flexlink.runner import RunRecord
+
+    scenario = _checked(path, lambda: scenario_mod.load(path, set_))
+    exp, standing = _checked(path, lambda: remote.experiment(scenario, replace or [], clock))
+    duration = scenario.simulation.duration if duration is None else duration
+    if not duration > 0:
+        fail(f"--duration {duration:g}: must be > 0")
+    try:
+        server = _checked(path, lambda: remote.Server(exp, standing, observe=observe or [], host=host, port=port,
+                                                      realtime=realtime, timeout=timeout))
+    except OSError as exc:
+        fail(f"--host {host} --port {port}: cannot listen: {exc.strerror or exc}")
+    print(f"serving {path} on {server.host}:{server.port} at {server.rate:g} Hz"
+          f"{' paced to the wall clock' if realtime else ' in lockstep'}: waiting for a client", flush=True)
+    with _run_outputs(save, spawn, connect, metrics_out, duration) as outputs:
+        with outputs.watch(exp) as watcher:
+            try:
+                outcome = server.serve(duration, accept_timeout=timeout, on_sample=watcher.on_sample,
+                                       on_series=watcher.on_series)
+            except DivergenceError as exc:
+                fail(str(exc), 3)
+            except remote.ClientError as exc:
+                fail(f"{path}: {exc}", 4)
+            result = exp.result()
+            values = metrics.evaluate(exp, result)
+            values["serve.instants"] = float(outcome.instants)
+            values["serve.missed_deadlines"] = float(outcome.missed)
+            if not outcome.complete:
+                watcher.note(f"incomplete: {outcome.message}")
+            watcher.finish(result, values)
+        record = RunRecord(str(path), list(set_ or []), "ok" if outcome.complete else "incomplete",
+                           scenario=scenario.name, duration=duration if outcome.complete else exp.time, seed=scenario.simulation.seed,
+                           metrics=values, paper=scenario.paper, result=result,
+                           warnings=metrics.resolution_warnings(exp, duration))
+        report = {**record.report(), "serve": remote.summary(server, outcome, duration)}
+        outputs.json.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
+    _report_run(path, record, outputs)
+    print(f"served {outcome.instants} instants, {outcome.missed} missed deadlines")
+    if not outcome.complete:
+        fail(f"{path}: {outcome.message}; the outputs hold the run up to then, marked incomplete", 4)
 
 
 def _interrupted(signum, frame) -> None:

@@ -197,6 +197,10 @@ class Recorder:
         table += ["| " + " | ".join(row) + " |" for row in rows]
         s.log("/metrics", rr.TextDocument("\n".join(table), media_type=rr.MediaType.MARKDOWN), static=True)
 
+    def note(self, text: str) -> None:
+        """A remark on the run as a whole, under ``/notes``."""
+        self.stream.log("/notes", rr.TextDocument(text), static=True)
+
     def _series(self, path: str, t: np.ndarray, y: np.ndarray) -> None:
         self.stream.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
                                  columns=rr.Scalars.columns(scalars=y))

@@ -67,6 +67,9 @@ class Watcher:
     def finish(self, result: Result, values: dict) -> None:
         pass
 
+    def note(self, text: str) -> None:
+        """A remark on the run as a whole, e.g. that it ended early (``flexlink serve``)."""
+
 
 class Watchers(Watcher):
     """Several watchers as one, called in order (None entries skipped)."""
@@ -85,6 +88,10 @@ class Watchers(Watcher):
     def finish(self, result: Result, values: dict) -> None:
         for w in self.watchers:
             w.finish(result, values)
+
+    def note(self, text: str) -> None:
+        for w in self.watchers:
+            w.note(text)
 
 
 def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | None = None,
