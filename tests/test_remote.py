@@ -16,6 +16,7 @@ import socket
 import struct
 import subprocess
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -136,6 +137,30 @@ def test_a_served_clock_off_the_physics_steps_is_an_error_naming_clock():
         remote.experiment(scenario, ["nothere"], None)
     with pytest.raises(ScenarioError, match=r"--clock fast: a controller \(hub_pd\) or a rate"):
         remote.experiment(scenario, [], "fast")
+
+
+def test_realtime_holds_the_last_command_past_a_deadline_and_counts_it():
+    scenario = scenario_mod.load(PD)
+    exp, standing = remote.experiment(scenario, [], None)
+    server = remote.Server(exp, standing, realtime=True, timeout=WAIT)
+    box = {}
+    thread = threading.Thread(target=lambda: box.update(outcome=server.serve(0.05, accept_timeout=WAIT)), daemon=True)
+    thread.start()
+    with remote.Client("127.0.0.1", server.port, timeout=WAIT) as client:
+        observation, done = client.reset(), False
+        while not done:
+            k = round(observation["time"] * 1000)
+            if k == 10:
+                time.sleep(0.005)  # five periods late
+            observation, done = client.step({"drive": k * 1e-4})
+    thread.join(WAIT)
+    outcome = box["outcome"]
+    assert outcome.complete and outcome.instants == 51 and outcome.missed >= 1
+    sent = exp.result()["controllers/client/drive"]
+    held = [k for k in range(1, 51) if sent[k] != k * 1e-4]
+    assert 10 in held and len(held) == outcome.missed
+    assert all(sent[k] == sent[k - 1] for k in held)  # the last command held
+    assert len(outcome.lateness_s) == 51
 
 
 # ---- bad clients, through the command line ---------------------------------------------------
