@@ -125,7 +125,9 @@ class _Frames:
 
     def read(self, deadline: float) -> tuple[bytes, bytes] | None:
         """The next (type, payload), or None at the deadline; a closed connection or a length
-        beyond ``MAX_FRAME`` is a ``ClientError`` naming the ``peer``."""
+        beyond ``MAX_FRAME`` is a ``ClientError`` naming the ``peer``. Past the deadline, what
+        has already arrived is still read once."""
+        polled = False
         while True:
             if len(self.buffer) >= 4:
                 (n,) = _LENGTH.unpack_from(self.buffer)
@@ -135,13 +137,14 @@ class _Frames:
                     kind, payload = bytes(self.buffer[4:5]), bytes(self.buffer[5:4 + n])
                     del self.buffer[:4 + n]
                     return kind, payload
-            left = deadline - time.monotonic()
-            if left <= 0:
+            left = max(deadline - time.monotonic(), 0.0)
+            if left == 0.0 and polled:
                 return None
-            self.sock.settimeout(left)
+            polled = left == 0.0
+            self.sock.settimeout(left)  # 0: a look without waiting
             try:
                 chunk = self.sock.recv(65536)
-            except TimeoutError:
+            except (TimeoutError, BlockingIOError):
                 return None
             except OSError as exc:
                 raise ClientError(f"the connection failed: {exc.strerror or exc}") from None
@@ -161,14 +164,15 @@ def _names(blob: bytes, n: int) -> list[str]:
 @dataclass
 class Outcome:
     """How a served run went: ``complete`` unless the client ended it (``message``);
-    ``instants`` served, ``missed`` deadlines (realtime); per instant, ``wait_s`` from sending
-    the observation to the command, ``lateness_s`` of the observation against the wall clock
-    (realtime)."""
+    ``instants`` served in ``run_s`` wall seconds, ``missed`` deadlines (realtime); per
+    instant, ``wait_s`` from sending the observation to the command, ``lateness_s`` of the
+    observation against the wall clock (realtime)."""
 
     complete: bool = True
     message: str = ""
     instants: int = 0
     missed: int = 0
+    run_s: float = 0.0
     wait_s: list[float] = field(default_factory=list)
     lateness_s: list[float] = field(default_factory=list)
 
@@ -224,7 +228,7 @@ class Server:
         for ``duration`` [s] with it and say how it went (``exp.result()`` holds the series)."""
         self.listener.settimeout(accept_timeout)
         try:
-            self.client, address = self.listener.accept()
+            self.client, _ = self.listener.accept()
         except TimeoutError:
             raise ClientError(f"no client connected within {accept_timeout:g} s") from None
         self.client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -233,6 +237,7 @@ class Server:
         stop = threading.Event()
         refuser = threading.Thread(target=self._refuse, args=(stop,), daemon=True)
         refuser.start()
+        began = time.monotonic()
         try:
             self.client.sendall(self.hello(duration))
             self._wall0 = None
@@ -246,6 +251,7 @@ class Server:
             self.exp.flush()
             self._send(ERROR, outcome.message.encode())
         finally:
+            outcome.run_s = time.monotonic() - began
             stop.set()
             refuser.join(timeout=5.0)
             self.client.close()
@@ -341,7 +347,8 @@ def summary(server: Server, outcome: Outcome, duration: float) -> dict:
 
     return {"complete": outcome.complete, "ended": outcome.message or "done", "duration": duration,
             "clock_hz": server.rate, "realtime": server.realtime, "commanded": server.actuators,
-            "observed": server.names, "instants": outcome.instants, "missed_deadlines": outcome.missed,
+            "observed": server.names, "instants": outcome.instants, "run_s": outcome.run_s,
+            "missed_deadlines": outcome.missed,
             "wait_s": spread(outcome.wait_s), "lateness_s": spread(outcome.lateness_s)}
 
 

@@ -7,6 +7,7 @@ frame to the client and the outputs written up to that instant, marked incomplet
 127.0.0.1 on a port the OS picks; every wait has a timeout.
 """
 
+import importlib.util
 import json
 import math
 import os
@@ -35,26 +36,15 @@ PD = SCENARIOS / "seed004_single_link_pd_chain.toml"
 LIMITED = ["controllers.hub_pd.output_limit=0.156"]
 DURATION = 0.3
 WAIT = 60.0  # s, the bound on every join and read
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "remote" / "pd_client.c"
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "remote"
 
 
 def pd_client(port: int) -> int:
-    """hub_pd's law (flexlink/controllers/pid.py with the scenario's gains) as a client; the
-    number of commands it sent."""
-    kp, ki, kd, amplitude = 2.0, 0.0, 0.06, 0.7853981633974483
-    with remote.Client("127.0.0.1", port, timeout=WAIT) as client:
-        limit, dt, integral = client.ranges["drive"][1], 1.0 / client.rate, 0.0
-        observation, done, sent = client.reset(), False, 0
-        while not done:
-            error = (amplitude if observation["time"] >= 0.0 else 0.0) - observation["hub_angle"]
-            u = kp * error + ki * (integral + error * dt) - kd * observation["hub_rate"]
-            if abs(u) < limit:
-                integral += error * dt
-            else:
-                u = min(max(u, -limit), limit)
-            observation, done = client.step({"drive": u})
-            sent += 1
-    return sent
+    """The Python example client: hub_pd's law (flexlink/controllers/pid.py, the scenario's gains)."""
+    spec = importlib.util.spec_from_file_location("pd_client", EXAMPLES / "pd_client.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    return example.run(port, timeout=WAIT)
 
 
 def served(replace, client, overrides=LIMITED, duration=DURATION):
@@ -100,7 +90,7 @@ def test_python_client_in_place_of_hub_pd_reproduces_the_run_bit_for_bit(run_res
 @pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) to build examples/remote/pd_client.c")
 def test_c_client_in_place_of_hub_pd_reproduces_the_run_bit_for_bit(run_result, tmp_path):
     exe = tmp_path / "pd_client"
-    subprocess.run(["cc", "-O2", "-std=c99", "-ffp-contract=off", "-o", str(exe), str(EXAMPLE), "-lm"],
+    subprocess.run(["cc", "-O2", "-std=c99", "-ffp-contract=off", "-o", str(exe), str(EXAMPLES / "pd_client.c"), "-lm"],
                    check=True, timeout=WAIT)
     ran = {}
 
