@@ -5,7 +5,7 @@ The seed-004 PD experiment with ``hub_pd`` replaced by the example clients
 (``examples/remote/pd_client.py`` and ``pd_client.c``, each in its own process), the server in
 this one. Per client:
 
-* **lockstep** at served clocks of 1, 2, 4 and 8 kHz (``--duration`` simulated seconds each):
+* **lockstep** at served clocks of 0.25, 0.5, 1, 2, 4 and 8 kHz (``--duration`` simulated seconds each):
   the round trip per instant (server side, from sending the observation to the command's
   arrival: two loopback transfers and the client's law; median and 99th percentile), the wall
   time per instant (round trip plus the physics and the loop) and the real-time factor
@@ -40,7 +40,7 @@ from flexlink.loop import Experiment
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios/seed004_single_link_pd_chain.toml"
 LIMITED = ["controllers.hub_pd.output_limit=0.156"]
-CLOCKS = (1000.0, 2000.0, 4000.0, 8000.0)
+CLOCKS = (250.0, 500.0, 1000.0, 2000.0, 4000.0, 8000.0)
 
 
 def clients(folder: Path) -> dict[str, list[str]]:

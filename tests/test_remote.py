@@ -47,11 +47,11 @@ def pd_client(port: int) -> int:
     return example.run(port, timeout=WAIT)
 
 
-def served(replace, client, overrides=LIMITED, duration=DURATION):
+def served(replace, client, overrides=LIMITED, duration=DURATION, observe=()):
     """The result and outcome of a lockstep run served to ``client(port)`` in this process."""
     scenario = scenario_mod.load(PD, overrides)
     exp, standing = remote.experiment(scenario, replace, None)
-    server = remote.Server(exp, standing, timeout=WAIT)
+    server = remote.Server(exp, standing, timeout=WAIT, observe=observe)
     box = {}
     thread = threading.Thread(target=lambda: box.update(outcome=server.serve(duration, accept_timeout=WAIT)), daemon=True)
     thread.start()
@@ -104,18 +104,21 @@ def test_c_client_in_place_of_hub_pd_reproduces_the_run_bit_for_bit(run_result, 
 
 
 def test_zeros_with_nothing_replaced_reproduce_the_run(run_result):
+    seen = []
+
     def zeros(port):
         with remote.Client("127.0.0.1", port, timeout=WAIT) as client:
-            assert client.actuators == ["drive"] and "hub_angle" in client.channels
-            client.reset()
-            done = False
+            assert client.actuators == ["drive"] and client.channels[-1] == "hub_pd.drive"
+            observation, done = client.reset(), False
             while not done:
-                _, done = client.step({})
+                seen.append(observation["hub_pd.drive"])
+                observation, done = client.step({})
 
-    result, outcome = served([], zeros)
+    result, outcome = served([], zeros, observe=["hub_pd.drive"])
     assert outcome.complete
     assert_same(result, run_result, run_result.keys())
     assert not result["controllers/client/drive"].any()
+    assert seen == result["controllers/hub_pd/drive"].tolist()  # the bus port asked for, at each instant
 
 
 def test_a_served_clock_off_the_physics_steps_is_an_error_naming_clock():
