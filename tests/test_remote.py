@@ -25,7 +25,7 @@ import pytest
 from conftest import SCENARIOS
 from typer.testing import CliRunner
 
-from flexlink import cli, remote
+from flexlink import cli, recording, remote
 from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError
 from flexlink.loop import Experiment
@@ -224,8 +224,10 @@ FAULTS = {  # name -> (what the client sends at instant GOOD, what the error nam
 
 
 @pytest.mark.parametrize("fault", FAULTS)
-def test_a_bad_client_ends_the_run_with_outputs_marked_incomplete(serve, tmp_path, fault):
+def test_a_bad_client_ends_the_run_with_outputs_marked_incomplete(serve, tmp_path, monkeypatch, fault):
     send, message = FAULTS[fault]
+    notes, note = [], recording.Recorder.note
+    monkeypatch.setattr(recording.Recorder, "note", lambda self, text: (notes.append(text), note(self, text)))
     port, finished = serve("serve", PD, "--replace", "hub_pd", "--duration", "0.05", "--timeout", WAIT,
                            "--save", tmp_path / "run.rrd")
     raw = Raw(port)
@@ -250,7 +252,7 @@ def test_a_bad_client_ends_the_run_with_outputs_marked_incomplete(serve, tmp_pat
     assert report["serve"]["complete"] is False and message in report["serve"]["ended"]
     assert report["serve"]["instants"] == GOOD + 1 and report["duration"] == pytest.approx(GOOD * 0.001)
     assert report["metrics"]["serve.instants"] == GOOD + 1
-    assert (tmp_path / "run.rrd").stat().st_size > 0
+    assert (tmp_path / "run.rrd").stat().st_size > 0 and len(notes) == 1 and message in notes[0]
 
 
 def test_a_second_client_is_refused_while_the_first_is_served(serve, tmp_path):
