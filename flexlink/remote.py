@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexlink.controllers.remote import RemoteConfig
+from flexlink.divergence import DivergenceError
 from flexlink.errors import ScenarioError, keyed
 from flexlink.scenario import Scenario
 
@@ -190,7 +191,7 @@ class Server:
         stand = [exp.controllers[name] for name in standing]
         self.rate = stand[0].config.rate
         self.actuators = list(dict.fromkeys(a for c in stand for a in c.config.outputs))
-        for k, port_name in enumerate(observe):
+        for port_name in observe:
             if port_name not in exp.slots or port_name in exp.channels:
                 raise keyed(source, f"--observe {port_name}", "not a controller's bus port (<controller>.<port>)")
         self.names = list(exp.channels) + list(observe)
@@ -215,12 +216,13 @@ class Server:
             return (lambda t: self._at(t)[i]) if i is not None else (lambda t: 0.0)
         return lambda t: [0.0 if i is None else self._at(t)[i] for i in picks]
 
-    def hello(self, duration: float) -> bytes:
+    def _header(self, duration: float) -> bytes:
+        """The header frame's payload (docs/protocol.md)."""
         exp = self.exp
         head = _HELLO.pack(VERSION, len(self.names), len(self.actuators), self.rate, exp.dt, duration)
         ranges = struct.pack(f"<{2 * len(self.ranges)}d", *[v for r in self.ranges for v in r])
         names = b"".join(name.encode() + b"\0" for name in self.names + self.actuators)
-        return frame(HELLO, head + ranges + names)
+        return head + ranges + names
 
     def serve(self, duration: float, seed: int | None = None, *, accept_timeout: float | None = None,
               on_sample=None, on_series=None) -> Outcome:
@@ -239,7 +241,7 @@ class Server:
         refuser.start()
         began = time.monotonic()
         try:
-            self.client.sendall(self.hello(duration))
+            self._send(HELLO, self._header(duration))
             self._wall0 = None
             self.exp.start(seed, on_sample=on_sample, on_series=on_series)
             self.exp.advance(until=duration)
@@ -250,6 +252,9 @@ class Server:
             outcome.message = f"{exc} (at t = {self.exp.time:.6g} s, instant {max(outcome.instants - 1, 0)})"
             self.exp.flush()
             self._send(ERROR, outcome.message.encode())
+        except DivergenceError as exc:
+            self._send(ERROR, str(exc).encode())
+            raise
         finally:
             outcome.run_s = time.monotonic() - began
             stop.set()
@@ -261,8 +266,8 @@ class Server:
     def _send(self, kind: bytes, payload: bytes) -> None:
         try:
             self.client.sendall(frame(kind, payload))
-        except OSError:  # a client gone: the run's end says why
-            if kind == OBSERVATION:
+        except OSError:  # a client gone before the run's end: it ends the run
+            if kind in (HELLO, OBSERVATION):
                 raise ClientError("the client disconnected") from None
 
     def _refuse(self, stop: threading.Event) -> None:

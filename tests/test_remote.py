@@ -270,3 +270,14 @@ def test_a_second_client_is_refused_while_the_first_is_served(serve, tmp_path):
     assert out.exit_code == 0, out.stderr
     report = json.loads((tmp_path / "m.json").read_text())
     assert report["serve"]["complete"] is True and report["serve"]["instants"] == 21
+
+
+@pytest.mark.parametrize("args, named", [
+    (["--clock", "333", "--set", "simulation.dt=0.000125"], "--clock 333: 1/rate"),
+    (["--replace", "nothere"], "--replace nothere: no controller"),
+    (["--observe", "hub_angle"], "--observe hub_angle: not a controller's bus port"),
+])
+def test_bad_serve_options_are_one_line_and_write_nothing(tmp_path, args, named):
+    out = CliRunner().invoke(cli.app, ["serve", str(PD), *args, "--metrics", str(tmp_path / "m.json")])
+    assert out.exit_code == 2 and named in out.stderr and len(out.stderr.splitlines()) == 1
+    assert not list(tmp_path.iterdir())
