@@ -34,10 +34,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexlink.controllers.remote import RemoteConfig
+from flexlink.controllers.remote import Remote, RemoteConfig
 from flexlink.divergence import DivergenceError
 from flexlink.errors import ScenarioError, keyed
+from flexlink.registry import CONTROLLERS
 from flexlink.scenario import Scenario
+
+# the stand-in kind exists while a server can set its source: not an entry point, so a scenario
+# file that names it gets the usual "unknown controller kind" line
+CONTROLLERS.register("remote")(Remote)
 
 VERSION = 1
 HELLO, OBSERVATION, COMMAND, END, ERROR = b"H", b"O", b"C", b"E", b"X"

@@ -5,6 +5,8 @@ At each of its sample instants it samples its inputs like the controller it stan
 sensors keep their clock and noise) and its outputs, the commands on its actuators, are what
 its ``source(t)`` returns: the server's round trip with the client. It keeps the replaced
 controller's ``reference``, so the step metrics measure the response as they would have.
+The kind is registered by ``flexlink.remote``, not as an entry point: scenario files cannot
+name it.
 """
 
 from __future__ import annotations
@@ -36,6 +38,4 @@ class Remote(Controller):
             self.reference = bound(self.config.reference, rig, self.config.rate, "reference")
 
     def law(self, bus, inputs):
-        if self.source is None:
-            raise RuntimeError(f"controller {self.name!r} is remote: it runs under `flexlink serve`")
         return self.source
