@@ -121,6 +121,18 @@ def test_zeros_with_nothing_replaced_reproduce_the_run(run_result):
     assert seen == result["controllers/hub_pd/drive"].tolist()  # the bus port asked for, at each instant
 
 
+def test_the_python_client_raises_the_servers_error_frame():
+    def overdriving(port):
+        with remote.Client("127.0.0.1", port, timeout=WAIT) as client:
+            client.reset()
+            with pytest.raises(remote.RemoteError, match=r"command drive: 1 is outside the actuator's range"):
+                client.step({"drive": 1.0})
+
+    result, outcome = served(["hub_pd"], overdriving)
+    assert not outcome.complete and "instant 0" in outcome.message
+    assert len(result.t("sensors/hub_angle")) == 0  # the instant at t = 0 never completed
+
+
 def test_a_served_clock_off_the_physics_steps_is_an_error_naming_clock():
     # with dt = "auto" the timestep fits every clock, the served one too; a fixed one may not
     scenario = scenario_mod.load(PD, ["simulation.dt=0.000125"])
