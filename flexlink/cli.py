@@ -722,7 +722,10 @@ def serve(path: ScenarioArg,
         report = {**record.report(), "serve": remote.summary(server, outcome, duration)}
         outputs.json.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
     _report_run(path, record, outputs)
-    print(f"served {outcome.instants} instants, {outcome.missed} missed deadlines")
+    late = report["serve"]["lateness_s"]
+    print(f"served {outcome.instants} instants, {outcome.missed} missed deadlines"
+          + (f"; lateness against the wall clock median {late['median'] * 1e3:.3g} ms, p99 {late['p99'] * 1e3:.3g} ms"
+             if late else ""))
     if not outcome.complete:
         fail(f"{path}: {outcome.message}; the outputs hold the run up to then, marked incomplete", 4)
 

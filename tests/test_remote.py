@@ -16,6 +16,7 @@ import shutil
 import socket
 import struct
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -293,3 +294,22 @@ def test_bad_serve_options_are_one_line_and_write_nothing(tmp_path, args, named)
     out = CliRunner().invoke(cli.app, ["serve", str(PD), *args, "--metrics", str(tmp_path / "m.json")])
     assert out.exit_code == 2 and named in out.stderr and len(out.stderr.splitlines()) == 1
     assert not list(tmp_path.iterdir())
+
+
+def test_the_installed_script_serves_the_example_client(tmp_path):
+    exe = Path(sys.executable).with_name("flexlink")
+    server = subprocess.Popen([str(exe), "serve", str(PD), "--replace", "hub_pd", "--duration", "0.05", "--realtime",
+                               "--metrics", str(tmp_path / "m.json"), *[a for o in LIMITED for a in ("--set", o)]],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = server.stdout.readline()  # serving ... on 127.0.0.1:PORT at 1000 Hz paced to the wall clock: ...
+        assert " on 127.0.0.1:" in first and "paced to the wall clock" in first, server.stderr.read()
+        port = int(first.split(" on 127.0.0.1:")[1].split()[0])
+        assert pd_client(port) == 51
+        out, err = server.communicate(timeout=WAIT)
+    finally:
+        server.kill()
+    assert server.returncode == 0, err
+    assert "served 51 instants" in out and "lateness against the wall clock" in out
+    report = json.loads((tmp_path / "m.json").read_text())["serve"]
+    assert report["complete"] and report["realtime"] and report["instants"] == 51
