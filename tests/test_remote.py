@@ -19,6 +19,7 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -53,13 +54,20 @@ def served(replace, client, overrides=LIMITED, duration=DURATION, observe=()):
     scenario = scenario_mod.load(PD, overrides)
     exp, standing = remote.experiment(scenario, replace, None)
     server = remote.Server(exp, standing, timeout=WAIT, observe=observe)
+    with running(server, duration) as box:
+        client(server.port)
+    return exp.result(), box["outcome"]
+
+
+@contextmanager
+def running(server, duration):
+    """``server.serve(duration)`` in a thread while the block runs; its outcome in box["outcome"]."""
     box = {}
     thread = threading.Thread(target=lambda: box.update(outcome=server.serve(duration, accept_timeout=WAIT)), daemon=True)
     thread.start()
-    client(server.port)
+    yield box
     thread.join(WAIT)
     assert not thread.is_alive()
-    return exp.result(), box["outcome"]
 
 
 def assert_same(ours, theirs, keys):
@@ -134,6 +142,23 @@ def test_the_python_client_raises_the_servers_error_frame():
     assert len(result.t("sensors/hub_angle")) == 0  # the instant at t = 0 never completed
 
 
+def test_two_replaced_controllers_on_one_actuator_take_the_command_once():
+    # seed 004 with strain feedback: hub_pd and strain_fb both drive the motor
+    scenario = scenario_mod.load(SCENARIOS / "seed004_single_link_strain_feedback_chain.toml")
+    exp, standing = remote.experiment(scenario, ["hub_pd", "strain_fb"], None)
+    server = remote.Server(exp, standing, timeout=WAIT)
+    with running(server, 0.02) as box, remote.Client("127.0.0.1", server.port, timeout=WAIT) as client:
+        assert client.actuators == ["drive"] and {"hub_angle", "hub_rate", "gauge_045"} <= set(client.channels)
+        client.reset()
+        done = False
+        while not done:
+            _, done = client.step({"drive": 0.01})
+    assert box["outcome"].complete
+    result = exp.result()
+    assert (result["actuators/drive"] == 0.01).all()  # 0.01 + 0 from the second stand-in
+    assert (result["controllers/hub_pd/drive"] == 0.01).all() and not result["controllers/strain_fb/drive"].any()
+
+
 def test_a_served_clock_off_the_physics_steps_is_an_error_naming_clock():
     # with dt = "auto" the timestep fits every clock, the served one too; a fixed one may not
     scenario = scenario_mod.load(PD, ["simulation.dt=0.000125"])
@@ -149,23 +174,19 @@ def test_realtime_holds_the_last_command_past_a_deadline_and_counts_it():
     scenario = scenario_mod.load(PD)
     exp, standing = remote.experiment(scenario, [], None)
     server = remote.Server(exp, standing, realtime=True, timeout=WAIT)
-    box = {}
-    thread = threading.Thread(target=lambda: box.update(outcome=server.serve(0.05, accept_timeout=WAIT)), daemon=True)
-    thread.start()
-    with remote.Client("127.0.0.1", server.port, timeout=WAIT) as client:
+    with running(server, 0.05) as box, remote.Client("127.0.0.1", server.port, timeout=WAIT) as client:
         observation, done = client.reset(), False
         while not done:
             k = round(observation["time"] * 1000)
             if k == 10:
                 time.sleep(0.005)  # five periods late
-            observation, done = client.step({"drive": k * 1e-4})
-    thread.join(WAIT)
+            observation, done = client.step({"drive": (k + 1) * 1e-4})
     outcome = box["outcome"]
     assert outcome.complete and outcome.instants == 51 and outcome.missed >= 1
     sent = exp.result()["controllers/client/drive"]
-    held = [k for k in range(1, 51) if sent[k] != k * 1e-4]
-    assert 10 in held and len(held) == outcome.missed
-    assert all(sent[k] == sent[k - 1] for k in held)  # the last command held
+    held = [k for k in range(51) if sent[k] != (k + 1) * 1e-4]
+    assert 10 in held and len(held) == outcome.missed, (held, outcome.missed)
+    assert all(sent[k] == (sent[k - 1] if k else 0.0) for k in held)  # the last command held (none yet: 0)
     assert len(outcome.lateness_s) == 51
 
 
