@@ -327,7 +327,7 @@ class Server:
                 return None
             kind, payload = got
             if kind != COMMAND:
-                raise ClientError(f"malformed frame: type {kind!r}, expected a command {COMMAND!r}")
+                raise ClientError(f"malformed frame: type {kind.decode('latin-1')!r}, expected a command 'C'")
             n = len(self.actuators)
             if len(payload) != self._command.size:
                 values = (len(payload) - 8) / 8

@@ -24,7 +24,8 @@ if TYPE_CHECKING:
 @dataclass
 class RunRecord:
     """The outcome of one run: ``status`` is "ok", "invalid" or "diverged" (``error`` then
-    holds the one-line message); ``wall_s`` covers building and running."""
+    holds the one-line message), or "incomplete" (``flexlink serve``: a client ended it);
+    ``wall_s`` covers building and running."""
 
     source: str
     overrides: list[str]
