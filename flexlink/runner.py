@@ -24,7 +24,8 @@ if TYPE_CHECKING:
 @dataclass
 class RunRecord:
     """The outcome of one run: ``status`` is "ok", "invalid" or "diverged" (``error`` then
-    holds the one-line message); ``wall_s`` covers building and running."""
+    holds the one-line message), or "incomplete" (``flexlink serve``: a client ended it);
+    ``wall_s`` covers building and running."""
 
     source: str
     overrides: list[str]
@@ -67,6 +68,9 @@ class Watcher:
     def finish(self, result: Result, values: dict) -> None:
         pass
 
+    def note(self, text: str) -> None:
+        """A remark on the run as a whole, e.g. that it ended early (``flexlink serve``)."""
+
 
 class Watchers(Watcher):
     """Several watchers as one, called in order (None entries skipped)."""
@@ -85,6 +89,10 @@ class Watchers(Watcher):
     def finish(self, result: Result, values: dict) -> None:
         for w in self.watchers:
             w.finish(result, values)
+
+    def note(self, text: str) -> None:
+        for w in self.watchers:
+            w.note(text)
 
 
 def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | None = None,
