@@ -324,42 +324,57 @@ def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]
 
 
 # ---- design-time tools: robust synthesis (seed 001) and ARX identification (seed 003) --------
+def _as_options(words: dict[str, str], make):
+    """``make()``, with a library error that starts with one of its argument words
+    (``actuator: ...``) given the command's option for it (``--input: ...``)."""
+    try:
+        return make()
+    except ValueError as exc:
+        word, sep, rest = str(exc).partition(": ")
+        if sep and word in words:
+            raise ValueError(f"{words[word]}: {rest}") from None
+        raise
+
+
+def _given(**options):
+    """The options given on the command line (the library's defaults stand for the others)."""
+    return {k: v for k, v in options.items() if v is not None}
+
+
 @app.command()
 def synthesize(path: ScenarioArg,
                method: Annotated[str, typer.Option("--method", help="hinf | lsdp | mu.")],
                output: Annotated[Path, typer.Option("--output", "-o", help="Controller .npz to write.")],
-               input_: Annotated[str, typer.Option("--input", help="Actuator the controller drives.")] = "pzt",
-               sensor: Annotated[str, typer.Option("--output-channel", help="Sensor channel it reads.")] = "tip",
+               input_: Annotated[Optional[str], typer.Option("--input", help="Actuator the controller drives (default: pzt).")] = None,
+               sensor: Annotated[Optional[str], typer.Option("--output-channel", help="Sensor channel it reads (default: tip).")] = None,
                perturb: Annotated[Optional[list[str]], typer.Option(
-                   "--perturb", help="key.path=value of the perturbed model the uncertainty box spans.")] = None,
+                   "--perturb", help="key.path=value of the perturbed model the uncertainty box spans "
+                                     "(default: links.beam.tip.mass=0.4).")] = None,
                rate: Annotated[float, typer.Option("--rate", help="Controller rate [Hz].")] = 10000.0,
-               scale: Annotated[float, typer.Option("--scale", help="Design units per sensor unit (seed 001: mm/m).")] = 1e3,
+               scale: Annotated[Optional[float], typer.Option(
+                   "--scale", help="Design units per sensor unit (default: 1e3, seed 001's mm/m).")] = None,
                json_out: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
                set_: SetOpt = None) -> None:
     """Seed 001: an H-inf, loop-shaping or mu controller from the 2-mode uncertain model (eq. 8-21)
-    of the scenario (and of --perturb, default links.beam.tip.mass=0.4), for the statespace kind."""
+    of the scenario and of its --perturb variant, for the statespace kind."""
     import warnings
 
-    import numpy as np
-
     from flexlink import synthesis
+    from flexlink.controllers import statespace
 
-    if method not in ("hinf", "lsdp", "mu"):
-        fail(f"--method {method}: must be one of hinf, lsdp, mu")
+    if method not in synthesis.METHODS:
+        fail(f"--method {method}: must be one of {', '.join(synthesis.METHODS)}")
     if output.suffix != ".npz":
         fail(f"-o {output}: a controller is an .npz file")
-    if not rate > 0:
-        fail(f"--rate {rate:g}: must be > 0")
     nominal = _experiment(path, set_)
-    perturbed = _experiment(path, [*(set_ or []), *(perturb or ["links.beam.tip.mass=0.4"])])
+    given = _given(actuator=input_, sensor=sensor, scale=scale, perturb=perturb)
+    words = {"method": "--method", "rate": "--rate", "actuator": "--input", "sensor": "--output-channel"}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        report, arrays = _checked(path, lambda: synthesis.synthesize(nominal, [perturbed], method, rate, input_,
-                                                                     sensor, scale))
+        made = _checked(path, lambda: _as_options(words, lambda: synthesis.synthesize(nominal, method, rate, **given)))
     with _failing_on(OSError), files.atomic_output(output) as tmp:
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
-    report["file"] = str(output)
+        statespace.save(made.controller, tmp)
+    report = _synthesis_report(made, str(output))
     if json_out:
         print(json.dumps(report, indent=2))
         return
@@ -374,6 +389,26 @@ def synthesize(path: ScenarioArg,
           f"full models {checks['stable_full_models']} (continuous), {checks['stable_full_models_discrete']} "
           f"(discrete at {rate:g} Hz)")
     print(f"wrote {output}")
+
+
+def _synthesis_report(made, file: str) -> dict:
+    """``flexlink synthesize --json``: the design's figures, D-K iterations, checks and models."""
+    import dataclasses
+    import math
+
+    d = made.design
+    steps = [{"iteration": i + 1, "gamma": h.gamma, "mu_peak": h.mu_peak, "mu_peak_hz": h.mu_frequency / (2 * math.pi),
+              "stabilises_full_models": h.admissible} for i, h in enumerate(d.history)]
+    return {
+        "method": d.method, "input": made.actuator, "output": made.sensor, "rate": made.rate, "order": d.K.nstates,
+        **d.figures, "iterations": steps, "checks": dataclasses.asdict(made.checks),
+        "modes": [{"hz": m.hz, "phi12": m.phi12, "two_xi": m.two_xi, "r": m.r} for m in made.nominal.modes],
+        "feedthrough": made.nominal.feedthrough,
+        "models_hz": [[m.hz for m in mm.modes] for mm in made.models],
+        "ranges": dict(zip(made.ranges.labels, made.ranges.values)),
+        "range_rule": next(iter(made.ranges.rules.values())),
+        "file": file,
+    }
 
 
 @app.command()
@@ -398,9 +433,10 @@ def identify(path: ScenarioArg,
     held-out fit, resonances and damping; with --tune-pid, PD gains for the pid kind tuned on
     the identified model; with --design lqg -o FILE, an LQG controller designed on the
     identified resonances up to --band (``identification.design_lqg``) for the statespace kind."""
-    import numpy as np
+    import dataclasses
 
     from flexlink import identification
+    from flexlink.controllers import statespace
 
     if duration is not None and not duration > 0:
         fail(f"--duration {duration:g}: must be > 0")
@@ -414,18 +450,25 @@ def identify(path: ScenarioArg,
         fail("--design and -o go together")
     exp = _experiment(path, set_)
     result = exp.run(duration)
-    u, y, dt = _checked(path, lambda: identification.from_result(result, input_, output))
+    words = {"actuator": "--input", "channel": "--output"}
+    u, y, dt = _checked(path, lambda: _as_options(words, lambda: identification.from_result(result, input_, output)))
     found = _checked(path, lambda: identification.identify(u, y, dt, na, nb, nk, band_hz=band))
-    report = {"scenario": exp.scenario.name, "input": input_, "output": output, **found.report()}
+    model = found.model
+    hz, zeta = model.poles()
+    report = {"scenario": exp.scenario.name, "input": input_, "output": output,
+              "na": len(model.a) - 1, "nb": len(model.b), "nk": model.nk, "dt": model.dt,
+              "fit_pct": found.fit_pct, "resonances_hz": found.resonances_hz, "damping": found.damping,
+              "poles_hz": hz.tolist(), "poles_damping": zeta.tolist(), "a": model.a.tolist(), "b": model.b.tolist()}
     if targets:
-        def signed(lo, hi, n):  # both signs: a pair on opposite faces has a negative gain
-            return np.concatenate([-np.logspace(lo, hi, n)[::-1], [0.0], np.logspace(lo, hi, n)])
-        report["pid"] = _checked(path, lambda: identification.tune_pid(found.model, targets, signed(-4, 0, 9), signed(-8, -3, 11)))
+        report["pid"] = dataclasses.asdict(_checked(path, lambda: identification.tune_pid(model, targets)))
     if design:
-        made = _checked(path, lambda: identification.design_lqg(found.model, band))
+        made = _checked(path, lambda: identification.design_lqg(model, band))
         with _failing_on(OSError), files.atomic_output(controller) as tmp:
-            identification.save_controller(made.pop("controller"), tmp)
-        report["design"] = {"method": design, "file": str(controller), **made}
+            statespace.save(made.controller, tmp)
+        report["design"] = {"method": design, "file": str(controller), "rho": made.rho, "min_damping": made.min_damping,
+                            "arx": dataclasses.asdict(made.arx), "design_model": dataclasses.asdict(made.design_model),
+                            "open_loop": {"modes_hz": made.open_loop_hz, "damping": made.open_loop_damping},
+                            "attenuation_pct": made.attenuation_pct}
     if plot is not None:
         with _failing_on(OSError), files.atomic_output(plot) as tmp:
             identification.plot(found, u, y, tmp)

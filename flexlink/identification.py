@@ -22,6 +22,9 @@ import control
 import numpy as np
 import scipy.signal
 
+from flexlink import lti
+from flexlink import scenario as scenario_mod
+from flexlink.loop import Experiment
 
 RESONANCE_DAMPING = 0.05  # a pole pair damped less than this is a resonance
 
@@ -55,11 +58,9 @@ class ARX:
         """Natural frequencies [Hz] and damping ratios of the complex pole pairs of A(z),
         ascending."""
         z = np.roots(self.a)
-        z = z[z.imag > 1e-12]
-        s = np.log(z) / self.dt
-        wn = np.abs(s)
-        order = np.argsort(wn)
-        return wn[order] / (2 * math.pi), -s.real[order] / wn[order]
+        hz, zeta = lti.modes(z[z.imag > 1e-12], self.dt)
+        order = np.argsort(hz)
+        return hz[order], zeta[order]
 
     def resonances(self, band_hz: float | None = None, max_damping: float = RESONANCE_DAMPING
                    ) -> tuple[list[float], list[float]]:
@@ -133,17 +134,12 @@ def interleaved_halves(n: int, block: int) -> tuple[list[tuple[int, int]], list[
 
 @dataclass
 class Identification:
+    """An ARX fit: the model, its fit on the held-out half [%], and its resonances."""
+
     model: ARX
     fit_pct: float
     resonances_hz: list[float]
     damping: list[float]
-
-    def report(self) -> dict:
-        hz, zeta = self.model.poles()
-        return {"na": len(self.model.a) - 1, "nb": len(self.model.b), "nk": self.model.nk, "dt": self.model.dt,
-                "fit_pct": self.fit_pct, "resonances_hz": self.resonances_hz, "damping": self.damping,
-                "poles_hz": hz.tolist(), "poles_damping": zeta.tolist(),
-                "a": self.model.a.tolist(), "b": self.model.b.tolist()}
 
 
 def identify(u: np.ndarray, y: np.ndarray, dt: float, na: int, nb: int, nk: int = 1,
@@ -158,19 +154,19 @@ def identify(u: np.ndarray, y: np.ndarray, dt: float, na: int, nb: int, nk: int 
     return Identification(model, fit_pct(model, u, y, val), hz, zeta)
 
 
-def from_result(result, input_key: str, output_key: str) -> tuple[np.ndarray, np.ndarray, float]:
-    """(u, y, dt) of a run: ``input_key`` an actuator (its command), ``output_key`` a sensor
-    channel, both on the same clock."""
-    keys = {f"actuators/{input_key}": "input", f"sensors/{output_key}": "output"}
+def from_result(result, actuator: str, channel: str) -> tuple[np.ndarray, np.ndarray, float]:
+    """(u, y, dt) of a run: u the command of ``actuator``, y the sensor ``channel``, both on the
+    same clock."""
+    keys = {f"actuators/{actuator}": "actuator", f"sensors/{channel}": "channel"}
     for key, what in keys.items():
         if key not in result.keys():
             names = sorted(k.split("/", 1)[1] for k in result.keys() if k.startswith(key.split("/")[0]))
-            raise ValueError(f"--{what}: the run has no {key} (has: {', '.join(names)})")
+            raise ValueError(f"{what}: the run has no {key} (has: {', '.join(names)})")
     ku, ky = keys
     tu, ty = result.t(ku), result.t(ky)
     if len(tu) != len(ty) or not np.allclose(tu, ty):
         fu, fy = 1 / (tu[1] - tu[0]), 1 / (ty[1] - ty[0])
-        raise ValueError(f"--output: {output_key} is sampled at {fy:g} Hz and {input_key} at {fu:g} Hz: set "
+        raise ValueError(f"channel: {channel} is sampled at {fy:g} Hz and {actuator} at {fu:g} Hz: set "
                          f"simulation.record_rate = {fu:g} (or read the sensor from a controller at that rate)")
     return result[ku], result[ky], float(tu[1] - tu[0])
 
@@ -215,18 +211,40 @@ def closed_loop_modes(model: ARX, K, band_hz: float) -> tuple[np.ndarray, np.nda
     poles = control.feedback(state_space(model), control.ss(K), sign=+1).poles()
     if np.any(np.abs(poles) >= 1.0):
         return None
-    s = np.log(poles[np.abs(poles) > 1e-9].astype(complex)) / model.dt
-    wn = np.abs(s)
-    keep = (s.imag > 0) & (wn / (2 * math.pi) <= band_hz)
-    return wn[keep] / (2 * math.pi), -s.real[keep] / wn[keep]
+    z = poles[np.abs(poles) > 1e-9].astype(complex)
+    hz, zeta = lti.modes(z, model.dt)
+    keep = (np.angle(z) > 0) & (hz <= band_hz)  # Im ln(z) > 0
+    return hz[keep], zeta[keep]
 
 
-def tune_pid(model: ARX, targets_hz, kp_grid: np.ndarray, kd_grid: np.ndarray) -> dict:
+@dataclass(frozen=True)
+class PDTuning:
+    """Gains of eq. 2 tuned on a model, the least damping of the target modes, and the
+    closed-loop modes in the band."""
+
+    kp: float
+    ki: float
+    kd: float
+    min_damping: float
+    modes_hz: list[float]
+    damping: list[float]
+
+
+def signed_grid(lo: float, hi: float, n: int) -> np.ndarray:
+    """-10^hi .. -10^lo, 0, 10^lo .. 10^hi, n logarithmic steps each way: gains of both signs (a
+    sensor on the face opposite its actuator reads with a negative gain)."""
+    return np.concatenate([-np.logspace(lo, hi, n)[::-1], [0.0], np.logspace(lo, hi, n)])
+
+
+def tune_pid(model: ARX, targets_hz, kp_grid: np.ndarray | None = None, kd_grid: np.ndarray | None = None) -> PDTuning:
     """PD gains of eq. 2 (K_i = 0: the task is damping, not tracking) tuned on the ARX model, the
     way the paper tuned its PID in simulation on the identified model for its dominant modes
-    (sections 4 and 6): on the grid, the gains whose closed loop around the model is stable and
-    whose least-damped target mode (the closed-loop pole nearest each of ``targets_hz``) is best
+    (sections 4 and 6): on the grid (default K_p of +-1e-4 .. 1, K_d of +-1e-8 .. 1e-3 and 0,
+    ``signed_grid``), the gains whose closed loop around the model is stable and whose
+    least-damped target mode (the closed-loop pole nearest each of ``targets_hz``) is best
     damped."""
+    kp_grid = signed_grid(-4, 0, 9) if kp_grid is None else kp_grid
+    kd_grid = signed_grid(-8, -3, 11) if kd_grid is None else kd_grid
     best = None
     band = 1.5 * max(targets_hz)
     for kp in kp_grid:
@@ -236,9 +254,8 @@ def tune_pid(model: ARX, targets_hz, kp_grid: np.ndarray, kd_grid: np.ndarray) -
                 continue
             nearest = [int(np.argmin(np.abs(modes[0] - f))) for f in targets_hz]
             worst = float(np.min(modes[1][nearest]))
-            if best is None or worst > best["min_damping"]:
-                best = {"kp": float(kp), "ki": 0.0, "kd": float(kd), "min_damping": worst,
-                        "modes_hz": modes[0].tolist(), "damping": modes[1].tolist()}
+            if best is None or worst > best.min_damping:
+                best = PDTuning(float(kp), 0.0, float(kd), worst, modes[0].tolist(), modes[1].tolist())
     if best is None:
         raise ValueError("no gains on the grid stabilise the identified model")
     return best
@@ -277,11 +294,10 @@ def modes_of(poles: np.ndarray, dt: float, band_hz: float = np.inf) -> tuple[np.
     """Natural frequencies [Hz] and damping ratios of the complex discrete poles up to
     ``band_hz``, s = ln(z) / T_s, ascending."""
     z = np.asarray(poles, dtype=complex)
-    z = z[(z.imag > 1e-12) & (np.abs(z) > 1e-12)]
-    s = np.log(z) / dt
-    keep = np.abs(s) / (2 * math.pi) <= band_hz
-    s = s[keep][np.argsort(np.abs(s[keep]))]
-    return np.abs(s) / (2 * math.pi), -s.real / np.abs(s)
+    hz, zeta = lti.modes(z[(z.imag > 1e-12) & (np.abs(z) > 1e-12)], dt)
+    keep = hz <= band_hz
+    order = np.argsort(hz[keep])
+    return hz[keep][order], zeta[keep][order]
 
 
 def split_modes(sys: control.StateSpace, band_hz: float, max_damping: float = RESONANCE_DAMPING
@@ -298,8 +314,8 @@ def split_modes(sys: control.StateSpace, band_hz: float, max_damping: float = RE
         z = complex(re, im)
         if abs(im) < 1e-12 or abs(z) < 1e-12:
             return False
-        s = np.log(z) / dt
-        return abs(s) / (2 * math.pi) <= band_hz and -s.real / abs(s) < max_damping
+        hz, zeta = lti.modes(z, dt)
+        return hz <= band_hz and zeta < max_damping
 
     T, Z, k = scipy.linalg.schur(A, output="real", sort=resonant)
     X = scipy.linalg.solve_sylvester(T[:k, :k], -T[k:, k:], -T[:k, k:])  # A11 X - X A22 = -A12
@@ -339,7 +355,19 @@ def lqg(plant: control.StateSpace, rho: float) -> control.StateSpace:
     return control.ss((A - B @ K) @ filt, (A - B @ K) @ M, -K @ filt, -K @ M, plant.dt)
 
 
-def loop_check(plant: control.StateSpace, K: control.StateSpace, band_hz: float) -> dict:
+@dataclass(frozen=True)
+class LoopCheck:
+    """A closed loop u = K y around a plant (``loop_check``)."""
+
+    stable: bool
+    max_pole_radius: float
+    gain_margin_db: float
+    phase_margin_deg: float
+    modes_hz: list[float]
+    damping: list[float]
+
+
+def loop_check(plant: control.StateSpace, K: control.StateSpace, band_hz: float) -> LoopCheck:
     """Closed loop of u = K y around ``plant``: stable, gain margin [dB] (the gain change, up or
     down, to the nearest phase crossover of L = -P K: those of ``control.stability_margins``
     and z = 1 and z = -1, where a discrete L is real and which it does not report), phase
@@ -355,17 +383,32 @@ def loop_check(plant: control.StateSpace, K: control.StateSpace, band_hz: float)
     # the phase rotation, either way, that takes each gain crossover to -1
     pms = [abs((float(p) + 180.0) % 360.0 - 180.0) for p in np.atleast_1d(pms) if np.isfinite(p)]
     hz, zeta = modes_of(poles, plant.dt, band_hz)
-    return {"stable": bool(np.all(np.abs(poles) < 1.0)), "max_pole_radius": float(np.max(np.abs(poles))),
-            "gain_margin_db": min((abs(20 * math.log10(k)) for k in factors), default=math.inf),
-            "phase_margin_deg": min(pms, default=math.inf),
-            "modes_hz": hz.tolist(), "damping": zeta.tolist()}
+    return LoopCheck(bool(np.all(np.abs(poles) < 1.0)), float(np.max(np.abs(poles))),
+                     min((abs(20 * math.log10(k)) for k in factors), default=math.inf), min(pms, default=math.inf),
+                     hz.tolist(), zeta.tolist())
 
 
 GAIN_MARGIN_DB = 6.0  # textbook minimum margins of a design check
 PHASE_MARGIN_DEG = 30.0
 
 
-def design_lqg(model: ARX, band_hz: float, rhos: np.ndarray | None = None) -> dict:
+@dataclass(frozen=True)
+class LQGDesign:
+    """``design_lqg``'s controller (u = K y, discrete) with its weight, the least in-band
+    closed-loop damping, its loop around the full ARX model and around the design model, the
+    design model's open-loop modes, and the predicted attenuation [%] at each of them."""
+
+    rho: float
+    min_damping: float
+    controller: control.StateSpace
+    arx: LoopCheck
+    design_model: LoopCheck
+    open_loop_hz: list[float]
+    open_loop_damping: list[float]
+    attenuation_pct: list[float]
+
+
+def design_lqg(model: ARX, band_hz: float, rhos: np.ndarray | None = None) -> LQGDesign:
     """LQG on the identified model: the design model (``design_model``), the weight rho from
     ``rhos`` (default 10^8 .. 10^1 in 1/4 decades) chosen as the one whose loop around the
     full ARX model is stable with gain margin >= 6 dB and phase margin >= 30 deg and damps the
@@ -379,19 +422,36 @@ def design_lqg(model: ARX, band_hz: float, rhos: np.ndarray | None = None) -> di
     for rho in rhos:
         K = lqg(plant, float(rho))
         check = loop_check(full, K, band_hz)
-        if not (check["stable"] and check["gain_margin_db"] >= GAIN_MARGIN_DB
-                and check["phase_margin_deg"] >= PHASE_MARGIN_DEG) or not check["damping"]:
+        if not (check.stable and check.gain_margin_db >= GAIN_MARGIN_DB
+                and check.phase_margin_deg >= PHASE_MARGIN_DEG) or not check.damping:
             continue
-        worst = min(check["damping"])
-        if best is None or worst > best["min_damping"]:
-            best = {"rho": float(rho), "min_damping": worst, "controller": K, "arx": check,
-                    "design_model": loop_check(plant, K, band_hz)}
+        worst = min(check.damping)
+        if best is None or worst > best[1]:
+            best = (float(rho), worst, K, check)
     if best is None:
         raise ValueError("no weight on the grid gives a loop around the ARX model with the margins")
+    rho, worst, K, check = best
     hz, zeta = modes_of(plant.poles(), model.dt, band_hz)
-    best["open_loop"] = {"modes_hz": hz.tolist(), "damping": zeta.tolist()}
-    best["attenuation_pct"] = (100.0 * (1.0 - sensitivity(full, best["controller"], hz))).tolist()
-    return best
+    attenuation = (100.0 * (1.0 - sensitivity(full, K, hz))).tolist()
+    return LQGDesign(rho, worst, K, check, loop_check(plant, K, band_hz), hz.tolist(), zeta.tolist(), attenuation)
+
+
+def arx_lqg_design(plant, rate: float, inputs: list[str], outputs: list[str], excitation: dict, duration: float,
+                   na: int, nb: int, nk: int = 1, band_hz: float = 1000.0) -> control.StateSpace:
+    """The ``statespace`` design ``arx_lqg`` (seed 003 section 3 and 6): run the plant's rig
+    with the ``excitation`` signal (a ``signals`` table, e.g. a chirp) on the controller's one
+    actuator at its rate for ``duration`` [s], every sensor recorded at that rate and no other
+    controller; fit ARX(``na``, ``nb``, ``nk``) from the command to the controller's one input
+    channel (``identify``, resonances up to ``band_hz``) and design the LQG controller on it
+    (``design_lqg``), as ``flexlink identify --design lqg`` does."""
+    if len(inputs) != 1 or len(outputs) != 1:
+        raise ValueError(f"arx_lqg: one input channel and one output actuator, not {len(inputs)} and {len(outputs)}")
+    excite = {"excitation": {"kind": "open_loop", "rate": rate, "outputs": list(outputs), "signal": dict(excitation)}}
+    scenario = scenario_mod.revised(plant.rig.scenario, [f"simulation.duration={float(duration)!r}",
+                                                         f"simulation.record_rate={float(rate)!r}"], controllers=excite)
+    u, y, dt = from_result(Experiment(scenario).run(), outputs[0], inputs[0])
+    found = identify(u, y, dt, na, nb, nk, band_hz=band_hz)
+    return design_lqg(found.model, band_hz).controller
 
 
 def sensitivity(plant: control.StateSpace, K: control.StateSpace, hz) -> np.ndarray:
@@ -399,9 +459,3 @@ def sensitivity(plant: control.StateSpace, K: control.StateSpace, hz) -> np.ndar
     output to any disturbance of the plant, wherever it enters."""
     z = np.exp(2j * math.pi * np.asarray(hz, dtype=float) * plant.dt)
     return np.array([abs(1.0 / (1.0 - complex(plant(x)) * complex(K(x)))) for x in np.atleast_1d(z)])
-
-
-def save_controller(K: control.StateSpace, path) -> None:
-    """The controller as the ``statespace`` kind reads it: A, B, C, D and dt in an .npz."""
-    with open(path, "wb") as f:  # a file object: np.savez would add .npz to a temporary's name
-        np.savez(f, A=np.asarray(K.A), B=np.asarray(K.B), C=np.asarray(K.C), D=np.asarray(K.D), dt=K.dt)

@@ -95,7 +95,7 @@ class Experiment:
             for name, inst in getattr(self, section).items():
                 with self._keyed(section, name):
                     inst.bind(self.rig)
-        plant = Plant(self.rig, self.sensors, self.actuators)
+        plant = Plant(self.rig, self.sensors, self.actuators, self.controllers)
         for name, ctrl in self.controllers.items():
             with self._keyed("controllers", name):
                 ctrl.bind(self.rig)

@@ -32,6 +32,7 @@ import numpy as np
 
 Reader = Callable[[mujoco.MjData], np.ndarray]
 STEP = 1e-6  # central-difference step in states (rad, m, rad/s, m/s) and commands
+FRICTIONLESS = int(mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS)
 MARGINAL = 1e-6  # Re(pole) > -MARGINAL |pole|: not asymptotically stable (balred keeps it)
 RIGID_HZ = 1e-4  # poles below this are rigid-body ones (differentiation leaves them at ~1e-6 Hz)
 
@@ -78,64 +79,97 @@ def state_names(model: mujoco.MjModel) -> list[str]:
     return [f"q:{n}" for n in dof] + [f"v:{n}" for n in dof] + [f"act:{n}" for n in act]
 
 
+def differentiate(model: mujoco.MjModel, read: Reader, step: float, dofs: Sequence[int] | None = None,
+                  point: tuple[np.ndarray, np.ndarray] | None = None, inputs: int = 0,
+                  apply: Callable[[mujoco.MjData, np.ndarray], None] | None = None,
+                  disable: int = FRICTIONLESS) -> tuple[np.ndarray, np.ndarray]:
+    """The one linearisation of MuJoCo: (d read / dx, d read / du) by central differences of
+    ``step`` about ``point`` = (qpos, qvel) (default qpos0 at rest), ``read(data)`` a vector
+    after ``mj_forward``. x = [dq (tangent space, ``mj_integratePos``), v] on ``dofs``
+    (default: every dof, then the actuator activations act); u the ``inputs`` commands that
+    ``apply(data, u)`` turns into forces on the state's frames (after a first ``mj_forward``).
+    The MuJoCo ``disable`` flags are set while differentiating (default: joint Coulomb
+    friction, which has no linearisation)."""
+    nv, na = model.nv, model.na
+    qpos0, qvel0 = (model.qpos0.copy(), np.zeros(nv)) if point is None else point
+    nx = 2 * nv + na
+    index = np.arange(nx) if dofs is None else np.concatenate([dofs, nv + np.asarray(dofs, dtype=int)])
+    data = mujoco.MjData(model)
+
+    def evaluate(dx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        data.qpos[:] = qpos0
+        mujoco.mj_integratePos(model, data.qpos, dx[:nv], 1.0)
+        data.qvel[:] = qvel0 + dx[nv : 2 * nv]
+        data.act[:] = dx[2 * nv :]
+        data.ctrl[:] = 0.0
+        if apply is not None:
+            mujoco.mj_forward(model, data)  # frames of the state, for actuators that act at sites
+            apply(data, u)
+        mujoco.mj_forward(model, data)
+        return np.array(read(data), dtype=float)
+
+    def columns(n: int, perturb) -> np.ndarray:
+        return np.column_stack([(perturb(k, step) - perturb(k, -step)) / (2 * step) for k in range(n)])
+
+    flags = model.opt.disableflags
+    model.opt.disableflags = flags | disable
+    try:
+        x0, u0 = np.zeros(nx), np.zeros(inputs)
+        width = len(evaluate(x0, u0))
+        J_x = columns(len(index), lambda k, s: evaluate(x0 + s * np.eye(nx)[index[k]], u0)) if len(index) else np.zeros((width, 0))
+        J_u = columns(inputs, lambda k, s: evaluate(x0, u0 + s * np.eye(inputs)[k])) if inputs else np.zeros((width, 0))
+    finally:
+        model.opt.disableflags = flags
+    return J_x, J_u
+
+
 def jacobians(experiment, inputs: Sequence[str], readers: Sequence[Reader], state=None,
               step: float = STEP) -> tuple[np.ndarray, ...]:
     """(A, B, C, D) of dx/dt = f(x, u), y = h(x, u) about the operating point, by central
-    differences; ``readers`` map the MuJoCo data to output values (one float or array each,
-    concatenated). Commands of actuators not in ``inputs`` are held at zero."""
-    rig = experiment.rig
-    model = rig.model
+    differences (``differentiate``, with warm starts off); ``readers`` map the MuJoCo data to
+    output values (one float or array each, concatenated). Commands of actuators not in
+    ``inputs`` are held at zero."""
+    model = experiment.rig.model
     acts = list(experiment.actuators.values())
     index = {name: i for i, name in enumerate(experiment.actuators)}
     for name in inputs:
         if name not in index:
             raise LinearizationError(f"inputs: no actuator {name!r} (actuators: {', '.join(index) or 'none'})")
     cols = [index[name] for name in inputs]
-    qpos0, qvel0 = operating_point(experiment, state)
-    nv, na = model.nv, model.na
-    data = mujoco.MjData(model)
-    qfrc = np.zeros(nv)
+    point = operating_point(experiment, state)
+    qfrc = np.zeros(model.nv)
     commands = np.zeros(len(acts))
 
-    def evaluate(dx: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        data.qpos[:] = qpos0
-        mujoco.mj_integratePos(model, data.qpos, dx[:nv], 1.0)
-        data.qvel[:] = qvel0 + dx[nv : 2 * nv]
-        data.act[:] = dx[2 * nv :]
-        data.ctrl[:] = 0.0
-        mujoco.mj_forward(model, data)  # frames of the state, for actuators that act at sites
+    def apply(data: mujoco.MjData, u: np.ndarray) -> None:
         commands[:] = 0.0
         commands[cols] = u
         qfrc[:] = 0.0
         for act, command in zip(acts, commands):
             act.apply(data, float(command), qfrc)
         data.qfrc_applied[:] = qfrc
-        mujoco.mj_forward(model, data)
-        xdot = np.concatenate([data.qvel, data.qacc, data.act_dot])
-        y = np.concatenate([np.atleast_1d(np.asarray(r(data), dtype=float)) for r in readers]) if readers else np.zeros(0)
-        return xdot, y
 
-    flags = model.opt.disableflags
-    model.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS | mujoco.mjtDisableBit.mjDSBL_WARMSTART
-    try:
-        nx, nu = 2 * nv + na, len(cols)
-        x0, u0 = np.zeros(nx), np.zeros(nu)
-        f0, h0 = evaluate(x0, u0)
+    def read(data: mujoco.MjData) -> np.ndarray:
+        y = [np.atleast_1d(np.asarray(r(data), dtype=float)) for r in readers]
+        return np.concatenate([data.qvel, data.qacc, data.act_dot, *y])
 
-        def columns(n: int, perturb) -> tuple[np.ndarray, np.ndarray]:
-            F, H = np.zeros((len(f0), n)), np.zeros((len(h0), n))
-            for k in range(n):
-                fp, hp = perturb(k, step)
-                fm, hm = perturb(k, -step)
-                F[:, k] = (fp - fm) / (2 * step)
-                H[:, k] = (hp - hm) / (2 * step)
-            return F, H
+    F, G = differentiate(model, read, step, point=point, inputs=len(cols), apply=apply,
+                         disable=FRICTIONLESS | mujoco.mjtDisableBit.mjDSBL_WARMSTART)
+    nx = 2 * model.nv + model.na
+    return F[:nx], G[:nx], F[nx:], G[nx:]
 
-        A, C = columns(nx, lambda k, s: evaluate(x0 + s * np.eye(nx)[k], u0))
-        B, D = columns(nu, lambda k, s: evaluate(x0, u0 + s * np.eye(nu)[k]))
-    finally:
-        model.opt.disableflags = flags
-    return A, B, C, D
+
+def modes(poles, dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(natural frequency [Hz], damping ratio) of each pole s, in the given order:
+    |s| / (2 pi) and -Re(s) / |s| (1 for a pole at 0); with ``dt``, poles z of a discrete
+    system, mapped back by s = ln(z) / dt. For s^2 + 2 zeta omega s + omega^2 the pair
+    -zeta omega +- j omega sqrt(1 - zeta^2) gives (omega / 2 pi, zeta). One pole is taken in
+    scalar arithmetic (numpy's vectorised |s| can differ from it in the last bit)."""
+    s = np.asarray(poles, dtype=complex)
+    if dt is not None:
+        s = np.log(s) / dt
+    wn = np.abs(s) if s.ndim else np.asarray(abs(complex(s)))
+    zeta = np.divide(-s.real, wn, out=np.ones_like(wn), where=wn > 0)
+    return wn / (2 * np.pi), zeta
 
 
 def output_filter(chain) -> control.TransferFunction:
@@ -226,10 +260,9 @@ def summary(sys: control.StateSpace) -> dict:
     if sys.isdtime(strict=True):
         poles = np.log(poles.astype(complex)) / sys.dt
     keep = poles[poles.imag >= 0]  # one of each conjugate pair
+    keep = keep[np.argsort(np.abs(keep), kind="stable")]
+    hz, zeta = modes(keep)
     wn = np.abs(keep)
-    order = np.argsort(wn, kind="stable")
-    keep, wn = keep[order], wn[order]
-    zeta = np.divide(-keep.real, wn, out=np.ones_like(wn), where=wn > 0)
     nonzero = wn[wn > RIGID_HZ * 2 * np.pi]
     w_low = 1e-4 * (nonzero.min() if len(nonzero) else 1.0)
     g, g10 = (response(sys, w) for w in (w_low, w_low / 10))
@@ -239,7 +272,7 @@ def summary(sys: control.StateSpace) -> dict:
         "inputs": list(sys.input_labels),
         "outputs": list(sys.output_labels),
         "states": sys.nstates,
-        "poles_hz": (wn / (2 * np.pi)).tolist(),
+        "poles_hz": hz.tolist(),
         "damping": zeta.tolist(),
         "dc_gain": dc,
     }

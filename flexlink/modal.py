@@ -20,6 +20,8 @@ import numpy as np
 import scipy.linalg
 from scipy.signal import find_peaks
 
+from flexlink import lti
+
 
 @dataclass
 class Linearisation:
@@ -33,47 +35,23 @@ class Linearisation:
 def linearise(model: mujoco.MjModel, dofs: np.ndarray, eps: float = 1e-7) -> Linearisation:
     """Mass, stiffness and damping matrices restricted to ``dofs`` (hinge and slide joints), the
     other dofs held: K = -d(M qacc)/dq on the dofs, i.e. -dF/dq of the generalised forces F,
-    which stays right where held dofs couple through M (a link on a slider). Coulomb friction
-    (joint frictionloss) has no linearisation and is switched off here: the caller holds the
-    joints it sticks (``Rig.system_dofs``)."""
+    which stays right where held dofs couple through M (a link on a slider), by central
+    differences of step ``eps`` (``lti.differentiate``). Coulomb friction (joint frictionloss)
+    has no linearisation and is switched off there: the caller holds the joints it sticks
+    (``Rig.system_dofs``)."""
     dofs = np.asarray(dofs)
-    flags = model.opt.disableflags
-    model.opt.disableflags = flags | mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
-    try:
-        return _linearise(model, dofs, eps)
-    finally:
-        model.opt.disableflags = flags
-
-
-def _linearise(model: mujoco.MjModel, dofs: np.ndarray, eps: float) -> Linearisation:
+    _qpos_addresses(model, dofs)
     data = mujoco.MjData(model)
-    qadr = _qpos_addresses(model, dofs)
     data.qpos[:] = model.qpos0
     mujoco.mj_forward(model, data)
     full = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, full)
-    M = full[np.ix_(dofs, dofs)]
-
-    def qacc_derivative(kind: str) -> np.ndarray:
-        D = np.zeros((model.nv, len(dofs)))
-        for k in range(len(dofs)):
-            acc = []
-            for sign in (1.0, -1.0):
-                data.qpos[:] = model.qpos0
-                data.qvel[:] = 0.0
-                if kind == "q":
-                    data.qpos[qadr[k]] += sign * eps
-                else:
-                    data.qvel[dofs[k]] += sign * eps
-                mujoco.mj_forward(model, data)
-                acc.append(data.qacc.copy())
-            D[:, k] = (acc[0] - acc[1]) / (2 * eps)
-        return D
-
     rows = full[dofs]
-    K = -rows @ qacc_derivative("q")
-    C = -rows @ qacc_derivative("v")
-    return Linearisation(dofs, M, 0.5 * (K + K.T), 0.5 * (C + C.T))
+    D, _ = lti.differentiate(model, lambda d: d.qacc, eps, dofs)
+    n = len(dofs)
+    K = -rows @ D[:, :n]
+    C = -rows @ D[:, n:]
+    return Linearisation(dofs, full[np.ix_(dofs, dofs)], 0.5 * (K + K.T), 0.5 * (C + C.T))
 
 
 def _qpos_addresses(model: mujoco.MjModel, dofs: np.ndarray) -> np.ndarray:

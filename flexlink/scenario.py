@@ -8,6 +8,7 @@ No code is ever evaluated from a scenario; kinds are names. SI units throughout.
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -262,7 +263,20 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     the file is reported at once, one ``file: key: message`` line each (``flexlink.validation``)."""
     path = Path(path)
     source = str(path)
-    data = apply_overrides(read_toml(path, "scenario"), overrides or [], source)
+    return validate(apply_overrides(read_toml(path, "scenario"), overrides or [], source), source)
+
+
+def revised(scenario: Scenario, overrides: Sequence[str] = (), **tables: Any) -> Scenario:
+    """``scenario`` with whole top-level ``tables`` replaced (e.g. ``controllers``) and then
+    ``key.path=value`` overrides, validated as ``load`` validates a file: the variant of a rig
+    that a design builds beside it (a perturbed load, an identification run)."""
+    data = {**scenario.model_dump(exclude_unset=True), **tables}
+    return validate(apply_overrides(data, list(overrides), scenario.source), scenario.source)
+
+
+def validate(data: dict, source: str) -> Scenario:
+    """The validated scenario of the tables ``data`` of the file ``source``, every problem at
+    once (``load``)."""
     problems = validation.number_problems(source, data)
     scenario = None
     try:

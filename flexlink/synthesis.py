@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import control
@@ -37,6 +37,10 @@ import numpy as np
 import scipy.optimize
 from slycot import ab13md, sb10fd
 from slycot.exceptions import SlycotError
+
+from flexlink import lti
+from flexlink import scenario as scenario_mod
+from flexlink.loop import Experiment
 
 PARAMETERS = ("phi12", "two_xi", "omega", "omega2")  # eq. 9-12, in this order per mode
 
@@ -169,9 +173,9 @@ def modal_model(plant: control.StateSpace, n_modes: int = 2) -> ModalModel:
         raise ValueError(f"the plant has {len(pairs)} vibration modes, fewer than {n_modes}")
     modes = []
     for k in pairs[:n_modes]:
-        wn = abs(lam[k])
+        _, zeta = lti.modes(lam[k])
         phi12 = float(-2 * (residue[k] * np.conj(lam[k])).real)
-        modes.append(Mode(phi12, float(-2 * lam[k].real / wn), float(wn), float(2 * residue[k].real / phi12)))
+        modes.append(Mode(phi12, float(2 * zeta), float(abs(lam[k])), float(2 * residue[k].real / phi12)))
     dc = float(np.real(plant(0.0)).squeeze())
     return ModalModel(tuple(modes), dc - sum(m.phi12 / m.omega**2 for m in modes))
 
@@ -472,13 +476,11 @@ def closed_loop_stable(plant: control.StateSpace, K: control.StateSpace) -> bool
 def link_plant(experiment, actuator: str, sensor: str, scale: float = 1.0) -> control.StateSpace:
     """The linear SISO plant from an actuator command to a sensor channel (times ``scale``)
     about qpos0 at rest (``flexlink.lti.linearize``: the motor's current loop and the sensor's
-    electrical chain included), with every ``pid`` controller of the experiment closed around
-    it as the PD u = -(K_p y + K_d y_rate) it is for small motions (its K_i, slow against the
-    modes, left out; its rate port must be connected)."""
-    from flexlink import lti
-
+    electrical chain included), with every ``pid`` controller of the experiment (or ``Plant``)
+    closed around it as the PD u = -(K_p y + K_d y_rate) it is for small motions (its K_i, slow
+    against the modes, left out; its rate port must be connected)."""
     if actuator not in experiment.actuators:
-        raise ValueError(f"--input: no actuator {actuator!r} (actuators: {', '.join(experiment.actuators)})")
+        raise ValueError(f"actuator: no actuator {actuator!r} (actuators: {', '.join(experiment.actuators)})")
     loops = [c for c in experiment.controllers.values() if c.config.kind == "pid"]
     for c in loops:
         if len(c.inputs) != 2:
@@ -488,7 +490,7 @@ def link_plant(experiment, actuator: str, sensor: str, scale: float = 1.0) -> co
     try:
         P = lti.linearize(experiment, [*drives, actuator], [*channels, sensor])
     except lti.LinearizationError as exc:
-        raise ValueError(str(exc).replace("inputs:", "--input:").replace("outputs:", "--output-channel:")) from None
+        raise ValueError(str(exc).replace("inputs:", "actuator:").replace("outputs:", "sensor:")) from None
     n_in, n_out = len(drives) + 1, len(channels) + 1
     F = np.zeros((n_in, n_out))
     for k, c in enumerate(loops):
@@ -501,18 +503,23 @@ def link_plant(experiment, actuator: str, sensor: str, scale: float = 1.0) -> co
 
 @dataclass
 class Design:
-    """A synthesised controller (continuous, u = K y in the plant's units) with its figures."""
+    """A synthesised controller (continuous, u = K y in the plant's units) with its figures
+    (gamma, epsilon, mu) and, for ``mu``, the D-K iterations."""
 
     method: str
     K: control.StateSpace
     figures: dict
-    history: list = field(default_factory=list)
+    history: list[DKStep] = field(default_factory=list)
 
 
+METHODS = ("hinf", "lsdp", "mu")
 HINF_WEIGHTS = Weights(error=3.0, effort=0.1, rolloff_hz=20.0)
 MU_WEIGHTS = Weights(error=1.0, effort=0.1, rolloff_hz=10.0)
 LSDP_W1 = 30.0
 MU_GRID = np.logspace(-1, 3, 60)  # rad/s
+# seed 001's perturbed model: the 0.4 kg tip load (the nominal is 0.1 kg)
+PERTURBATION = ("links.beam.tip.mass=0.4",)
+SCALE = 1e3  # design units per sensor unit: seed 001's tip deflection in mm
 
 
 def design(method: str, nominal: ModalModel, ranges: Ranges,
@@ -532,40 +539,75 @@ def design(method: str, nominal: ModalModel, ranges: Ranges,
     if method == "mu":
         K, history = dk_iteration(lft_plant(nominal, ranges), len(ranges.values), MU_WEIGHTS, MU_GRID,
                                   admissible=admissible)
-        steps = [{"iteration": i + 1, "gamma": h.gamma, "mu_peak": h.mu_peak, "mu_peak_hz": h.mu_frequency / (2 * math.pi),
-                  "stabilises_full_models": h.admissible} for i, h in enumerate(history)]
-        return Design(method, K, {"mu": min(h.mu_peak for h in history if h.admissible)}, steps)
-    raise ValueError(f"--method: {method!r} is not one of hinf, lsdp, mu")
+        return Design(method, K, {"mu": min(h.mu_peak for h in history if h.admissible)}, history)
+    raise ValueError(f"method: {method!r} is not one of {', '.join(METHODS)}")
 
 
-def synthesize(nominal_exp, perturbed_exps: list, method: str, rate: float, actuator: str = "pzt",
-               sensor: str = "tip", scale: float = 1e3) -> tuple[dict, dict]:
-    """``flexlink synthesize``: the 2-mode uncertain model spanning the nominal and perturbed
-    experiments (sensor output times ``scale``: seed 001's tip in mm), the design, and its
-    checks; returns (report, arrays of the discrete controller for the sensor's own units,
-    Tustin at ``rate``)."""
-    plants = [link_plant(e, actuator, sensor, scale) for e in [nominal_exp, *perturbed_exps]]
+@dataclass(frozen=True)
+class Checks:
+    """The continuous controller on every vertex of the uncertainty box, and the continuous and
+    the discrete one on the full linear models the box spans (nominal first)."""
+
+    vertices: int
+    unstable_vertices: int
+    stable_full_models: list[bool]
+    stable_full_models_discrete: list[bool]
+
+
+@dataclass
+class Synthesis:
+    """A robust design from the rig (``synthesize``): the design, the models it came from and its
+    checks; ``controller`` is the discrete one (Tustin at ``rate``) for the sensor's own units."""
+
+    design: Design
+    actuator: str
+    sensor: str
+    rate: float
+    nominal: ModalModel
+    ranges: Ranges
+    models: list[ModalModel]
+    checks: Checks
+    controller: control.StateSpace
+
+
+def synthesize(nominal_plant, method: str, rate: float, actuator: str = "pzt", sensor: str = "tip",
+               scale: float = SCALE, perturb: Sequence[str] = PERTURBATION) -> Synthesis:
+    """Seed 001's design on a rig (an ``Experiment`` or a controller's ``Plant``): the 2-mode
+    uncertain model (sensor output times ``scale``) spanning the rig and its variant with the
+    ``perturb`` overrides (``key.path=value``; its ``pid`` loops closed as on the rig, no other
+    controller), the ``method``'s design and its checks."""
+    if method not in METHODS:
+        raise ValueError(f"method: {method!r} is not one of {', '.join(METHODS)}")
+    if not rate > 0:
+        raise ValueError(f"rate: {rate:g} must be > 0")
+    scenario = nominal_plant.rig.scenario
+    loops = {name: c.config.model_dump(exclude_unset=True) for name, c in nominal_plant.controllers.items()
+             if c.config.kind == "pid"}
+    perturbed = Experiment(scenario_mod.revised(scenario, perturb, controllers=loops))
+    plants = [link_plant(e, actuator, sensor, scale) for e in (nominal_plant, perturbed)]
     models = [modal_model(p) for p in plants]
     nominal, ranges = uncertain_model(models)
     d = design(method, nominal, ranges, admissible=lambda K: all(closed_loop_stable(p, K) for p in plants))
     K = d.K
     Kd = control.sample_system(K, 1.0 / rate, method="tustin")
-    unstable = sum(not closed_loop_stable(v.plant(), K) for v in vertices(nominal, ranges))
-    checks = {
-        "vertices": 2 ** len(ranges.values),
-        "unstable_vertices": unstable,
-        "stable_full_models": [closed_loop_stable(p, K) for p in plants],
-        "stable_full_models_discrete": [closed_loop_stable(control.sample_system(p, 1.0 / rate, "zoh"), Kd)
-                                        for p in plants],
-    }
-    report = {
-        "method": method, "input": actuator, "output": sensor, "rate": rate, "order": K.nstates,
-        **d.figures, "iterations": d.history, "checks": checks,
-        "modes": [{"hz": m.hz, "phi12": m.phi12, "two_xi": m.two_xi, "r": m.r} for m in nominal.modes],
-        "feedthrough": nominal.feedthrough,
-        "models_hz": [[m.hz for m in mm.modes] for mm in models],
-        "ranges": dict(zip(ranges.labels, ranges.values)),
-        "range_rule": next(iter(ranges.rules.values())),
-    }
-    arrays = {"A": Kd.A, "B": Kd.B * scale, "C": Kd.C, "D": Kd.D * scale, "dt": np.array(1.0 / rate)}
-    return report, arrays
+    checks = Checks(2 ** len(ranges.values), sum(not closed_loop_stable(v.plant(), K) for v in vertices(nominal, ranges)),
+                    [closed_loop_stable(p, K) for p in plants],
+                    [closed_loop_stable(control.sample_system(p, 1.0 / rate, "zoh"), Kd) for p in plants])
+    controller = control.ss(Kd.A, Kd.B * scale, Kd.C, Kd.D * scale, Kd.dt)
+    return Synthesis(d, actuator, sensor, rate, nominal, ranges, models, checks, controller)
+
+
+def _built_in(method: str):
+    def robust(plant, rate: float, inputs: list[str], outputs: list[str], perturb: Sequence[str] = PERTURBATION,
+               scale: float = SCALE) -> control.StateSpace:
+        if len(inputs) != 1 or len(outputs) != 1:
+            raise ValueError(f"{method}: one input channel and one output actuator, not {len(inputs)} and {len(outputs)}")
+        return synthesize(plant, method, rate, outputs[0], inputs[0], scale, perturb).controller
+
+    robust.__name__ = robust.__qualname__ = f"{method}_design"
+    robust.__doc__ = (f"The ``statespace`` design ``{method}``: seed 001's {method} controller (``synthesize``) "
+                      "from the controller's one input channel to its one actuator, at its rate.")
+    return robust
+
+
+hinf_design, lsdp_design, mu_design = (_built_in(m) for m in METHODS)

@@ -10,6 +10,7 @@ import scipy.signal
 from conftest import SCENARIOS
 
 from flexlink import identification as idf
+from flexlink.controllers import statespace
 from flexlink.loop import Experiment
 
 DT = 1e-4
@@ -102,7 +103,7 @@ def test_pid_of_eq_2_adds_the_damping_of_rate_feedback_to_a_known_mode():
     assert damping == pytest.approx(zeta + g * kd / (2 * w), rel=0.1)
     assert idf.closed_loop_modes(model, idf.pid_controller(0.0, 0.0, kd, DT), 1000.0)[1][0] == pytest.approx(damping)
     best = idf.tune_pid(model, [245.0], np.array([0.0]), np.linspace(0.0, 0.02, 21))
-    assert best["min_damping"] >= damping
+    assert best.min_damping >= damping
 
 
 # ---- LQG design on the identified model ----------------------------------------------------
@@ -166,22 +167,22 @@ def test_gain_margin_of_a_delayed_gain():
     1 / (g k): 12.04 dB for g k = 1/4; unstable for g k = 1.2."""
     plant = control.ss([[0.0]], [[1.0]], [[2.0]], [[0.0]], DT)
     check = idf.loop_check(plant, control.ss([], [], [], [[-0.125]], DT), 1000.0)
-    assert check["stable"] and check["gain_margin_db"] == pytest.approx(20 * math.log10(4.0), abs=1e-6)
-    assert not idf.loop_check(plant, control.ss([], [], [], [[-0.6]], DT), 1000.0)["stable"]
+    assert check.stable and check.gain_margin_db == pytest.approx(20 * math.log10(4.0), abs=1e-6)
+    assert not idf.loop_check(plant, control.ss([], [], [], [[-0.6]], DT), 1000.0).stable
 
 
 def test_design_damps_the_modes_with_the_margins_and_predicts_the_attenuation():
     model, _ = zoh_modes(THREE_MODES)
     made = idf.design_lqg(model, 1000.0, np.logspace(6, 2, 9))
-    check = made["arx"]
-    assert check["stable"] and check["gain_margin_db"] >= 6.0 and check["phase_margin_deg"] >= 30.0
-    assert made["min_damping"] > 0.005
+    check = made.arx
+    assert check.stable and check.gain_margin_db >= 6.0 and check.phase_margin_deg >= 30.0
+    assert made.min_damping > 0.005
     # at each resonance the closed loop over open loop response is |1 / (1 - P K)|
-    z = np.exp(2j * math.pi * np.array(made["open_loop"]["modes_hz"]) * DT)
-    P, K = idf.state_space(model), made["controller"]
+    z = np.exp(2j * math.pi * np.array(made.open_loop_hz) * DT)
+    P, K = idf.state_space(model), made.controller
     expected = [100 * (1 - abs(1 / (1 - complex(P(x)) * complex(K(x))))) for x in z]
-    np.testing.assert_allclose(made["attenuation_pct"], expected, rtol=1e-9)
-    assert all(a > 0 for a in made["attenuation_pct"])
+    np.testing.assert_allclose(made.attenuation_pct, expected, rtol=1e-9)
+    assert all(a > 0 for a in made.attenuation_pct)
 
 
 def test_lqg_designed_on_an_identified_model_damps_the_rig(tmp_path):
@@ -196,10 +197,10 @@ def test_lqg_designed_on_an_identified_model_damps_the_rig(tmp_path):
     u, y, dt = idf.from_result(chirp.run(1.0), "mfc2", "mfc2")
     found = idf.identify(u, y, dt, 12, 12, 1, block_s=0.1, band_hz=1000.0)
     made = idf.design_lqg(found.model, 1000.0, np.logspace(5, 3, 5))
-    idf.save_controller(made["controller"], tmp_path / "k.npz")
+    statespace.save(made.controller, tmp_path / "k.npz")
 
     f2, zeta_open = found.resonances_hz[1], found.damping[1]
-    near = [z for f, z in zip(made["arx"]["modes_hz"], made["arx"]["damping"]) if abs(f / f2 - 1) < 0.05]
+    near = [z for f, z in zip(made.arx.modes_hz, made.arx.damping) if abs(f / f2 - 1) < 0.05]
     bound = math.sqrt(zeta_open / min(near))
     loop = Experiment.from_file(SCENARIOS / "seed003_tube_arx_control_chain.toml", coarse + [
         "simulation.duration=2.0", "controllers.lqg.active=[1.0, 2.0]", f'controllers.lqg.file="{tmp_path / "k.npz"}"',

@@ -227,3 +227,51 @@ def test_operating_point_equals_building_the_arm_there():
 
     np.testing.assert_allclose(elastic(shifted), elastic(built), rtol=1e-6)
     assert np.abs(elastic(at_90) / elastic(built) - 1).max() > 1e-4
+
+
+# ---- the one linearisation and the one poles-to-modes map ---------------------------------
+OSCILLATOR = """<mujoco><option gravity="0 0 0" timestep="1e-3"/><worldbody><body>
+<joint name="hinge" type="hinge" stiffness="{k}" damping="{c}" frictionloss="5" springref="0"/>
+<inertial pos="0 0 0" mass="1" diaginertia="{inertia} {inertia} {inertia}"/>
+</body></worldbody></mujoco>"""
+
+
+def test_differentiate_gives_the_oscillators_stiffness_and_damping():
+    """A hinge with stiffness k, damping c and rotary inertia I: I q'' = -k q - c q', so
+    dq''/d[q, q'] = [-k / I, -c / I]; its Coulomb friction is switched off while differentiating
+    (with it, q'' at rest is not differentiable)."""
+    k, c, inertia = 3.0, 0.2, 0.05
+    model = mujoco.MjModel.from_xml_string(OSCILLATOR.format(k=k, c=c, inertia=inertia))
+    J, _ = lti.differentiate(model, lambda d: d.qacc, 1e-6, [0])
+    np.testing.assert_allclose(J, [[-k / inertia, -c / inertia]], rtol=1e-6)
+    assert model.opt.disableflags == 0  # the flags are given back
+
+
+def test_the_modal_tools_strain_feedback_and_lti_linearise_through_one_door(monkeypatch, seed001):
+    """modal.linearise, the strain loop's sensor rows and lti.jacobians all call
+    lti.differentiate, each with its own finite-difference step."""
+    from flexlink import modal
+    from flexlink.controllers import strain
+
+    steps = []
+    door = lti.differentiate
+    monkeypatch.setattr(lti, "differentiate", lambda *a, **k: steps.append(a[2]) or door(*a, **k))
+    modal.linearise(seed001.rig.model, seed001.rig.links["beam"].dofs)
+    strain._sensor_row(seed001, "tip", seed001.rig.links["beam"].dofs)
+    lti.linearize(seed001, ["pzt"], ["tip"])
+    assert steps == [1e-7, strain.LINEAR_STEP, lti.STEP]
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.02, 0.5, 0.999])
+def test_modes_of_the_poles_of_a_second_order_system(zeta):
+    """s^2 + 2 zeta w s + w^2 has the poles -zeta w +- j w sqrt(1 - zeta^2): natural frequency
+    w / 2 pi and damping ratio zeta, for the continuous poles and for z = exp(s T) mapped back."""
+    w, dt = 2 * np.pi * 12.5, 1e-3
+    poles = np.roots([1.0, 2 * zeta * w, w * w])
+    for p, t in ((poles, None), (np.exp(poles * dt), dt)):
+        hz, damping = lti.modes(p, t)
+        np.testing.assert_allclose(hz, [12.5, 12.5], rtol=1e-12)
+        np.testing.assert_allclose(damping, [zeta, zeta], atol=1e-12)
+    hz, damping = lti.modes(poles[0])  # one pole
+    assert float(hz) == pytest.approx(12.5, rel=1e-12) and float(damping) == pytest.approx(zeta, abs=1e-12)
+    assert lti.modes(0.0)[1] == 1.0 and lti.modes(-3.0)[1] == 1.0  # real poles: no oscillation

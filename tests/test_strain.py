@@ -5,11 +5,15 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS
 
-from flexlink import analytic
-from flexlink.controllers.strain import StrainFeedback, StrainLoop, StrainRateFeedback, _actuator_column, damping_ratio
+from flexlink import analytic, lti
+from flexlink.controllers.strain import StrainFeedback, StrainLoop, StrainRateFeedback, _actuator_column
 from flexlink.loop import Experiment
 
 SF = SCENARIOS / "seed004_single_link_strain_feedback_chain.toml"
+
+
+def damping(pole: complex) -> float:
+    return float(lti.modes(pole)[1])
 
 
 def test_strain_feedback_is_eq_14s_last_term():
@@ -67,7 +71,7 @@ def test_the_scenarios_gain_is_the_root_locus_optimum(loop):
     exp, sf = loop
     gain, zeta = sf.root_locus_gain()
     assert exp.controllers["strain_fb"].config.gain == pytest.approx(gain, rel=0.01)
-    assert damping_ratio(sf.first_mode(gain)) == pytest.approx(zeta)
-    assert zeta > damping_ratio(sf.first_mode(0.0)) > 0  # the PD alone damps mode 1 little
+    assert damping(sf.first_mode(gain)) == pytest.approx(zeta)
+    assert zeta > damping(sf.first_mode(0.0)) > 0  # the PD alone damps mode 1 little
     for other in (0.8 * gain, 1.25 * gain):
-        assert damping_ratio(sf.first_mode(other)) < zeta
+        assert damping(sf.first_mode(other)) < zeta

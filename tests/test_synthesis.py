@@ -131,29 +131,28 @@ def test_designs_stabilise_every_vertex_of_the_two_mode_box(method):
 
 @pytest.fixture(scope="module")
 def seed001():
-    path = SCENARIOS / "seed001_single_link_pid_chain.toml"
-    return Experiment.from_file(path), Experiment.from_file(path, ["links.beam.tip.mass=0.4"])
+    return Experiment.from_file(SCENARIOS / "seed001_single_link_pid_chain.toml")
 
 
 def test_dk_iteration_lowers_the_mu_bound_and_stabilises_seed001(seed001):
-    report, arrays = sy.synthesize(*seed001[:1], [seed001[1]], "mu", 10000.0)
-    mu = [step["mu_peak"] for step in report["iterations"]]
+    made = sy.synthesize(seed001, "mu", 10000.0)
+    mu = [step.mu_peak for step in made.design.history]
     assert len(mu) >= 3
     accepted = mu[: mu.index(min(mu)) + 1]
     assert all(b < a for a, b in zip(accepted, accepted[1:])), mu
-    kept = [step["mu_peak"] for step in report["iterations"] if step["stabilises_full_models"]]
-    assert report["mu"] == min(kept)
-    checks = report["checks"]
-    assert checks["vertices"] == 512 and checks["unstable_vertices"] == 0
-    assert all(checks["stable_full_models"]) and all(checks["stable_full_models_discrete"])
+    kept = [step.mu_peak for step in made.design.history if step.admissible]
+    assert made.design.figures["mu"] == min(kept)
+    checks = made.checks
+    assert checks.vertices == 512 and checks.unstable_vertices == 0
+    assert all(checks.stable_full_models) and all(checks.stable_full_models_discrete)
 
 
 @pytest.mark.parametrize("method", ["hinf", "lsdp"])
 def test_seed001_designs_are_stable_at_both_tip_loads_and_all_vertices(seed001, method):
-    report, arrays = sy.synthesize(seed001[0], [seed001[1]], method, 10000.0)
-    checks = report["checks"]
-    assert checks["unstable_vertices"] == 0
-    assert all(checks["stable_full_models"]) and all(checks["stable_full_models_discrete"])
+    made = sy.synthesize(seed001, method, 10000.0)
+    checks = made.checks
+    assert checks.unstable_vertices == 0
+    assert all(checks.stable_full_models) and all(checks.stable_full_models_discrete)
     if method == "lsdp":
-        assert report["epsilon"] >= 0.2
-    assert float(arrays["dt"]) == pytest.approx(1e-4)
+        assert made.design.figures["epsilon"] >= 0.2
+    assert made.controller.dt == pytest.approx(1e-4)

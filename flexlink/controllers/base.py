@@ -7,14 +7,15 @@ on one actuator add), followed by the kind's extra signals (``signal_names``). E
 published on the bus, commands as ``<controller>.<actuator>``, so other controllers and the
 recording can read them (python-control's named ports, ``iosys.py``, and ``summing_junction``).
 
-A law designed on the rig's linear model gets the ``Plant`` (the rig with its bound sensors and
-actuators, what ``flexlink.lti`` linearises) in ``design``, after ``bind``.
+A law designed on the rig gets the ``Plant`` (the rig with its bound sensors and actuators,
+what ``flexlink.lti`` linearises, and the experiment's controllers) in ``design``, after
+``bind``: every design on the rig happens there.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Annotated, ClassVar
 
 import numpy as np
@@ -47,13 +48,15 @@ class ControllerConfig(BaseModel):
 
 @dataclass(frozen=True)
 class Plant:
-    """The rig with its bound sensors and actuators, without the controllers: what a
-    controller's design sees of the experiment (``flexlink.lti`` takes it as it takes an
-    ``Experiment``)."""
+    """The rig with its bound sensors and actuators: what a controller's design sees of the
+    experiment (``flexlink.lti`` takes it as it takes an ``Experiment``). ``controllers``: the
+    experiment's controllers by name, configured but not all designed yet (a design reads their
+    configs, e.g. the PD loops it closes around the plant, ``synthesis.link_plant``)."""
 
     rig: object
     sensors: dict
     actuators: dict
+    controllers: dict = field(default_factory=dict)
 
     @property
     def channels(self) -> list[str]:

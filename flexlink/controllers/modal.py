@@ -214,18 +214,19 @@ class IMSCConfig(ControllerConfig):
 
 class IMSC(Controller):
     """Modal filter -> per-mode compensated rate (and position) feedback -> modal synthesizer
-    (seed 000 eq. 5-14), designed at bind from the link's analytic modes (the paper's assumed
-    modes) and the scenario's sensor and actuator configs."""
+    (seed 000 eq. 5-14), designed on the plant from the link's analytic modes (the paper's
+    assumed modes) and its bound PZT patches."""
 
     Config = IMSCConfig
 
-    def bind(self, rig):
+    def design(self, plant):
         c = self.config
+        rig = plant.rig
         if c.link not in rig.links:
             raise ValueError(f"link: no link {c.link!r} (links: {', '.join(rig.links)})")
         beam = rig.links[c.link].beam
-        sensors = [self._instrument(rig, "sensors", name, "pzt_patch", c.link) for name in self.inputs]
-        actuators = [self._instrument(rig, "actuators", name, "pzt_actuator", c.link) for name in c.outputs]
+        sensors = [self._instrument(plant.sensors, "inputs", name, "pzt_patch", c.link) for name in self.inputs]
+        actuators = [self._instrument(plant.actuators, "outputs", name, "pzt_actuator", c.link) for name in c.outputs]
         gains = np.array([patch_sensor_gain(s, beam) for s in sensors])
         if np.ptp(gains) > 1e-9 * np.abs(gains).max():
             raise ValueError("inputs: the modal filter of eq. 10 takes identical sensors (one K_s)")
@@ -255,9 +256,9 @@ class IMSC(Controller):
         self.reset()
 
     @staticmethod
-    def _instrument(rig, section: str, name: str, kind: str, link: str):
-        config = getattr(rig.scenario, section).get(name)
-        key = "inputs" if section == "sensors" else "outputs"
+    def _instrument(instruments: dict, key: str, name: str, kind: str, link: str):
+        """The config of the bound instrument ``name``, a ``kind`` on ``link``."""
+        config = getattr(instruments.get(name), "config", None)
         if config is None or config.kind != kind or config.link != link:
             raise ValueError(f"{key}: {name!r} is not a {kind} on link {link!r}")
         return config

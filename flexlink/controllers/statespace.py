@@ -2,7 +2,7 @@
 at its rate. The matrices come from one of
 
 * an ``.npz`` file (``file``: keys A, B, C, D and dt, the sample period the matrices are for,
-  e.g. written by ``flexlink synthesize``),
+  as ``save`` writes them, e.g. for ``flexlink synthesize`` and ``flexlink identify``),
 * inline ``A``, ``B``, ``C``, ``D``,
 * a **design function** (``design``: its name in ``flexlink.registry.DESIGNS``, where
   packages add theirs through the entry-point group ``flexlink.designs`` or ``register``; a
@@ -12,7 +12,9 @@ at its rate. The matrices come from one of
   the rate [Hz], the controller's input slots and output actuators, and the scenario's
   ``parameters`` table; it returns (A, B, C, D) at that rate or a ``control.StateSpace``: a
   continuous one is discretised with a zero-order hold at the rate (``flexlink.lti.discretize``,
-  as the loop holds the commands), a discrete one must be at the rate.
+  as the loop holds the commands), a discrete one must be at the rate. Built in: seed 001's
+  robust designs ``hinf``, ``lsdp`` and ``mu`` (``flexlink.synthesis``) and seed 003's
+  ``arx_lqg`` (``flexlink.identification``).
 
 The inputs y are the listed bus slots, the outputs u the commands (u = K y: any feedback sign
 is in K). ``output_limit`` saturates each command."""
@@ -32,6 +34,12 @@ from flexlink.controllers.base import Controller, ControllerConfig
 from flexlink.registry import DESIGNS
 
 Matrix = list[list[float]]
+
+
+def save(K: control.StateSpace, path) -> None:
+    """A discrete controller as the ``file`` source reads it: A, B, C, D and dt in an .npz."""
+    with open(path, "wb") as f:  # a file object: np.savez would add .npz to a temporary's name
+        np.savez(f, A=np.asarray(K.A), B=np.asarray(K.B), C=np.asarray(K.C), D=np.asarray(K.D), dt=np.array(K.dt))
 
 
 class StateSpaceConfig(ControllerConfig):

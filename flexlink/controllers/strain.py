@@ -29,7 +29,7 @@ import numpy as np
 from pydantic import Field
 from scipy.optimize import minimize_scalar
 
-from flexlink import modal
+from flexlink import lti, modal
 from flexlink.controllers.base import Controller, ControllerConfig
 
 class StrainFeedbackConfig(ControllerConfig):
@@ -82,25 +82,16 @@ LINEAR_STEP = 1e-2
 
 
 def _sensor_row(exp, channel: str, dofs: np.ndarray) -> np.ndarray:
-    """d(channel)/d[q, v] on ``dofs`` at qpos0 at rest, by central differences of the
-    transducer (``Sensor.measure``, before the electrical chain)."""
+    """d(channel)/d[q, v] on ``dofs`` at qpos0 at rest, by central differences of
+    ``LINEAR_STEP`` (``lti.differentiate``) of the transducer (``Sensor.measure``, before the
+    electrical chain)."""
     sensor = next((s for s in exp.sensors.values() if channel in s.channel_names()), None)
     if sensor is None:
         raise ValueError(f"{channel!r} is not a sensor channel: the design linearises transducers")
     k = sensor.channel_names().index(channel)
-    model = exp.rig.model
-    data = mujoco.MjData(model)
-    qadr = model.jnt_qposadr[model.dof_jntid[dofs]]
-    row = np.zeros(2 * len(dofs))
-    for j, (target, index) in enumerate([("qpos", a) for a in qadr] + [("qvel", d) for d in dofs]):
-        values = []
-        for sign in (1.0, -1.0):
-            data.qpos[:], data.qvel[:] = model.qpos0, 0.0
-            getattr(data, target)[index] += sign * LINEAR_STEP
-            mujoco.mj_forward(model, data)
-            values.append(np.atleast_1d(sensor.measure(data))[k])
-        row[j] = (values[0] - values[1]) / (2 * LINEAR_STEP)
-    return row
+    row, _ = lti.differentiate(exp.rig.model, lambda data: np.atleast_1d(sensor.measure(data))[k : k + 1],
+                               LINEAR_STEP, dofs, disable=0)
+    return row[0]
 
 
 def _actuator_column(exp, actuator: str) -> np.ndarray:
@@ -158,10 +149,7 @@ class StrainLoop:
     def root_locus_gain(self, bounds: tuple[float, float] = (-1.0, 1.0)) -> tuple[float, float]:
         """(K_s, zeta_1): the gain within ``bounds`` that gives the first flexible mode its
         largest damping ratio, and that ratio."""
-        res = minimize_scalar(lambda g: -damping_ratio(self.first_mode(g)), bounds=bounds,
+        res = minimize_scalar(lambda g: -float(lti.modes(self.first_mode(g))[1]), bounds=bounds,
                               method="bounded", options={"xatol": 1e-5})
         return float(res.x), -float(res.fun)
 
-
-def damping_ratio(pole: complex) -> float:
-    return -pole.real / abs(pole)
