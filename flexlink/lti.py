@@ -1,5 +1,10 @@
 """Design-time tool beside the loop: the rig as a linear time-invariant system.
 
+``differentiate`` is flexlink's one linearisation of MuJoCo (``flexlink.modal``'s mass,
+stiffness and damping matrices, the strain loop's sensor rows and ``linearize`` call it, each
+with its own finite-difference step), ``modes`` its one map from poles to natural frequency and
+damping ratio.
+
 ``linearize`` differentiates MuJoCo's forward dynamics by central differences about an
 operating point (qpos0 at rest, or a given configuration): the state is
 x = [dq (tangent space, nv), v (nv), act (na: e.g. a motor's current-loop filter)], with
