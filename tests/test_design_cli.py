@@ -35,7 +35,7 @@ def test_synthesize_bad_method_is_one_line_and_writes_nothing(tmp_path):
 
 def test_synthesize_unknown_actuator_names_it(tmp_path):
     out = run("synthesize", SEED001, "--method", "hinf", "--input", "motorx", "-o", tmp_path / "k.npz")
-    assert out.returncode == 2 and "motorx" in out.stderr and "pzt" in out.stderr
+    assert out.returncode == 2 and "--input: no actuator 'motorx'" in out.stderr and "pzt" in out.stderr
     assert not list(tmp_path.iterdir())
 
 
@@ -59,7 +59,7 @@ def test_identify_json_on_a_short_chirp():
 def test_identify_needs_both_series_on_one_clock():
     out = run("identify", SCENARIOS / "seed003_tube_chirp_chain.toml", "--input", "mfc1", "--output", "mfc4",
               "--na", 4, "--nb", 4, "--duration", 0.01, "--set", "links.tube.elements=6")
-    assert out.returncode == 2 and "record_rate" in out.stderr
+    assert out.returncode == 2 and "--output: mfc4 is sampled at" in out.stderr and "record_rate" in out.stderr
 
 
 def test_identify_design_needs_an_output_file(tmp_path):

@@ -156,3 +156,12 @@ def test_seed001_designs_are_stable_at_both_tip_loads_and_all_vertices(seed001, 
     if method == "lsdp":
         assert made.design.figures["epsilon"] >= 0.2
     assert made.controller.dt == pytest.approx(1e-4)
+
+
+def test_library_errors_name_the_functions_arguments(seed001):
+    with pytest.raises(ValueError, match="^actuator: no actuator 'motorx'"):
+        sy.link_plant(seed001, "motorx", "tip")
+    with pytest.raises(ValueError, match="^sensor: no sensor channel 'tipx'"):
+        sy.link_plant(seed001, "pzt", "tipx")
+    with pytest.raises(ValueError, match="^method: 'lqg' is not one of hinf, lsdp, mu"):
+        sy.synthesize(seed001, "lqg", 1000.0)
