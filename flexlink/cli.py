@@ -345,8 +345,10 @@ def _given(**options):
 def synthesize(path: ScenarioArg,
                method: Annotated[str, typer.Option("--method", help="hinf | lsdp | mu.")],
                output: Annotated[Path, typer.Option("--output", "-o", help="Controller .npz to write.")],
-               input_: Annotated[Optional[str], typer.Option("--input", help="Actuator the controller drives (default: pzt).")] = None,
-               sensor: Annotated[Optional[str], typer.Option("--output-channel", help="Sensor channel it reads (default: tip).")] = None,
+               input_: Annotated[Optional[str], typer.Option(
+                   "--input", help="Actuator the controller drives (default: pzt).")] = None,
+               sensor: Annotated[Optional[str], typer.Option(
+                   "--output-channel", help="Sensor channel it reads (default: tip).")] = None,
                perturb: Annotated[Optional[list[str]], typer.Option(
                    "--perturb", help="key.path=value of the perturbed model the uncertainty box spans "
                                      "(default: links.beam.tip.mass=0.4).")] = None,

@@ -114,15 +114,16 @@ def differentiate(model: mujoco.MjModel, read: Reader, step: float, dofs: Sequen
         return np.array(read(data), dtype=float)
 
     def columns(n: int, perturb) -> np.ndarray:
-        return np.column_stack([(perturb(k, step) - perturb(k, -step)) / (2 * step) for k in range(n)])
+        out = [(perturb(k, step) - perturb(k, -step)) / (2 * step) for k in range(n)]
+        return np.column_stack(out) if out else np.zeros((width, 0))
 
     flags = model.opt.disableflags
     model.opt.disableflags = flags | disable
     try:
         x0, u0 = np.zeros(nx), np.zeros(inputs)
         width = len(evaluate(x0, u0))
-        J_x = columns(len(index), lambda k, s: evaluate(x0 + s * np.eye(nx)[index[k]], u0)) if len(index) else np.zeros((width, 0))
-        J_u = columns(inputs, lambda k, s: evaluate(x0, u0 + s * np.eye(inputs)[k])) if inputs else np.zeros((width, 0))
+        J_x = columns(len(index), lambda k, s: evaluate(x0 + s * np.eye(nx)[index[k]], u0))
+        J_u = columns(inputs, lambda k, s: evaluate(x0, u0 + s * np.eye(inputs)[k]))
     finally:
         model.opt.disableflags = flags
     return J_x, J_u
