@@ -64,7 +64,7 @@ def assemble(scenario: Scenario) -> Assembly:
 
     rig = rig_mod.build(scenario, attach=lambda built: each("attach", built))
     each("bind", rig)
-    plant = Plant(rig, instruments["sensors"], instruments["actuators"])
+    plant = Plant(rig, instruments["sensors"], instruments["actuators"], controllers)
     for name, ctrl in controllers.items():
         with keyed_errors(source, "controllers", name):
             ctrl.bind(rig)
