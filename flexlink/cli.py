@@ -589,9 +589,9 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
              plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw the runs side by side into FILE.png.")] = None,
              strict: Annotated[bool, typer.Option("--strict", help="Exit 1 if a row fails.")] = False) -> None:
     """Rerun a paper's experiments and print simulated vs paper, with tolerances and sources."""
-    from flexlink import compare, metrics
+    from flexlink import compare, metrics, reproduction
 
-    loaded = _checked(path, lambda: compare.load(path))
+    loaded = _checked(path, lambda: reproduction.load(path))
     if save is not None:
         if save.exists() and not save.is_dir():
             fail(f"--save {save}: not a folder")

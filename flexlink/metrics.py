@@ -17,8 +17,8 @@ A metric that has no value for a run is ``Undefined`` with the reason (JSON: ``n
 reason under ``"undefined"``; ``jsonable``): a settling time when the run ends outside the band,
 an overshoot when the response never reached the target, a non-finite number.
 
-Building blocks for reproductions (``flexlink.compare``): windowed statistics over
-[t0, t1] (``window_stat``), the reduction of a metric against a baseline and the attenuation
+Building blocks of the metric tables of reproductions and sweeps (``flexlink.evaluation``):
+windowed statistics over [t0, t1] (``window_stat``), the reduction of a metric against a baseline and the attenuation
 between two windows (``reduction_pct``), the maximum amplitude error of an estimate against a
 reference series (``amplitude_error_pct``), Welch's PSD (``welch_psd``) and the spectral peak
 nearest each given frequency (``nearest_peaks``).

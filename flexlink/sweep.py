@@ -26,7 +26,7 @@ A sweep file (TOML, paths relative to it)::
 Instead of a scenario, ``reproduction = "../reproductions/seed004.toml"`` with ``run = "zvdd"``
 (or a ``run`` per variant) takes a run of a reproduction: its scenario, overrides, duration and
 seed. A kept metric is a name of ``flexlink.metrics`` or a single-run metric table of
-``flexlink.compare`` (``{ kind = "window", series = "sensors/tip_accel.y", stat = "peak", t0 = 3,
+``flexlink.evaluation`` (``{ kind = "window", series = "sensors/tip_accel.y", stat = "peak", t0 = 3,
 t1 = 4 }``), its column named by its label.
 
 Each run is ``flexlink.runner.run_one(scenario, overrides, duration, seed)`` on a worker; its
@@ -56,9 +56,10 @@ from typing import Annotated, Any, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from flexlink import compare, files
+from flexlink import evaluation, files
 from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError
+from flexlink.reproduction import load as load_reproduction
 
 Scalar = Union[bool, int, float, str]
 FIXED_COLUMNS = ("index", "run_id", "variant", "scenario")
@@ -163,7 +164,7 @@ class SweepSpec(_Strict):
     duration: Annotated[float, Field(gt=0)] | None = None
     seed: Annotated[int, Field(ge=0)] | None = None
     set: list[str] = []
-    metrics: Annotated[list[compare.SingleRun], Field(min_length=1)]
+    metrics: Annotated[list[evaluation.SingleRun], Field(min_length=1)]
     variants: list[Variant] = []
     parameters: dict[str, ParameterSpec] = {}
     random: RandomSpec | None = None
@@ -181,8 +182,8 @@ class SweepSpec(_Strict):
         if len(set(names)) != len(names):
             raise ValueError("variant names must differ")
         for k, m in enumerate(self.metrics):
-            inner = m.of if isinstance(m, compare.AttenuationMetric) else m
-            if isinstance(inner, compare.SpectralMetric) and inner.frequencies_hz is None:
+            inner = m.of if isinstance(m, evaluation.AttenuationMetric) else m
+            if isinstance(inner, evaluation.SpectralMetric) and inner.frequencies_hz is None:
                 raise ValueError(f"metrics[{k}]: a sweep's spectral metric needs frequencies_hz")
         return self
 
@@ -205,7 +206,7 @@ class Run:
     params: dict
     duration: float | None
     seed: int | None
-    metrics: tuple  # names and metric tables (``flexlink.compare``)
+    metrics: tuple  # names and metric tables (``flexlink.evaluation``)
     metric_names: tuple[str, ...]
 
 
@@ -371,7 +372,7 @@ def _reproduction(source: Path, spec: SweepSpec):
         return None
     path = source.parent / spec.reproduction
     try:
-        return compare.load(path)
+        return load_reproduction(path)
     except ScenarioError as exc:
         raise SweepError(f"{source}: reproduction: {exc}") from None
 
@@ -403,7 +404,7 @@ def execute(run: Run) -> dict:
         record = run_one(run.path, run.overrides, run.duration, run.seed)
         status, error, wall = record.status, record.error, record.wall_s
         if status == "ok":  # a metric the run has no value for (or does not compute) is null
-            data = compare.RunData(run.variant, record.result, record.metrics, {}, None)
+            data = evaluation.RunData(run.variant, record.result, record.metrics, {}, None)
             metrics = {name: _metric_value(record.metrics.get(m) if isinstance(m, str) else m.evaluate(data))
                        for m, name in zip(run.metrics, run.metric_names)}
     except Exception as exc:  # noqa: BLE001  (the worker must hand back a row)

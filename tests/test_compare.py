@@ -8,7 +8,8 @@ import pytest
 from conftest import ROOT, SCENARIOS
 from typer.testing import CliRunner
 
-from flexlink import cli, compare, metrics
+from flexlink import cli, compare, evaluation, metrics
+from flexlink import reproduction as reproduction_file
 
 PD = SCENARIOS / "seed004_single_link_pd_chain.toml"
 KP, STEP = 2.0, 0.7853981633974483  # the PD scenario's motor-side K_p and its 45 deg step
@@ -129,34 +130,34 @@ def test_a_missing_scenario_or_a_bad_override_is_named_by_its_run(tmp_path):
 
 
 def test_tolerances():
-    assert compare.Tolerance(rel=0.3).passes(1.29, 1.0) and not compare.Tolerance(rel=0.3).passes(1.31, 1.0)
-    assert compare.Tolerance(abs=2).passes(0.2, 2.2) and not compare.Tolerance(abs=2).passes(4.3, 2.2)
-    assert compare.Tolerance(min=90).passes(90.0, 100) and not compare.Tolerance(min=90).passes(89.9, 100)
-    assert compare.Tolerance(max=0.5).passes(0.0, 0.04) and not compare.Tolerance(max=0.5).passes(0.6, 0.04)
-    assert not compare.Tolerance(rel=1.0).passes(None, 1.0)  # undefined fails
-    assert compare.Tolerance(rel=0.3, min=0).text() == "±30 %, >= 0"
+    assert reproduction_file.Tolerance(rel=0.3).passes(1.29, 1.0) and not reproduction_file.Tolerance(rel=0.3).passes(1.31, 1.0)
+    assert reproduction_file.Tolerance(abs=2).passes(0.2, 2.2) and not reproduction_file.Tolerance(abs=2).passes(4.3, 2.2)
+    assert reproduction_file.Tolerance(min=90).passes(90.0, 100) and not reproduction_file.Tolerance(min=90).passes(89.9, 100)
+    assert reproduction_file.Tolerance(max=0.5).passes(0.0, 0.04) and not reproduction_file.Tolerance(max=0.5).passes(0.6, 0.04)
+    assert not reproduction_file.Tolerance(rel=1.0).passes(None, 1.0)  # undefined fails
+    assert reproduction_file.Tolerance(rel=0.3, min=0).text() == "±30 %, >= 0"
 
 
 def test_the_shipped_reproductions_load():
     for path in sorted((ROOT / "reproductions").glob("*.toml")):
-        loaded = compare.load(path)
+        loaded = reproduction_file.load(path)
         assert all(loaded.scenario_path(r).is_file() for r in loaded.reproduction.runs)
         assert not math.isnan(sum(r.paper for r in loaded.reproduction.rows))
 
 
-def synthetic_run(name: str, amplitude_late: float) -> compare.RunData:
+def synthetic_run(name: str, amplitude_late: float) -> evaluation.RunData:
     """A run whose channel "sensors/x" is 1.0 sin(2 pi 5 t) + 0.2 sin(2 pi 31 t) over 0-2 s and
     ``amplitude_late`` times that over 2-4 s, sampled at 1 kHz; the model's modes 5.1 / 30 Hz."""
     from flexlink.loop import Result, Series
 
     t = np.arange(0, 4, 1e-3)
     y = np.where(t < 2, 1.0, amplitude_late) * (np.sin(2 * np.pi * 5 * t) + 0.2 * np.sin(2 * np.pi * 31 * t))
-    return compare.RunData(name, Result({"sensors/x": Series(t, y)}, 4.0, np.zeros(1), np.zeros(1)), {},
+    return evaluation.RunData(name, Result({"sensors/x": Series(t, y)}, 4.0, np.zeros(1), np.zeros(1)), {},
                            {"beam": [5.1, 30.0]}, "beam")
 
 
 def row_value(metric: dict, run="b", baseline="a"):
-    rep = compare.Reproduction.model_validate({
+    rep = reproduction_file.Reproduction.model_validate({
         "name": "s", "baseline": baseline, "runs": {"a": {"scenario": "x"}, "b": {"scenario": "x"}},
         "rows": [{"run": run, "metric": metric, "paper": 0, "tolerance": {"abs": 1}, "source": "-"}]})
     runs = {"a": synthetic_run("a", 1.0), "b": synthetic_run("b", 0.25)}
@@ -192,8 +193,8 @@ def test_amplitude_error_row_compares_two_series_of_one_run():
     q = lambda t: np.sin(2 * np.pi * 2 * t)  # noqa: E731
     result = Result({"sensors/q": Series(t_ref, q(t_ref)), "controllers/e/q": Series(t, np.where(t < 1, 1.0, 0.9) * q(t))},
                     2.0, np.zeros(1), np.zeros(1))
-    run = compare.RunData("r", result, {}, {}, None)
-    rep = compare.Reproduction.model_validate({
+    run = evaluation.RunData("r", result, {}, {}, None)
+    rep = reproduction_file.Reproduction.model_validate({
         "name": "s", "runs": {"r": {"scenario": "x"}},
         "rows": [{"run": "r", "metric": {"kind": "amplitude_error", "series": "controllers/e/q", "reference": "sensors/q",
                                          "t1": t1}, "paper": 10, "tolerance": {"max": 15}, "source": "-"}

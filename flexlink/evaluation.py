@@ -1,0 +1,219 @@
+"""Layer 7: evaluating runs, what ``compare`` (reproductions) and ``sweep`` share.
+
+The metric language of a reproduction's row and a sweep's kept metric (``metric``): a name of
+``flexlink.metrics.evaluate`` (a number), or a table by ``kind``:
+
+* ``window``: ``stat`` (rms, peak = max |y|, mean, mean_abs, peak_to_peak) of ``series`` (a key
+  of the run's result: ``sensors/<channel>``, ``actuators/<name>``) over [``t0``, ``t1``] s;
+* ``spectral_peak``: the frequency [Hz] of the Welch PSD peak of ``series`` nearest target
+  ``mode`` (1-based) among ``frequencies_hz`` (default: the model's in-plane bending modes of
+  ``link``), over [t0, t1], Welch segments of ``segment`` s (default half the window);
+  ``mode_amplitude``: the height of that peak in the amplitude spectrum (a sine of amplitude a
+  shows a), the amplitude at a mode;
+* ``attenuation``: 100 (1 - m_after / m_before) [%] of a ``window`` / ``mode_amplitude`` metric
+  ``of`` between the windows ``before`` and ``after`` ([t0, t1]) of one run;
+* ``amplitude_error``: seed 002's maximum amplitude error [%] of an estimate ``series`` against
+  a ``reference`` series of the same run (an estimator's output against a true value the rig
+  measures independently, e.g. ``modal_coordinate`` sensors), 100 max |series - reference| /
+  max |reference| over [t0, t1] at the estimate's instants (``metrics.amplitude_error_pct``);
+
+and, across the runs of a reproduction:
+
+* ``reduction``: 100 (1 - m / m_baseline) [%] of the metric ``of`` of this run against the run
+  ``baseline`` (default: the file's);
+* ``difference``: the metric ``of`` of this run minus that of the run ``minus``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Annotated, Literal, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
+
+from flexlink import metrics
+from flexlink.metrics import Undefined
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+Window = tuple[float, float]
+
+
+# ---- metrics of one run -------------------------------------------------------------------
+class WindowMetric(_Strict):
+    kind: Literal["window"]
+    series: str
+    stat: Literal[metrics.WINDOW_STATS] = "peak"
+    t0: float | None = None
+    t1: float | None = None
+
+    def label(self) -> str:
+        return f"{self.stat}({self.series}{_span(self.t0, self.t1)})"
+
+    def evaluate(self, run: RunData, t0=None, t1=None):
+        t, y = run.series(self.series)
+        return metrics.window_stat(t, y, self.stat, self.t0 if t0 is None else t0, self.t1 if t1 is None else t1)
+
+
+class SpectralMetric(_Strict):
+    kind: Literal["spectral_peak", "mode_amplitude"]
+    series: str
+    mode: Annotated[int, Field(ge=1)] = 1
+    frequencies_hz: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=1)] | None = None
+    link: str | None = None
+    t0: float | None = None
+    t1: float | None = None
+    segment: Annotated[float, Field(gt=0)] | None = None
+
+    @model_validator(mode="after")
+    def _mode(self):
+        if self.frequencies_hz is not None and self.mode > len(self.frequencies_hz):
+            raise ValueError(f"mode {self.mode}: frequencies_hz has {len(self.frequencies_hz)} entries")
+        return self
+
+    def label(self) -> str:
+        among = "model" if self.frequencies_hz is None else "/".join(f"{f:g}" for f in self.frequencies_hz)
+        return f"{self.kind}({self.series}, mode {self.mode} of {among} Hz{_span(self.t0, self.t1)})"
+
+    def evaluate(self, run: RunData, t0=None, t1=None):
+        t, y = metrics.window(*run.series(self.series), self.t0 if t0 is None else t0, self.t1 if t1 is None else t1)
+        if len(t) < 8:
+            return Undefined(f"{len(t)} samples in the window: too few for a spectrum")
+        targets = self.frequencies_hz or run.model_hz(self.link, self.mode)
+        if isinstance(targets, Undefined):
+            return targets
+        if self.kind == "spectral_peak":
+            f, p = metrics.welch_psd(t, y, self.segment)
+        else:
+            f, p = metrics.amplitude_spectrum(t, y)
+        found = metrics.nearest_peaks(f, p, targets)[self.mode - 1]
+        if isinstance(found, Undefined):
+            return found
+        return found[0] if self.kind == "spectral_peak" else found[1]
+
+
+class AttenuationMetric(_Strict):
+    kind: Literal["attenuation"]
+    of: Annotated[Union[WindowMetric, SpectralMetric], Field(discriminator="kind")]
+    before: Window
+    after: Window
+
+    def label(self) -> str:
+        return f"attenuation({self.of.label()}, {_window(self.before)} -> {_window(self.after)} s)"
+
+    def evaluate(self, run: RunData):
+        return metrics.reduction_pct(self.of.evaluate(run, *self.after), self.of.evaluate(run, *self.before))
+
+
+class AmplitudeErrorMetric(_Strict):
+    kind: Literal["amplitude_error"]
+    series: str  # the estimate
+    reference: str  # the true value, an independent series of the same run
+    t0: float | None = None
+    t1: float | None = None
+
+    def label(self) -> str:
+        return f"amplitude_error({self.series} vs {self.reference}{_span(self.t0, self.t1)})"
+
+    def evaluate(self, run: RunData):
+        return metrics.amplitude_error_pct(*run.series(self.series), *run.series(self.reference), self.t0, self.t1)
+
+
+def _tag(value) -> str | None:
+    """The union member a metric table validates as: its ``kind``; a string names a metric."""
+    if isinstance(value, str):
+        return "name"
+    return value.get("kind") if isinstance(value, dict) else getattr(value, "kind", None)
+
+
+def _metrics(*classes) -> object:
+    """A union of a metric name and the metric tables ``classes``, told apart by ``_tag``, so a
+    bad table is reported against its own keys."""
+    members = [Annotated[str, Tag("name")]]
+    for cls in classes:
+        members += [Annotated[cls, Tag(kind)] for kind in cls.model_fields["kind"].annotation.__args__]
+    return Annotated[Union[tuple(members)], Discriminator(_tag)]
+
+
+SingleRun = _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric)
+
+
+def label(spec) -> str:
+    return spec if isinstance(spec, str) else spec.label()
+
+
+def _span(t0, t1) -> str:
+    return "" if t0 is None and t1 is None else f", {_window((t0, t1))} s"
+
+
+def _window(w) -> str:
+    return f"{'' if w[0] is None else f'{w[0]:g}'}-{'' if w[1] is None else f'{w[1]:g}'}"
+
+
+# ---- metrics across runs ------------------------------------------------------------------
+class ReductionMetric(_Strict):
+    kind: Literal["reduction"]
+    of: SingleRun
+    baseline: str | None = None
+
+    def label(self, baseline: str | None = None) -> str:
+        return f"reduction({label(self.of)} vs {self.baseline or baseline})"
+
+
+class DifferenceMetric(_Strict):
+    kind: Literal["difference"]
+    of: _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric, ReductionMetric)
+    minus: str
+
+    def label(self, baseline: str | None = None) -> str:
+        inner = self.of.label(baseline) if isinstance(self.of, ReductionMetric) else label(self.of)
+        return f"{inner} minus {self.minus}"
+
+
+RowMetric = _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric, ReductionMetric,
+                     DifferenceMetric)
+
+
+
+@dataclass
+class RunData:
+    """What a worker hands back of one run: its result, and the model modes its rig has."""
+
+    name: str
+    result: object
+    named: dict
+    modes_hz: dict[str, list[float]]
+    default_link: str | None
+    wall_s: float = 0.0
+    warnings: list[str] = field(default_factory=list)
+
+    def series(self, key: str) -> tuple[np.ndarray, np.ndarray]:
+        if key not in self.result.series:
+            raise KeyError(f"no series {key!r} in run {self.name} (has: {', '.join(sorted(self.result.keys()))})")
+        return self.result.t(key), self.result[key]
+
+    def model_hz(self, link: str | None, mode: int):
+        name = link or self.default_link
+        if name is None:
+            return Undefined(f"the rig has links {', '.join(self.modes_hz)}: name one with link = ...")
+        if name not in self.modes_hz:
+            return Undefined(f"no link {name!r}")
+        hz = self.modes_hz[name]
+        return hz if len(hz) >= mode else Undefined(f"link {name} reports {len(hz)} modes, not {mode}")
+
+
+def leaves(m):
+    """The metric tables on series (window, spectral, amplitude error) inside a row's metric."""
+    if isinstance(m, (WindowMetric, SpectralMetric, AmplitudeErrorMetric)):
+        yield m
+    elif isinstance(m, (AttenuationMetric, ReductionMetric, DifferenceMetric)):
+        yield from leaves(m.of)
+
+
+def keys(leaf) -> list[str]:
+    """The series a leaf metric reads."""
+    return [leaf.series, leaf.reference] if isinstance(leaf, AmplitudeErrorMetric) else [leaf.series]
