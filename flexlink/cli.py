@@ -221,7 +221,7 @@ def run(path: ScenarioArg,
         set_: SetOpt = None) -> None:
     """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON.
     Exit status: 0 done, 2 bad input, 3 the simulation diverged, 130/143 interrupted."""
-    from flexlink import budget, metrics, recording
+    from flexlink import budget, metrics, recording, report_text
     from flexlink.runner import Watchers, run_one
 
     sinks = [flag for flag, given in (("--save", save), ("--spawn", spawn), ("--connect", connect)) if given]
@@ -262,7 +262,7 @@ def run(path: ScenarioArg,
         print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
     for message in lost:
         print(f"flexlink: warning: {message}; the metrics are kept", file=sys.stderr)
-    rows = metrics.comparison(record.metrics, record.paper)
+    rows = report_text.paper_table(metrics.paper_rows(record.metrics, record.paper))
     if rows:
         _print_metrics(rows)
     else:
@@ -589,7 +589,7 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
              plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw the runs side by side into FILE.png.")] = None,
              strict: Annotated[bool, typer.Option("--strict", help="Exit 1 if a row fails.")] = False) -> None:
     """Rerun a paper's experiments and print simulated vs paper, with tolerances and sources."""
-    from flexlink import compare, metrics, reproduction
+    from flexlink import compare, report_text, reproduction
 
     loaded = _checked(path, lambda: reproduction.load(path))
     if save is not None:
@@ -610,12 +610,12 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
         table = Table(title=f"{result.reproduction}: {result.passed} passed, {result.failed} failed")
         for col in ("run", "metric", "simulated", "paper", "tolerance", "pass", "source"):
             table.add_column(col, justify="right" if col in ("simulated", "paper") else "left", overflow="fold")
-        for row in report["rows"]:
-            table.add_row(row["run"], row["metric"], metrics.text(row["simulated"]), metrics.text(row["paper"]),
-                          compare.tolerance_text(row["tolerance"]),
-                          {True: "pass", False: "FAIL", None: "-"}[row["pass"]], row["source"])
+        for row in result.rows:
+            table.add_row(row.run, row.metric, report_text.value(row.simulated), report_text.value(row.paper),
+                          report_text.tolerance(row.tolerance), {True: "pass", False: "FAIL", None: "-"}[row.passes],
+                          row.source)
         console.print(table)
-        for note in report["notes"]:
+        for note in result.notes:
             print(f"note: {note}")
     if strict and result.failed:
         raise typer.Exit(1)

@@ -10,12 +10,11 @@ metric is undefined for the run fails, with the reason in the notes.
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
-from flexlink import evaluation, files, metrics
+from flexlink import evaluation, metrics
 from flexlink.errors import keyed
 from flexlink.metrics import Undefined
 from flexlink.reproduction import Loaded, Reproduction, Row, Tolerance
@@ -25,66 +24,44 @@ WORKERS = 2
 
 # ---- running ------------------------------------------------------------------------------
 @dataclass
-class Task:
-    name: str
-    scenario: Path
-    overrides: list[str]
-    duration: float | None
-    seed: int | None
-    modes: int  # how many model modes of each link the rows ask for (0: none, skip the modal analysis)
-    source: str  # the reproduction file, for errors
-    save: Path | None = None
+class RowResult:
+    """One row of the comparison: the simulated value (None: undefined, the reason in the
+    notes) beside the paper's; ``passes`` is None for a row without a tolerance (not gated)."""
 
+    run: str
+    metric: str  # the row's label
+    simulated: float | None
+    paper: float
+    tolerance: Tolerance | None
+    passes: bool | None
+    source: str
 
-def execute(task: Task) -> evaluation.RunData:
-    """Run one scenario (``runner.run_one``) and keep what the rows need; with ``task.save``,
-    its recording is written there (one process per call from ``compare``)."""
-    from flexlink.runner import run_one
-
-    built = {}
-
-    @contextmanager
-    def watch(exp):
-        built["exp"] = exp
-        if task.save is None:
-            yield None
-            return
-        from flexlink import recording
-
-        with files.atomic_output(task.save) as tmp, recording.record(exp, save=tmp) as recorder:
-            yield recorder
-
-    record = run_one(task.scenario, task.overrides, task.duration, task.seed, watch=watch)
-    if not record.ok:
-        raise keyed(task.source, f"runs.{task.name}", record.error)
-    exp = built["exp"]
-    modes = {}
-    for link in exp.rig.links if task.modes else ():
-        m, bending = exp.rig.bending_modes(link)
-        modes[link] = m.hz[bending[: max(task.modes, exp.scenario.links[link].modes)]].tolist()
-    default = next(iter(exp.rig.links)) if len(exp.rig.links) == 1 else None
-    return evaluation.RunData(task.name, record.result, record.metrics, modes, default, record.wall_s, record.warnings)
+    def to_json(self) -> dict:
+        return {"run": self.run, "metric": self.metric, "simulated": self.simulated, "paper": self.paper,
+                "tolerance": None if self.tolerance is None else self.tolerance.model_dump(exclude_none=True),
+                "pass": self.passes, "source": self.source}
 
 
 @dataclass
 class Comparison:
-    """The comparison as data: rows of {run, metric, simulated, paper, tolerance, pass, source}."""
+    """The comparison as data: its rows, the notes (the runs' warnings, undefined rows' reasons)
+    and the runs."""
 
     reproduction: str
-    rows: list[dict]
+    rows: list[RowResult]
     notes: list[str]
     runs: dict[str, evaluation.RunData]
 
     @property
     def passed(self) -> int:
-        return sum(r["pass"] is True for r in self.rows)
+        return sum(r.passes is True for r in self.rows)
 
     @property
     def failed(self) -> int:
-        return sum(r["pass"] is False for r in self.rows)
+        return sum(r.passes is False for r in self.rows)
 
     def to_json(self) -> dict:
-        return {"reproduction": self.reproduction, "rows": self.rows, "passed": self.passed,
+        return {"reproduction": self.reproduction, "rows": [r.to_json() for r in self.rows], "passed": self.passed,
                 "failed": self.failed, "notes": self.notes}
 
 
@@ -123,43 +100,42 @@ def _row_value(rep: Reproduction, row: Row, runs: dict[str, evaluation.RunData],
 
 
 def compare(loaded: Loaded, save: Path | None = None, workers: int = WORKERS) -> Comparison:
-    """Run every run of the reproduction (``workers`` processes) and evaluate its rows."""
+    """Run every run of the reproduction (``workers`` processes) and evaluate its rows; a run
+    that fails is an error naming it (``runs.<name>``)."""
     rep = loaded.reproduction
-    modes = max([leaf.mode for r in rep.rows for leaf in evaluation.leaves(r.metric)
-                 if isinstance(leaf, evaluation.SpectralMetric) and leaf.frequencies_hz is None] + [0])
-    tasks = [Task(name, loaded.scenario_path(name), list(spec.set), spec.duration, spec.seed, modes, loaded.source,
-                  save / f"{name}.rrd" if save else None) for name, spec in rep.runs.items()]
+    modes = evaluation.modes_needed(r.metric for r in rep.rows)
+    tasks = [evaluation.Task(name, str(loaded.scenario_path(name)), tuple(spec.set), spec.duration, spec.seed, modes,
+                             save / f"{name}.rrd" if save else None) for name, spec in rep.runs.items()]
+    done = {}
     if workers > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(max_workers=min(workers, len(tasks), os.cpu_count() or 1)) as pool:
-            futures = [pool.submit(execute, task) for task in tasks]
-            try:
-                done = [f.result() for f in futures]
-            except BaseException:  # a bad run (or ^C): the runs not started yet are not started
-                for f in futures:
-                    f.cancel()
-                raise
+        with closing(evaluation.in_processes(evaluation.run, tasks, min(workers, len(tasks), os.cpu_count() or 1))) as finished:
+            for task, data in finished:  # a bad run (or ^C): the runs not started yet are not started
+                done[task.name] = _succeeded(loaded, task, data)
     else:
-        done = [execute(t) for t in tasks]
-    runs = {d.name: d for d in done}
+        done = {task.name: _succeeded(loaded, task, evaluation.run(task)) for task in tasks}
+    runs = {name: done[name] for name in rep.runs}
     rows, notes = [], []
     for name in runs:
-        notes += [f"{name}: {w}" for w in runs[name].warnings]
+        notes += [f"{name}: {w}" for w in runs[name].record.warnings]
     for i, row in enumerate(rep.rows):
         value = _row_value(rep, row, runs, loaded.source, f"rows[{i}].metric")
         label = rep.label(row)
         if isinstance(value, Undefined):
             notes.append(f"rows[{i}] {row.run} {label}: {value.reason}")
         simulated = None if isinstance(value, Undefined) else float(value)
-        rows.append({"run": row.run, "metric": label, "simulated": simulated, "paper": row.paper,
-                     "tolerance": None if row.tolerance is None else row.tolerance.model_dump(exclude_none=True),
-                     "pass": None if row.tolerance is None else row.tolerance.passes(simulated, row.paper),
-                     "source": row.source})
+        rows.append(RowResult(row.run, label, simulated, row.paper, row.tolerance,
+                              None if row.tolerance is None else row.tolerance.passes(simulated, row.paper), row.source))
     return Comparison(rep.name, rows, notes, runs)
 
 
-def tolerance_text(tolerance: dict | None) -> str:
-    """A row's tolerance as a table shows it (``±30 %``, ``>= 90``; ``reported``: not gated)."""
-    return "reported" if tolerance is None else Tolerance.model_validate(tolerance).text()
+def _succeeded(loaded: Loaded, task: evaluation.Task, data) -> evaluation.RunData:
+    """The run's data; its failure (a bad scenario, a diverged run, a worker that died) as an
+    error naming the run."""
+    if isinstance(data, evaluation.WorkerDied):
+        raise keyed(loaded.source, f"runs.{task.name}", data.reason)
+    if not data.record.ok:
+        raise keyed(loaded.source, f"runs.{task.name}", data.record.error)
+    return data
 
 
 # ---- the paper's figures, side by side ----------------------------------------------------

@@ -22,18 +22,29 @@ and, across the runs of a reproduction:
 * ``reduction``: 100 (1 - m / m_baseline) [%] of the metric ``of`` of this run against the run
   ``baseline`` (default: the file's);
 * ``difference``: the metric ``of`` of this run minus that of the run ``minus``.
+
+Runs are made by one worker (``run``: a ``Task`` in, ``RunData`` out) on one process pool
+(``in_processes``), for reproductions and sweeps alike.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Annotated, Literal, Union
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar, Union
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
 
-from flexlink import metrics
+from flexlink import files, metrics
 from flexlink.metrics import Undefined
+
+if TYPE_CHECKING:
+    from flexlink.runner import RunRecord
+
+Item = TypeVar("Item")
 
 
 class _Strict(BaseModel):
@@ -181,28 +192,32 @@ RowMetric = _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeE
 
 @dataclass
 class RunData:
-    """What a worker hands back of one run: its result, and the model modes its rig has."""
+    """One run a metric is evaluated on: its name and its record (``runner.RunRecord``: the
+    result, the named metrics, the links' modes when asked for)."""
 
     name: str
-    result: object
-    named: dict
-    modes_hz: dict[str, list[float]]
-    default_link: str | None
-    wall_s: float = 0.0
-    warnings: list[str] = field(default_factory=list)
+    record: RunRecord
+
+    @property
+    def named(self) -> dict:
+        return self.record.metrics
 
     def series(self, key: str) -> tuple[np.ndarray, np.ndarray]:
-        if key not in self.result.series:
-            raise KeyError(f"no series {key!r} in run {self.name} (has: {', '.join(sorted(self.result.keys()))})")
-        return self.result.t(key), self.result[key]
+        result = self.record.result
+        if key not in result.series:
+            raise KeyError(f"no series {key!r} in run {self.name} (has: {', '.join(sorted(result.keys()))})")
+        return result.t(key), result[key]
 
     def model_hz(self, link: str | None, mode: int):
-        name = link or self.default_link
+        """The model's bending frequencies of ``link`` (default: the rig's one link), at least
+        ``mode`` of them."""
+        modes = self.record.modes
+        name = link or (next(iter(modes)) if len(modes) == 1 else None)
         if name is None:
-            return Undefined(f"the rig has links {', '.join(self.modes_hz)}: name one with link = ...")
-        if name not in self.modes_hz:
+            return Undefined(f"the rig has links {', '.join(modes)}: name one with link = ...")
+        if name not in modes:
             return Undefined(f"no link {name!r}")
-        hz = self.modes_hz[name]
+        hz = modes[name].model_hz
         return hz if len(hz) >= mode else Undefined(f"link {name} reports {len(hz)} modes, not {mode}")
 
 
@@ -217,3 +232,78 @@ def leaves(m):
 def keys(leaf) -> list[str]:
     """The series a leaf metric reads."""
     return [leaf.series, leaf.reference] if isinstance(leaf, AmplitudeErrorMetric) else [leaf.series]
+
+
+def modes_needed(specs) -> int:
+    """How many model modes of each link the metrics ``specs`` read (the highest ``mode`` of a
+    spectral metric without ``frequencies_hz``; 0: none, no modal analysis)."""
+    return max([leaf.mode for spec in specs for leaf in leaves(spec)
+                if isinstance(leaf, SpectralMetric) and leaf.frequencies_hz is None] + [0])
+
+
+# ---- running ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Task:
+    """One run to make: the scenario at ``path`` with ``--set`` style ``overrides``, ``duration``
+    and ``seed`` (None: the scenario's), the model modes its metrics read (``modes_needed``) and
+    the recording to write (None: none)."""
+
+    name: str
+    path: str
+    overrides: tuple[str, ...] = ()
+    duration: float | None = None
+    seed: int | None = None
+    modes: int = 0
+    save: Path | None = None
+
+
+def run(task: Task) -> RunData:
+    """Run one task (``runner.run_one``, never raising for a bad scenario: the record says):
+    the worker of ``compare`` and ``sweep``."""
+    from flexlink.runner import run_one
+
+    watch = None
+    if task.save is not None:
+        @contextmanager
+        def watch(exp):
+            from flexlink import recording
+
+            with files.atomic_output(task.save) as tmp, recording.record(exp, save=tmp) as recorder:
+                yield recorder
+
+    return RunData(task.name, run_one(task.path, task.overrides, task.duration, task.seed, watch=watch,
+                                      modes=task.modes))
+
+
+@dataclass(frozen=True)
+class WorkerDied:
+    """What ``in_processes`` hands back for an item whose worker process died."""
+
+    reason: str
+
+
+def warm() -> None:
+    """Worker start: import the loop once, not in the first run."""
+    import flexlink.loop  # noqa: F401
+
+
+def in_processes(work: Callable[[Item], Any], items: list[Item], workers: int) -> Iterator[tuple[Item, Any]]:
+    """(item, ``work(item)``) for each item as it finishes, on a pool of ``workers`` processes
+    (forkserver, the loop and ``work``'s module imported once per worker); an item whose process
+    died comes with ``WorkerDied``. Leaving early (an error, ^C) drops the items not started."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["flexlink.loop", work.__module__])
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=warm)
+    try:
+        futures = {pool.submit(work, item): item for item in items}
+        for future in as_completed(futures):
+            try:
+                yield futures[future], future.result()
+            except BrokenProcessPool as exc:
+                yield futures[future], WorkerDied(f"worker process died: {exc}")
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)

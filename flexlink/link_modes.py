@@ -31,6 +31,10 @@ def analytic_root(rig: Rig, name: str) -> tuple[analytic.End, str]:
 
 def analytic_modes(rig: Rig, name: str, n: int | None = None) -> analytic.Modes:
     """The first ``n`` (default: the link's ``modes``) analytic modes of link ``name``, with the
-    root of ``analytic_root`` and the declared tip."""
+    root of ``analytic_root`` and the declared tip; computed once per compiled rig and shared
+    (``Rig.derived``) by the metrics, the recording, the sensors and the controllers."""
     spec = rig.scenario.links[name]
-    return analytic.modes(spec.beam(), analytic_root(rig, name)[0], spec.tip.end(), n or spec.modes)
+    key = ("analytic_modes", name, n or spec.modes)
+    if key not in rig.derived:
+        rig.derived[key] = analytic.modes(spec.beam(), analytic_root(rig, name)[0], spec.tip.end(), n or spec.modes)
+    return rig.derived[key]

@@ -359,29 +359,19 @@ def error_pct(ours: Value, paper) -> float | list[float | None] | None:
     return None
 
 
-def paper_rows(metrics: dict[str, Value], paper: dict) -> list[dict]:
-    """Every metric and every paper figure: {metric, simulated, paper, error_pct} (data; the
-    front ends format it)."""
+@dataclass(frozen=True)
+class PaperRow:
+    """A metric beside the paper's figure: either may be missing (None); ``error_pct`` as
+    ``error_pct`` gives it."""
+
+    metric: str
+    simulated: Value | None
+    paper: object
+    error_pct: float | list[float | None] | None
+
+
+def paper_rows(metrics: dict[str, Value], paper: dict) -> list[PaperRow]:
+    """Every metric and every paper figure, the metrics first (data; the front ends format it)."""
     names = list(metrics) + [k for k in paper if k not in metrics]
-    return [{"metric": k, "simulated": metrics.get(k), "paper": paper.get(k),
-             "error_pct": error_pct(metrics[k], paper[k]) if k in metrics and k in paper else None} for k in names]
-
-
-def text(value, digits: int = 4, signed: bool = False) -> str:
-    """A value as a table shows it: numbers to ``digits`` significant digits, lists in brackets,
-    "-" for none or undefined."""
-    if value is None or isinstance(value, Undefined):
-        return "-"
-    if isinstance(value, str):
-        return value
-    if isinstance(value, bool):
-        return str(value).lower()
-    if isinstance(value, list):
-        return "[" + ", ".join(text(v, digits, signed) for v in value) + "]"
-    return f"{value:+.{digits}g}" if signed else f"{value:.{digits}g}"
-
-
-def comparison(metrics: dict[str, Value], paper: dict) -> list[tuple[str, str, str, str]]:
-    """``paper_rows`` as text (metric, simulated, paper, error %)."""
-    return [(r["metric"], text(r["simulated"]), text(r["paper"]),
-             "" if r["error_pct"] is None else text(r["error_pct"], 3, signed=True)) for r in paper_rows(metrics, paper)]
+    return [PaperRow(k, metrics.get(k), paper.get(k), error_pct(metrics[k], paper[k]) if k in metrics and k in paper else None)
+            for k in names]

@@ -36,7 +36,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from flexlink import metrics
+from flexlink import metrics, report_text
 from flexlink.link_modes import analytic_modes
 from flexlink.links.base import modal_projection
 
@@ -192,7 +192,7 @@ class Recorder:
                     f, a = f[f <= self.band], a[f <= self.band]
                     s.log(f"/spectrum/{_part(channel)}", rr.BarChart(a.astype(np.float32), abscissa=f.astype(np.float32)),
                           static=True)
-        rows = metrics.comparison(values, self.exp.scenario.paper)
+        rows = report_text.paper_table(metrics.paper_rows(values, self.exp.scenario.paper))
         table = ["| metric | simulated | paper | error % |", "|---|---|---|---|"]
         table += ["| " + " | ".join(row) + " |" for row in rows]
         s.log("/metrics", rr.TextDocument("\n".join(table), media_type=rr.MediaType.MARKDOWN), static=True)

@@ -82,18 +82,6 @@ class Tolerance(_Strict):
                   self.max is None or simulated <= self.max]
         return all(checks)
 
-    def text(self) -> str:
-        parts = []
-        if self.rel is not None:
-            parts.append(f"±{100 * self.rel:g} %")
-        if self.abs is not None:
-            parts.append(f"±{self.abs:g}")
-        if self.min is not None:
-            parts.append(f">= {self.min:g}")
-        if self.max is not None:
-            parts.append(f"<= {self.max:g}")
-        return ", ".join(parts)
-
 
 class RunSpec(_Strict):
     scenario: str

@@ -55,6 +55,9 @@ class Rig:
     data: mujoco.MjData
     links: dict[str, Link]
     mount_joints: dict[str, list[str]] = field(default_factory=dict)
+    # what is derived from the compiled model, computed once and shared (the analytic modes of
+    # ``link_modes.analytic_modes`` by link and number); ``recompile`` empties it
+    derived: dict = field(default_factory=dict, repr=False, compare=False)
 
     def _free_mount_dofs(self, name: str) -> list[int]:
         """Dofs of the link's mount joints that are free to vibrate: a joint with Coulomb
@@ -96,6 +99,7 @@ class Rig:
         """Compile the (edited) spec again and rebind the links; fresh data at qpos0."""
         self.model = _compile(self.spec, self.links)
         self.data = mujoco.MjData(self.model)
+        self.derived.clear()
 
     @property
     def integrator(self) -> str:

@@ -22,6 +22,16 @@ if TYPE_CHECKING:
 
 
 @dataclass
+class LinkModes:
+    """A link's in-plane bending frequencies [Hz]: the model's (``Rig.bending_modes``, pinned
+    tips held exactly) and the analytic Euler-Bernoulli ones of its ``modes``, the basis of its
+    modal coordinates (``link_modes.analytic_modes``)."""
+
+    model_hz: list[float]
+    analytic_hz: list[float]
+
+
+@dataclass
 class RunRecord:
     """The outcome of one run: ``status`` is "ok", "invalid" or "diverged" (``error`` then
     holds the one-line message); ``wall_s`` covers building and running."""
@@ -38,6 +48,7 @@ class RunRecord:
     result: Result | None = None
     wall_s: float = 0.0
     warnings: list[str] = field(default_factory=list)  # e.g. too short to resolve the modes
+    modes: dict[str, LinkModes] = field(default_factory=dict)  # by link, when ``run_one`` is asked for them
 
     @property
     def ok(self) -> bool:
@@ -90,12 +101,14 @@ class Watchers(Watcher):
 def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | None = None,
             seed: int | None = None, *,
             watch: Callable[[Experiment], AbstractContextManager[Watcher | None]] | None = None,
-            wall_limit_s: float | None = None) -> RunRecord:
+            wall_limit_s: float | None = None, modes: int = 0) -> RunRecord:
     """Build and run the scenario at ``path`` with ``--set`` style ``overrides`` for
     ``duration`` [s] (default: the scenario's) with ``seed`` (default: ``simulation.seed``).
     ``watch(experiment)`` may open a context that yields a ``Watcher`` for the run. A duration
     that takes no step, or an estimated wall time beyond ``wall_limit_s`` (``flexlink.budget``;
-    None: no limit), is "invalid"; a run that diverges is "diverged" (``flexlink.divergence``)."""
+    None: no limit), is "invalid"; a run that diverges is "diverged" (``flexlink.divergence``).
+    With ``modes`` > 0 the record holds each link's bending frequencies (``LinkModes``: the first
+    ``modes`` of the model, at least the link's own ``modes``; 0: no modal analysis)."""
     from flexlink import budget, metrics  # the run's layers load with the first run, not with the CLI
     from flexlink.divergence import DivergenceError
     from flexlink.loop import Experiment
@@ -124,10 +137,22 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
             record.warnings = metrics.resolution_warnings(exp, record.duration)
             if watcher is not None:
                 watcher.finish(record.result, record.metrics)
+        if modes:
+            record.modes = {name: _link_modes(exp, name, modes) for name in exp.rig.links}
     except DivergenceError as exc:
         return _ended(record, str(exc), start, "diverged")
     record.wall_s = time.perf_counter() - start
     return record
+
+
+def _link_modes(exp: Experiment, name: str, n: int) -> LinkModes:
+    """The first max(n, the link's ``modes``) model bending frequencies of a link, and its
+    analytic ones."""
+    from flexlink.link_modes import analytic_modes
+
+    n = max(n, exp.scenario.links[name].modes)
+    model, bending = exp.rig.bending_modes(name)
+    return LinkModes(model.hz[bending[:n]].tolist(), analytic_modes(exp.rig, name).hz.tolist())
 
 
 def _model_error(path, exc: Exception) -> str:

@@ -29,9 +29,9 @@ seed. A kept metric is a name of ``flexlink.metrics`` or a single-run metric tab
 ``flexlink.evaluation`` (``{ kind = "window", series = "sensors/tip_accel.y", stat = "peak", t0 = 3,
 t1 = 4 }``), its column named by its label.
 
-Each run is ``flexlink.runner.run_one(scenario, overrides, duration, seed)`` on a worker; its
-row holds the run's index, a ``run_id``, the variant, the parameters, the kept metrics, status,
-error text, wall time, git commit and code version. The ``run_id`` is a SHA-256 of the scenario
+Each run is ``flexlink.evaluation.run`` (``runner.run_one(scenario, overrides, duration, seed)``)
+on a worker (``evaluation.in_processes``, or Dask); its row holds the run's index, a ``run_id``,
+the variant, the parameters, the kept metrics, status, error text, wall time, git commit and code version. The ``run_id`` is a SHA-256 of the scenario
 file's text, the overrides, duration, seed, the kept metrics and the code version (a hash of the
 package's sources and the arms' models), so rerunning a sweep into the same table runs only the
 rows it lacks. A failed run is a row (status "error" or "invalid", the message in ``error``).
@@ -181,10 +181,6 @@ class SweepSpec(_Strict):
         names = [v.name for v in self.variants]
         if len(set(names)) != len(names):
             raise ValueError("variant names must differ")
-        for k, m in enumerate(self.metrics):
-            inner = m.of if isinstance(m, evaluation.AttenuationMetric) else m
-            if isinstance(inner, evaluation.SpectralMetric) and inner.frequencies_hz is None:
-                raise ValueError(f"metrics[{k}]: a sweep's spectral metric needs frequencies_hz")
         return self
 
     @property
@@ -396,15 +392,14 @@ def _case(source: Path, spec: SweepSpec, reproduction, variant: Variant, key: st
 
 # ---- running one point (on a worker) -----------------------------------------------------------
 def execute(run: Run) -> dict:
-    """Run one point and return its row; never raises (a failure is a row)."""
-    from flexlink.runner import run_one
-
+    """Run one point (``evaluation.run``) and return its row; never raises (a failure is a row)."""
     metrics: dict[str, Any] = dict.fromkeys(run.metric_names)
     try:
-        record = run_one(run.path, run.overrides, run.duration, run.seed)
+        data = evaluation.run(evaluation.Task(run.variant, run.path, run.overrides, run.duration, run.seed,
+                                              evaluation.modes_needed(run.metrics)))
+        record = data.record
         status, error, wall = record.status, record.error, record.wall_s
         if status == "ok":  # a metric the run has no value for (or does not compute) is null
-            data = evaluation.RunData(run.variant, record.result, record.metrics, {}, None)
             metrics = {name: _metric_value(record.metrics.get(m) if isinstance(m, str) else m.evaluate(data))
                        for m, name in zip(run.metrics, run.metric_names)}
     except Exception as exc:  # noqa: BLE001  (the worker must hand back a row)
@@ -426,31 +421,15 @@ def row(run: Run, metrics: dict, status: str, error: str | None, wall_s: float) 
 
 
 # ---- backends: run points, yield rows as they finish ----------------------------------------------
-def _warm() -> None:
-    """Worker start: import the loop once, not in the first run."""
-    import flexlink.loop  # noqa: F401
-
-
 def local_pool(workers: int) -> Callable[[list[Run]], Iterator[dict]]:
-    """A process pool of ``workers`` processes (forkserver, the loop imported once per worker)."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
+    """A process pool of ``workers`` processes (``evaluation.in_processes``); a point whose
+    worker died is an error row."""
 
     def backend(runs: list[Run]) -> Iterator[dict]:
-        context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(["flexlink.loop", "flexlink.sweep"])
-        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_warm)
-        try:
-            futures = {pool.submit(execute, r): r for r in runs}
-            for future in as_completed(futures):
-                try:
-                    yield future.result()
-                except BrokenProcessPool as exc:
-                    yield row(futures[future], dict.fromkeys(futures[future].metric_names), "error",
-                              f"worker process died: {exc}", float("nan"))
-        finally:  # interrupted: drop the queued runs rather than wait for them
-            pool.shutdown(wait=False, cancel_futures=True)
+        for run, done in evaluation.in_processes(execute, runs, workers):
+            if isinstance(done, evaluation.WorkerDied):
+                done = row(run, dict.fromkeys(run.metric_names), "error", done.reason, float("nan"))
+            yield done
     return backend
 
 
@@ -469,7 +448,7 @@ def dask_cluster(address: str, workers: int) -> Callable[[list[Run]], Iterator[d
             cluster = address
         try:
             with Client(cluster) as client:
-                client.run(_warm)
+                client.run(evaluation.warm)
                 futures = client.map(execute, runs, pure=False)
                 for future in as_completed(futures):
                     yield future.result()

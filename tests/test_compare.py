@@ -8,8 +8,9 @@ import pytest
 from conftest import ROOT, SCENARIOS
 from typer.testing import CliRunner
 
-from flexlink import cli, compare, evaluation, metrics
+from flexlink import cli, compare, evaluation, metrics, report_text
 from flexlink import reproduction as reproduction_file
+from flexlink.runner import LinkModes, RunRecord
 
 PD = SCENARIOS / "seed004_single_link_pd_chain.toml"
 KP, STEP = 2.0, 0.7853981633974483  # the PD scenario's motor-side K_p and its 45 deg step
@@ -135,7 +136,7 @@ def test_tolerances():
     assert reproduction_file.Tolerance(min=90).passes(90.0, 100) and not reproduction_file.Tolerance(min=90).passes(89.9, 100)
     assert reproduction_file.Tolerance(max=0.5).passes(0.0, 0.04) and not reproduction_file.Tolerance(max=0.5).passes(0.6, 0.04)
     assert not reproduction_file.Tolerance(rel=1.0).passes(None, 1.0)  # undefined fails
-    assert reproduction_file.Tolerance(rel=0.3, min=0).text() == "±30 %, >= 0"
+    assert report_text.tolerance(reproduction_file.Tolerance(rel=0.3, min=0)) == "±30 %, >= 0"
 
 
 def test_the_shipped_reproductions_load():
@@ -152,8 +153,8 @@ def synthetic_run(name: str, amplitude_late: float) -> evaluation.RunData:
 
     t = np.arange(0, 4, 1e-3)
     y = np.where(t < 2, 1.0, amplitude_late) * (np.sin(2 * np.pi * 5 * t) + 0.2 * np.sin(2 * np.pi * 31 * t))
-    return evaluation.RunData(name, Result({"sensors/x": Series(t, y)}, 4.0, np.zeros(1), np.zeros(1)), {},
-                           {"beam": [5.1, 30.0]}, "beam")
+    result = Result({"sensors/x": Series(t, y)}, 4.0, np.zeros(1), np.zeros(1))
+    return evaluation.RunData(name, RunRecord("x", [], "ok", result=result, modes={"beam": LinkModes([5.1, 30.0], [5.0, 31.0])}))
 
 
 def row_value(metric: dict, run="b", baseline="a"):
@@ -193,7 +194,7 @@ def test_amplitude_error_row_compares_two_series_of_one_run():
     q = lambda t: np.sin(2 * np.pi * 2 * t)  # noqa: E731
     result = Result({"sensors/q": Series(t_ref, q(t_ref)), "controllers/e/q": Series(t, np.where(t < 1, 1.0, 0.9) * q(t))},
                     2.0, np.zeros(1), np.zeros(1))
-    run = evaluation.RunData("r", result, {}, {}, None)
+    run = evaluation.RunData("r", RunRecord("x", [], "ok", result=result))
     rep = reproduction_file.Reproduction.model_validate({
         "name": "s", "runs": {"r": {"scenario": "x"}},
         "rows": [{"run": "r", "metric": {"kind": "amplitude_error", "series": "controllers/e/q", "reference": "sensors/q",

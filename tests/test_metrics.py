@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from flexlink import metrics
+from flexlink import metrics, report_text
 
 ZETA, WN = 0.3, 2 * np.pi * 2.0
 WD = WN * np.sqrt(1 - ZETA**2)
@@ -66,8 +66,8 @@ def test_spectral_peaks_between_bins_ascending_and_above_the_floor():
 
 
 def test_comparison_with_the_paper():
-    rows = metrics.comparison({"a": 1.1, "b": [2.0, 3.3], "c": None},
-                              {"a": 1.0, "b": [2.0, 3.0], "d": "Table 3"})
+    rows = report_text.paper_table(metrics.paper_rows({"a": 1.1, "b": [2.0, 3.3], "c": None},
+                                                      {"a": 1.0, "b": [2.0, 3.0], "d": "Table 3"}))
     table = {r[0]: r[1:] for r in rows}
     assert table["a"] == ("1.1", "1", "+10")
     assert table["b"] == ("[2, 3.3]", "[2, 3]", "[+0, +10]")
