@@ -122,7 +122,7 @@ def mode_table(rig: Rig, name: str, n: int | None = None) -> dict:
     n = n or spec.modes
     modes, bending = rig.bending_modes(name)
     if n > len(bending):
-        raise ModesError(f"--modes {n}: link {name!r} ({spec.discretization}, {rig.links[name].elements} elements) "
+        raise ModesError(f"n = {n}: link {name!r} ({spec.discretization}, {rig.links[name].elements} elements) "
                          f"has {len(bending)} in-plane bending modes; ask for at most {len(bending)}")
     idx = bending[:n]
     model_hz = modes.hz[idx]

@@ -58,5 +58,5 @@ def check(exp, duration: float, key: str, limit_s: float | None = WALL_LIMIT_S) 
     budget = estimate(exp, duration)
     if budget.wall_s > limit_s:
         return (f"{source}: {key}: {duration:g} s at dt = {dt:g} s is {budget.describe()} "
-                f"(limit {limit_s / 60:g} min): shorten the run, raise simulation.dt, or give --force")
+                f"(limit {limit_s / 60:g} min): shorten the run, raise simulation.dt, or lift the wall-time limit")
     return None

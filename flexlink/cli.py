@@ -74,6 +74,24 @@ def fail(message: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
+def in_option_words(message: str, words: dict[str, str], leading: dict[str, str] | None = None) -> str:
+    """A library message in the command's words: each phrase of ``words`` (a key the library
+    names, e.g. ``: duration: ``) replaced by the command line's (``: --duration: ``), and a
+    leading argument name of ``leading`` (``spawn: ...``) by its option (``--spawn: ...``)."""
+    for word, option in (leading or {}).items():
+        if message.startswith(f"{word}: "):
+            message = option + message[len(word):]
+    for word, option in words.items():
+        message = message.replace(word, option)
+    return message
+
+
+# what run_one and the recording name, as the options of ``run`` that set them
+RUN_WORDS = {": duration: ": ": --duration: ", "lift the wall-time limit": "give --force",
+             "save the recording to a file": "save the recording with --save"}
+SINKS = {"spawn": "--spawn"}
+
+
 def _checked(path: Path, make):
     """``make()``, with a bad scenario turned into a one-line error."""
     try:
@@ -102,7 +120,7 @@ def modes(path: ScenarioArg, json_out: Annotated[bool, typer.Option("--json", he
     try:
         report = modes_report(rig, n)
     except ModesError as exc:
-        fail(f"{path}: {exc}")
+        fail(f"{path}: {str(exc).replace(f'n = {n}: ', f'--modes {n}: ', 1)}")
     if json_out:
         print(json.dumps(report, indent=2))
         return
@@ -180,12 +198,13 @@ def _progress(duration: float):
 
 
 @contextmanager
-def _failing_on(error: type[Exception]):
-    """Turn ``error`` raised in the block into a one-line error."""
+def _failing_on(error: type[Exception], words: dict[str, str] | None = None, leading: dict[str, str] | None = None):
+    """Turn ``error`` raised in the block into a one-line error, in the command's words
+    (``in_option_words``)."""
     try:
         yield
     except error as exc:
-        fail(str(exc))
+        fail(in_option_words(str(exc), words or {}, leading))
 
 
 def _table_console(piped_width: int) -> Console:
@@ -248,7 +267,7 @@ def run(path: ScenarioArg,
             with ExitStack() as inner:
                 recorder = None
                 if sinks:
-                    inner.enter_context(_failing_on(recording.RecordingError))
+                    inner.enter_context(_failing_on(recording.RecordingError, RUN_WORDS, SINKS))
                     recorder = inner.enter_context(recording.record(exp, save=rrd_tmp, spawn=spawn, connect=connect,
                                                                     lost=lost))
                 shown = exp.scenario.simulation.duration if duration is None else duration
@@ -256,12 +275,12 @@ def run(path: ScenarioArg,
 
         record = run_one(path, set_ or [], duration, watch=watch, wall_limit_s=None if force else budget.WALL_LIMIT_S)
         if not record.ok:
-            fail(record.error, 3 if record.status == "diverged" else 2)
+            fail(in_option_words(record.error, RUN_WORDS), 3 if record.status == "diverged" else 2)
         json_tmp.write_text(json.dumps(record.report(), indent=2, allow_nan=False) + "\n")
     for warning in record.warnings:
         print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
     for message in lost:
-        print(f"flexlink: warning: {message}; the metrics are kept", file=sys.stderr)
+        print(f"flexlink: warning: {in_option_words(message, RUN_WORDS, SINKS)}; the metrics are kept", file=sys.stderr)
     rows = report_text.paper_table(metrics.paper_rows(record.metrics, record.paper))
     if rows:
         _print_metrics(rows)
@@ -554,7 +573,10 @@ def _plot_sweep(sweep_mod, path: Path, plot: str, by: str | None, output: Path |
     table = path if path.suffix == ".parquet" else Path(f"{path.stem}.parquet")
     if not table.is_file():
         fail(f"{table}: no results table (run the sweep first)")
-    sweep_mod.plot(sweep_mod.read_table(table), metric, param, by, output, title=table.stem)
+    try:
+        sweep_mod.plot(sweep_mod.read_table(table), metric, param, by, output, title=table.stem)
+    except sweep_mod.SweepError as exc:  # plot's arguments as the options that give them
+        fail(in_option_words(str(exc), {}, {"metric": "--plot", "param": "--plot", "by": "--by"}))
     print(f"wrote {output}")
 
 

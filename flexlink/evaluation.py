@@ -1,4 +1,4 @@
-"""Layer 7: evaluating runs, what ``compare`` (reproductions) and ``sweep`` share.
+"""Layer 8, on ``runner``: evaluating runs, what ``compare`` (reproductions) and ``sweep`` share.
 
 The metric language of a reproduction's row and a sweep's kept metric (``metric``): a name of
 ``flexlink.metrics.evaluate`` (a number), or a table by ``kind``:

@@ -74,7 +74,7 @@ def check_display(who: str) -> None:
     library's raw errors)."""
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise RecordingError(f"{who}: no display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset): save the "
-                             "recording with --save and open it where there is a screen, or run under xvfb-run")
+                             "recording to a file and open it where there is a screen, or run under xvfb-run")
 
 
 def _part(name: str) -> str:
@@ -286,10 +286,10 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
     viewer (not a file) that fails at the end appends its one-line error to ``lost`` if given,
     instead of raising, so that a finished simulation keeps its metrics."""
     if spawn:
-        check_display("--spawn")
+        check_display("spawn")
     stream = rr.RecordingStream("flexlink")
     stream.set_log_time_enabled(False)
-    sink = str(save) if save is not None else "--spawn" if spawn else connect
+    sink = str(save) if save is not None else "spawn" if spawn else connect
     bp = blueprint(exp)
     try:
         if save is not None:
@@ -297,7 +297,7 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
         elif spawn:
             exe = viewer_executable()
             if exe is None:
-                raise RecordingError("--spawn: no rerun viewer found (install rerun-sdk)")
+                raise RecordingError("spawn: no rerun viewer found (install rerun-sdk)")
             rr.spawn(executable_path=exe, recording=stream, default_blueprint=bp)
         else:
             stream.connect_grpc(connect, default_blueprint=bp)

@@ -1,4 +1,4 @@
-"""Layer 7: reproduction files, the runs of a paper's experiments and the figures it reports.
+"""Layer 8: reproduction files, the runs of a paper's experiments and the figures it reports.
 
 A reproduction file (``reproductions/<name>.toml``) names its **runs** (a scenario, relative to
 the file, with ``set`` overrides; one may be the ``baseline``) and its **rows**: for one run, a

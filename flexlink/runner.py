@@ -126,7 +126,7 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
     record.duration = sim.duration if duration is None else duration
     record.seed = sim.seed if seed is None else seed
     try:
-        problem = budget.check(exp, record.duration, "simulation.duration" if duration is None else "--duration",
+        problem = budget.check(exp, record.duration, "simulation.duration" if duration is None else "duration",
                                wall_limit_s)
         if problem:
             return _ended(record, problem, start)

@@ -541,14 +541,14 @@ def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, t
 
     if not rows:
         raise SweepError(f"{out}: no rows to plot")
-    for name in (metric, param, by):
+    for argument, name in (("metric", metric), ("param", param), ("by", by)):
         if name is not None and name not in rows[0]:
-            raise SweepError(f"--plot: no column {name!r} (columns: {', '.join(rows[0])})")
+            raise SweepError(f"{argument}: no column {name!r} (columns: {', '.join(rows[0])})")
     good = [r for r in rows if r["status"] == "ok" and r[metric] is not None]
     if any(isinstance(r[metric], list) for r in good):
-        raise SweepError(f"--plot: {metric} is not a scalar metric")
+        raise SweepError(f"metric: {metric} is not a scalar metric")
     if not good:
-        raise SweepError(f"--plot: no successful run has {metric}")
+        raise SweepError(f"metric: no successful run has {metric}")
     fig, ax = plt.subplots(figsize=(6.4, 4.2), layout="constrained")
     groups: dict[Any, list[dict]] = {}
     for r in good:

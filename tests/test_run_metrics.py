@@ -22,3 +22,17 @@ def test_a_short_run_reports_undefined_metrics_and_warns(tmp_path):
     # the first mode (3.3 Hz) needs 2 / 3.3 = 0.6 s of record
     assert len(report["warnings"]) == 1 and "cannot resolve its modes" in report["warnings"][0]
     assert "flexlink: warning:" in out.stderr
+
+
+def test_a_rigs_analytic_modes_are_computed_once_and_renewed_with_the_model():
+    """The metrics, the recording and the sensors share one analytic basis per compiled rig
+    (``Rig.derived``); recompiling the model (which may change a hub's inertia) renews it."""
+    from flexlink.link_modes import analytic_modes
+    from flexlink.loop import Experiment
+
+    rig = Experiment.from_file(SCENARIOS / "seed004_clamped_chain.toml").rig
+    modes = analytic_modes(rig, "beam")
+    assert analytic_modes(rig, "beam") is modes and analytic_modes(rig, "beam", 2) is not modes
+    rig.recompile()
+    assert analytic_modes(rig, "beam") is not modes
+    assert (analytic_modes(rig, "beam").hz == modes.hz).all()  # same model, same modes

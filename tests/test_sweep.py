@@ -269,6 +269,20 @@ def test_rows_of_other_points_are_dropped_from_the_table(tmp_path, tiny_rows):
     assert [r["run_id"] for r in rows] == [tiny_rows[0]["run_id"], tiny_rows[2]["run_id"]]
 
 
+def test_a_spectral_metric_without_frequencies_rings_at_the_first_clamped_free_mode(tmp_path):
+    """A sweep's spectral metric takes the target from the model's modes of the run (no
+    ``frequencies_hz``). After the PD's hub step the beam rings on its friction-held hub, i.e.
+    clamped-free: Euler-Bernoulli f1 = (1.8751^2 / 2 pi) sqrt(EI / mu) / L^2 = 3.33 Hz for the
+    seed 004 beam (L = 0.5 m, 1 x 20 mm steel, E = 209 GPa, rho = 7850)."""
+    path = write(tmp_path, f'scenario = "{PD}"\nmetrics = [{{ kind = "spectral_peak", series = "sensors/tip_accel.y" }}]\n')
+    (run,) = sweep.load(path).runs
+    row = sweep.execute(run)
+    EI, mu, L = 209e9 * 0.02 * 0.001**3 / 12, 7850 * 0.02 * 0.001, 0.5
+    f1 = 1.8751**2 / (2 * math.pi) * math.sqrt(EI / mu) / L**2
+    assert row["status"] == "ok", row["error"]
+    assert row[run.metric_names[0]] == pytest.approx(f1, rel=0.02)
+
+
 # ---- plots and the command line ------------------------------------------------------------------
 def test_plot_writes_a_figure_of_a_metric_against_a_parameter(tmp_path, tiny_rows):
     fig = tmp_path / "f.png"
