@@ -189,7 +189,7 @@ RowMetric = _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeE
                      DifferenceMetric)
 
 
-
+# ---- the runs metrics are evaluated on ----------------------------------------------------
 @dataclass
 class RunData:
     """One run a metric is evaluated on: its name and its record (``runner.RunRecord``: the
