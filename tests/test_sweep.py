@@ -283,6 +283,17 @@ def test_a_spectral_metric_without_frequencies_rings_at_the_first_clamped_free_m
     assert row[run.metric_names[0]] == pytest.approx(f1, rel=0.02)
 
 
+def test_a_worker_process_that_dies_comes_back_as_worker_died():
+    """The one pool of compare and sweep hands back an item whose process exited under it
+    (``os._exit``, as a crash in MuJoCo would) instead of raising; sweep makes it an error row."""
+    import os
+
+    from flexlink import evaluation
+
+    ((item, done),) = list(evaluation.in_processes(os._exit, [3], 1))
+    assert item == 3 and isinstance(done, evaluation.WorkerDied) and "worker process died" in done.reason
+
+
 # ---- plots and the command line ------------------------------------------------------------------
 def test_plot_writes_a_figure_of_a_metric_against_a_parameter(tmp_path, tiny_rows):
     fig = tmp_path / "f.png"
