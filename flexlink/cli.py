@@ -75,6 +75,24 @@ def fail(message: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
+def in_option_words(message: str, words: dict[str, str], leading: dict[str, str] | None = None) -> str:
+    """A library message in the command's words: each phrase of ``words`` (a key the library
+    names, e.g. ``: duration: ``) replaced by the command line's (``: --duration: ``), and a
+    leading argument name of ``leading`` (``spawn: ...``) by its option (``--spawn: ...``)."""
+    for word, option in (leading or {}).items():
+        if message.startswith(f"{word}: "):
+            message = option + message[len(word):]
+    for word, option in words.items():
+        message = message.replace(word, option)
+    return message
+
+
+# what run_one and the recording name, as the options of ``run`` that set them
+RUN_WORDS = {": duration: ": ": --duration: ", "lift the wall-time limit": "give --force",
+             "save the recording to a file": "save the recording with --save"}
+SINKS = {"spawn": "--spawn"}
+
+
 def _checked(path: Path, make):
     """``make()``, with a bad scenario turned into a one-line error."""
     try:
@@ -103,7 +121,7 @@ def modes(path: ScenarioArg, json_out: Annotated[bool, typer.Option("--json", he
     try:
         report = modes_report(rig, n)
     except ModesError as exc:
-        fail(f"{path}: {exc}")
+        fail(f"{path}: {str(exc).replace(f'n = {n}: ', f'--modes {n}: ', 1)}")
     if json_out:
         print(json.dumps(report, indent=2))
         return
@@ -181,12 +199,13 @@ def _progress(duration: float):
 
 
 @contextmanager
-def _failing_on(error: type[Exception]):
-    """Turn ``error`` raised in the block into a one-line error."""
+def _failing_on(error: type[Exception], words: dict[str, str] | None = None, leading: dict[str, str] | None = None):
+    """Turn ``error`` raised in the block into a one-line error, in the command's words
+    (``in_option_words``)."""
     try:
         yield
     except error as exc:
-        fail(str(exc))
+        fail(in_option_words(str(exc), words or {}, leading))
 
 
 def _table_console(piped_width: int) -> Console:
@@ -262,7 +281,7 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
             with ExitStack() as inner:
                 recorder = None
                 if sinks:
-                    inner.enter_context(_failing_on(recording.RecordingError))
+                    inner.enter_context(_failing_on(recording.RecordingError, RUN_WORDS, SINKS))
                     recorder = inner.enter_context(recording.record(exp, save=rrd_tmp, spawn=spawn, connect=connect,
                                                                     lost=lost))
                 shown = exp.scenario.simulation.duration if duration is None else duration
@@ -273,13 +292,13 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
 
 def _report_run(path: Path, record, outputs: _RunOutputs) -> None:
     """Print a finished run's warnings, its metrics beside the paper's and what was written."""
-    from flexlink import metrics
+    from flexlink import metrics, report_text
 
     for warning in record.warnings:
         print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
     for message in outputs.lost:
-        print(f"flexlink: warning: {message}; the metrics are kept", file=sys.stderr)
-    rows = metrics.comparison(record.metrics, record.paper)
+        print(f"flexlink: warning: {in_option_words(message, RUN_WORDS, SINKS)}; the metrics are kept", file=sys.stderr)
+    rows = report_text.paper_table(metrics.paper_rows(record.metrics, record.paper))
     if rows:
         _print_metrics(rows)
     else:
@@ -303,7 +322,7 @@ def run(path: ScenarioArg, save: SaveOpt = None, spawn: SpawnOpt = False, connec
         record = run_one(path, set_ or [], duration, watch=outputs.watch,
                          wall_limit_s=None if force else budget.WALL_LIMIT_S)
         if not record.ok:
-            fail(record.error, 3 if record.status == "diverged" else 2)
+            fail(in_option_words(record.error, RUN_WORDS), 3 if record.status == "diverged" else 2)
         outputs.json.write_text(json.dumps(record.report(), indent=2, allow_nan=False) + "\n")
     _report_run(path, record, outputs)
 
@@ -637,7 +656,10 @@ def _plot_sweep(sweep_mod, path: Path, plot: str, by: str | None, output: Path |
     table = path if path.suffix == ".parquet" else Path(f"{path.stem}.parquet")
     if not table.is_file():
         fail(f"{table}: no results table (run the sweep first)")
-    sweep_mod.plot(sweep_mod.read_table(table), metric, param, by, output, title=table.stem)
+    try:
+        sweep_mod.plot(sweep_mod.read_table(table), metric, param, by, output, title=table.stem)
+    except sweep_mod.SweepError as exc:  # plot's arguments as the options that give them
+        fail(in_option_words(str(exc), {}, {"metric": "--plot", "param": "--plot", "by": "--by"}))
     print(f"wrote {output}")
 
 
@@ -672,9 +694,9 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
              plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw the runs side by side into FILE.png.")] = None,
              strict: Annotated[bool, typer.Option("--strict", help="Exit 1 if a row fails.")] = False) -> None:
     """Rerun a paper's experiments and print simulated vs paper, with tolerances and sources."""
-    from flexlink import compare, metrics
+    from flexlink import compare, report_text, reproduction
 
-    loaded = _checked(path, lambda: compare.load(path))
+    loaded = _checked(path, lambda: reproduction.load(path))
     if save is not None:
         if save.exists() and not save.is_dir():
             fail(f"--save {save}: not a folder")
@@ -693,12 +715,12 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
         table = Table(title=f"{result.reproduction}: {result.passed} passed, {result.failed} failed")
         for col in ("run", "metric", "simulated", "paper", "tolerance", "pass", "source"):
             table.add_column(col, justify="right" if col in ("simulated", "paper") else "left", overflow="fold")
-        for row in report["rows"]:
-            table.add_row(row["run"], row["metric"], metrics.text(row["simulated"]), metrics.text(row["paper"]),
-                          compare.tolerance_text(row["tolerance"]),
-                          {True: "pass", False: "FAIL", None: "-"}[row["pass"]], row["source"])
+        for row in result.rows:
+            table.add_row(row.run, row.metric, report_text.value(row.simulated), report_text.value(row.paper),
+                          report_text.tolerance(row.tolerance), {True: "pass", False: "FAIL", None: "-"}[row.passes],
+                          row.source)
         console.print(table)
-        for note in report["notes"]:
+        for note in result.notes:
             print(f"note: {note}")
     if strict and result.failed:
         raise typer.Exit(1)

@@ -36,7 +36,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from flexlink import metrics
+from flexlink import metrics, report_text
 from flexlink.link_modes import analytic_modes
 from flexlink.links.base import modal_projection
 
@@ -74,7 +74,7 @@ def check_display(who: str) -> None:
     library's raw errors)."""
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise RecordingError(f"{who}: no display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset): save the "
-                             "recording with --save and open it where there is a screen, or run under xvfb-run")
+                             "recording to a file and open it where there is a screen, or run under xvfb-run")
 
 
 def _part(name: str) -> str:
@@ -192,7 +192,7 @@ class Recorder:
                     f, a = f[f <= self.band], a[f <= self.band]
                     s.log(f"/spectrum/{_part(channel)}", rr.BarChart(a.astype(np.float32), abscissa=f.astype(np.float32)),
                           static=True)
-        rows = metrics.comparison(values, self.exp.scenario.paper)
+        rows = report_text.paper_table(metrics.paper_rows(values, self.exp.scenario.paper))
         table = ["| metric | simulated | paper | error % |", "|---|---|---|---|"]
         table += ["| " + " | ".join(row) + " |" for row in rows]
         s.log("/metrics", rr.TextDocument("\n".join(table), media_type=rr.MediaType.MARKDOWN), static=True)
@@ -290,10 +290,10 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
     viewer (not a file) that fails at the end appends its one-line error to ``lost`` if given,
     instead of raising, so that a finished simulation keeps its metrics."""
     if spawn:
-        check_display("--spawn")
+        check_display("spawn")
     stream = rr.RecordingStream("flexlink")
     stream.set_log_time_enabled(False)
-    sink = str(save) if save is not None else "--spawn" if spawn else connect
+    sink = str(save) if save is not None else "spawn" if spawn else connect
     bp = blueprint(exp)
     try:
         if save is not None:
@@ -301,7 +301,7 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
         elif spawn:
             exe = viewer_executable()
             if exe is None:
-                raise RecordingError("--spawn: no rerun viewer found (install rerun-sdk)")
+                raise RecordingError("spawn: no rerun viewer found (install rerun-sdk)")
             rr.spawn(executable_path=exe, recording=stream, default_blueprint=bp)
         else:
             stream.connect_grpc(connect, default_blueprint=bp)

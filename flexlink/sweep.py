@@ -26,12 +26,12 @@ A sweep file (TOML, paths relative to it)::
 Instead of a scenario, ``reproduction = "../reproductions/seed004.toml"`` with ``run = "zvdd"``
 (or a ``run`` per variant) takes a run of a reproduction: its scenario, overrides, duration and
 seed. A kept metric is a name of ``flexlink.metrics`` or a single-run metric table of
-``flexlink.compare`` (``{ kind = "window", series = "sensors/tip_accel.y", stat = "peak", t0 = 3,
+``flexlink.evaluation`` (``{ kind = "window", series = "sensors/tip_accel.y", stat = "peak", t0 = 3,
 t1 = 4 }``), its column named by its label.
 
-Each run is ``flexlink.runner.run_one(scenario, overrides, duration, seed)`` on a worker; its
-row holds the run's index, a ``run_id``, the variant, the parameters, the kept metrics, status,
-error text, wall time, git commit and code version. The ``run_id`` is a SHA-256 of the scenario
+Each run is ``flexlink.evaluation.run`` (``runner.run_one(scenario, overrides, duration, seed)``)
+on a worker (``evaluation.in_processes``, or Dask); its row holds the run's index, a ``run_id``,
+the variant, the parameters, the kept metrics, status, error text, wall time, git commit and code version. The ``run_id`` is a SHA-256 of the scenario
 file's text, the overrides, duration, seed, the kept metrics and the code version (a hash of the
 package's sources and the arms' models), so rerunning a sweep into the same table runs only the
 rows it lacks. A failed run is a row (status "error" or "invalid", the message in ``error``).
@@ -56,9 +56,10 @@ from typing import Annotated, Any, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from flexlink import compare, files
+from flexlink import evaluation, files
 from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError
+from flexlink.reproduction import load as load_reproduction
 
 Scalar = Union[bool, int, float, str]
 FIXED_COLUMNS = ("index", "run_id", "variant", "scenario")
@@ -163,7 +164,7 @@ class SweepSpec(_Strict):
     duration: Annotated[float, Field(gt=0)] | None = None
     seed: Annotated[int, Field(ge=0)] | None = None
     set: list[str] = []
-    metrics: Annotated[list[compare.SingleRun], Field(min_length=1)]
+    metrics: Annotated[list[evaluation.SingleRun], Field(min_length=1)]
     variants: list[Variant] = []
     parameters: dict[str, ParameterSpec] = {}
     random: RandomSpec | None = None
@@ -180,10 +181,6 @@ class SweepSpec(_Strict):
         names = [v.name for v in self.variants]
         if len(set(names)) != len(names):
             raise ValueError("variant names must differ")
-        for k, m in enumerate(self.metrics):
-            inner = m.of if isinstance(m, compare.AttenuationMetric) else m
-            if isinstance(inner, compare.SpectralMetric) and inner.frequencies_hz is None:
-                raise ValueError(f"metrics[{k}]: a sweep's spectral metric needs frequencies_hz")
         return self
 
     @property
@@ -205,7 +202,7 @@ class Run:
     params: dict
     duration: float | None
     seed: int | None
-    metrics: tuple  # names and metric tables (``flexlink.compare``)
+    metrics: tuple  # names and metric tables (``flexlink.evaluation``)
     metric_names: tuple[str, ...]
 
 
@@ -371,7 +368,7 @@ def _reproduction(source: Path, spec: SweepSpec):
         return None
     path = source.parent / spec.reproduction
     try:
-        return compare.load(path)
+        return load_reproduction(path)
     except ScenarioError as exc:
         raise SweepError(f"{source}: reproduction: {exc}") from None
 
@@ -395,15 +392,14 @@ def _case(source: Path, spec: SweepSpec, reproduction, variant: Variant, key: st
 
 # ---- running one point (on a worker) -----------------------------------------------------------
 def execute(run: Run) -> dict:
-    """Run one point and return its row; never raises (a failure is a row)."""
-    from flexlink.runner import run_one
-
+    """Run one point (``evaluation.run``) and return its row; never raises (a failure is a row)."""
     metrics: dict[str, Any] = dict.fromkeys(run.metric_names)
     try:
-        record = run_one(run.path, run.overrides, run.duration, run.seed)
+        data = evaluation.run(evaluation.Task(run.variant, run.path, run.overrides, run.duration, run.seed,
+                                              evaluation.modes_needed(run.metrics)))
+        record = data.record
         status, error, wall = record.status, record.error, record.wall_s
         if status == "ok":  # a metric the run has no value for (or does not compute) is null
-            data = compare.RunData(run.variant, record.result, record.metrics, {}, None)
             metrics = {name: _metric_value(record.metrics.get(m) if isinstance(m, str) else m.evaluate(data))
                        for m, name in zip(run.metrics, run.metric_names)}
     except Exception as exc:  # noqa: BLE001  (the worker must hand back a row)
@@ -425,31 +421,15 @@ def row(run: Run, metrics: dict, status: str, error: str | None, wall_s: float) 
 
 
 # ---- backends: run points, yield rows as they finish ----------------------------------------------
-def _warm() -> None:
-    """Worker start: import the loop once, not in the first run."""
-    import flexlink.loop  # noqa: F401
-
-
 def local_pool(workers: int) -> Callable[[list[Run]], Iterator[dict]]:
-    """A process pool of ``workers`` processes (forkserver, the loop imported once per worker)."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
+    """A process pool of ``workers`` processes (``evaluation.in_processes``); a point whose
+    worker died is an error row."""
 
     def backend(runs: list[Run]) -> Iterator[dict]:
-        context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(["flexlink.loop", "flexlink.sweep"])
-        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_warm)
-        try:
-            futures = {pool.submit(execute, r): r for r in runs}
-            for future in as_completed(futures):
-                try:
-                    yield future.result()
-                except BrokenProcessPool as exc:
-                    yield row(futures[future], dict.fromkeys(futures[future].metric_names), "error",
-                              f"worker process died: {exc}", float("nan"))
-        finally:  # interrupted: drop the queued runs rather than wait for them
-            pool.shutdown(wait=False, cancel_futures=True)
+        for run, done in evaluation.in_processes(execute, runs, workers):
+            if isinstance(done, evaluation.WorkerDied):
+                done = row(run, dict.fromkeys(run.metric_names), "error", done.reason, float("nan"))
+            yield done
     return backend
 
 
@@ -468,7 +448,7 @@ def dask_cluster(address: str, workers: int) -> Callable[[list[Run]], Iterator[d
             cluster = address
         try:
             with Client(cluster) as client:
-                client.run(_warm)
+                client.run(evaluation.warm)
                 futures = client.map(execute, runs, pure=False)
                 for future in as_completed(futures):
                     yield future.result()
@@ -561,14 +541,14 @@ def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, t
 
     if not rows:
         raise SweepError(f"{out}: no rows to plot")
-    for name in (metric, param, by):
+    for argument, name in (("metric", metric), ("param", param), ("by", by)):
         if name is not None and name not in rows[0]:
-            raise SweepError(f"--plot: no column {name!r} (columns: {', '.join(rows[0])})")
+            raise SweepError(f"{argument}: no column {name!r} (columns: {', '.join(rows[0])})")
     good = [r for r in rows if r["status"] == "ok" and r[metric] is not None]
     if any(isinstance(r[metric], list) for r in good):
-        raise SweepError(f"--plot: {metric} is not a scalar metric")
+        raise SweepError(f"metric: {metric} is not a scalar metric")
     if not good:
-        raise SweepError(f"--plot: no successful run has {metric}")
+        raise SweepError(f"metric: no successful run has {metric}")
     fig, ax = plt.subplots(figsize=(6.4, 4.2), layout="constrained")
     groups: dict[Any, list[dict]] = {}
     for r in good:
