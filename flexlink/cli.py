@@ -582,43 +582,84 @@ def _sweep_progress():
 
 # ---- reproductions ----------------------------------------------------------------------------
 @app.command("compare")
-def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (reproductions/*.toml).")],
+def compare_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML files (reproductions/*.toml).")],
              json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
              save: Annotated[Optional[Path], typer.Option(
                  "--save", help="Folder for each run's recording (<run>.rrd) and the comparison (<name>.json).")] = None,
-             plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw the runs side by side into FILE.png.")] = None,
+             plot: Annotated[Optional[Path], typer.Option(
+                 "--plot", help="Draw the runs side by side into FILE.png (one file).")] = None,
+             sensitivity: Annotated[bool, typer.Option(
+                 "--sensitivity", help="Rerun each row's assumed inputs at their low and high factors (x0.5, x2).")] = False,
              strict: Annotated[bool, typer.Option("--strict", help="Exit 1 if a row fails.")] = False) -> None:
-    """Rerun a paper's experiments and print simulated vs paper, with tolerances and sources."""
-    from flexlink import compare, metrics
+    """Rerun a paper's experiments and print simulated vs paper, with tolerances, roles and sources."""
+    from flexlink import compare
 
-    loaded = _checked(path, lambda: compare.load(path))
+    if plot is not None and len(paths) > 1:
+        fail("--plot: one reproduction file at a time")
+    loaded = [_checked(path, lambda path=path: compare.load(path)) for path in paths]
     if save is not None:
         if save.exists() and not save.is_dir():
             fail(f"--save {save}: not a folder")
         save.mkdir(parents=True, exist_ok=True)
-    result = _checked(path, lambda: compare.compare(loaded, save))
-    report = result.to_json()
-    if plot is not None:
-        with atomic_output(plot) as tmp:
-            _checked(path, lambda: compare.plot(loaded, result, tmp))
-    if save is not None:
-        write_atomic(save / f"{result.reproduction}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
+    reports, failed = [], 0
+    for path, one in zip(paths, loaded):
+        result = _checked(path, lambda: compare.compare(one, save, sensitivity=sensitivity))
+        report = result.to_json()
+        if plot is not None:
+            with atomic_output(plot) as tmp:
+                _checked(path, lambda: compare.plot(one, result, tmp))
+        if save is not None:
+            write_atomic(save / f"{result.reproduction}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
+        if not json_out:
+            _print_comparison(report)
+        reports.append(report)
+        failed += result.failed
     if json_out:
-        print(json.dumps(report, indent=2, allow_nan=False))
-    else:
-        console = _table_console(200)
-        table = Table(title=f"{result.reproduction}: {result.passed} passed, {result.failed} failed")
-        for col in ("run", "metric", "simulated", "paper", "tolerance", "pass", "source"):
-            table.add_column(col, justify="right" if col in ("simulated", "paper") else "left", overflow="fold")
-        for row in report["rows"]:
-            table.add_row(row["run"], row["metric"], metrics.text(row["simulated"]), metrics.text(row["paper"]),
-                          compare.tolerance_text(row["tolerance"]),
-                          {True: "pass", False: "FAIL", None: "-"}[row["pass"]], row["source"])
-        console.print(table)
-        for note in report["notes"]:
-            print(f"note: {note}")
-    if strict and result.failed:
+        print(json.dumps(reports[0] if len(reports) == 1 else {"reproductions": reports}, indent=2, allow_nan=False))
+    if strict and failed:
         raise typer.Exit(1)
+
+
+def _print_comparison(report: dict) -> None:
+    from flexlink import compare
+
+    console = _table_console(200)
+    table = Table(title=f"{report['reproduction']}: {compare.counts_text(report)}")
+    for col in ("id", "role", "run", "metric", "simulated", "paper", "tolerance", "pass", "source"):
+        table.add_column(col, justify="right" if col in ("simulated", "paper") else "left", overflow="fold")
+    for row in report["rows"]:
+        table.add_row(row["id"] or "", row["role"], row["run"] or "", row["metric"], compare.value_text(row["simulated"]),
+                      compare.value_text(row["paper"]), compare.gate_text(row),
+                      {True: "pass", False: "FAIL", None: "-"}[row["pass"]], row["source"])
+    console.print(table)
+    for row in report["rows"]:
+        for s in row.get("sensitivity", []):
+            print(f"sensitivity: {row['id'] or row['metric']}: {s['input']} x{s['low']:g} -> "
+                  f"{compare.value_text(s['at_low'])}, x{s['high']:g} -> {compare.value_text(s['at_high'])} "
+                  f"(nominal {compare.value_text(row['simulated'])})")
+    for note in report["paper_notes"]:
+        print(f"paper note: {note['where']}: {note['note']} -> {note['action']}")
+    for note in report["notes"]:
+        print(f"note: {note}")
+
+
+@app.command("report")
+def report_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML files, or folders of them.")],
+            out: Annotated[Path, typer.Option("-o", "--out", help="Folder for index.html and its PNGs.")],
+            sensitivity: Annotated[bool, typer.Option(
+                "--sensitivity", help="Also the sensitivity ranges of the rows' assumed inputs (reruns).")] = False) -> None:
+    """One static HTML page of reproductions: tables with roles and pass counts, the runs side by
+    side, the papers' own inconsistencies, sensitivity ranges. Opens from disk; no server."""
+    from flexlink import compare, report
+
+    files_ = [p for path in paths for p in (sorted(path.glob("*.toml")) if path.is_dir() else [path])]
+    if not files_:
+        fail(f"{', '.join(map(str, paths))}: no reproduction files")
+    loaded = [_checked(path, lambda path=path: compare.load(path)) for path in files_]
+    if out.exists() and not out.is_dir():
+        fail(f"-o {out}: not a folder")
+    page = _checked(out, lambda: report.write(loaded, out, sensitivity=sensitivity))
+    print(page)
 
 
 def _interrupted(signum, frame) -> None:

@@ -141,6 +141,36 @@ class SpectralMetric(_Strict):
         return found[0] if self.kind == "spectral_peak" else found[1]
 
 
+class DominantPeakMetric(_Strict):
+    """The frequency [Hz] of peak ``index`` (1-based, ascending in frequency) among the ``peaks``
+    highest peaks of the Welch PSD of ``series`` over [t0, t1], wherever they lie (seed 004's
+    "dominated by the first three modes, 3.3, 19 and 48 Hz", Fig. 8): ``metrics.dominant_peaks``."""
+
+    kind: Literal["dominant_peak"]
+    series: str
+    peaks: Annotated[int, Field(ge=1)] = 3
+    index: Annotated[int, Field(ge=1)] = 1
+    t0: float | None = None
+    t1: float | None = None
+    segment: Annotated[float, Field(gt=0)] | None = None
+
+    @model_validator(mode="after")
+    def _index(self):
+        if self.index > self.peaks:
+            raise ValueError(f"index {self.index}: only the {self.peaks} highest peaks are taken")
+        return self
+
+    def label(self) -> str:
+        return f"dominant_peak({self.series}, {self.index} of the {self.peaks} highest PSD peaks{_span(self.t0, self.t1)})"
+
+    def evaluate(self, run: RunData, t0=None, t1=None):
+        t, y = metrics.window(*run.series(self.series), self.t0 if t0 is None else t0, self.t1 if t1 is None else t1)
+        if len(t) < 8:
+            return Undefined(f"{len(t)} samples in the window: too few for a spectrum")
+        found = metrics.dominant_peaks(*metrics.welch_psd(t, y, self.segment), self.peaks)
+        return found if isinstance(found, Undefined) else found[self.index - 1]
+
+
 class AttenuationMetric(_Strict):
     kind: Literal["attenuation"]
     of: Annotated[Union[WindowMetric, SpectralMetric], Field(discriminator="kind")]
@@ -184,7 +214,7 @@ def _metrics(*classes) -> object:
     return Annotated[Union[tuple(members)], Discriminator(_tag)]
 
 
-SingleRun = _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric)
+SingleRun = _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric)
 
 
 def _label(spec) -> str:
@@ -211,7 +241,8 @@ class ReductionMetric(_Strict):
 
 class DifferenceMetric(_Strict):
     kind: Literal["difference"]
-    of: _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric, ReductionMetric)
+    of: _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
+                 ReductionMetric)
     minus: str
 
     def label(self, baseline: str | None = None) -> str:
@@ -219,8 +250,40 @@ class DifferenceMetric(_Strict):
         return f"{inner} minus {self.minus}"
 
 
-RowMetric = _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric, ReductionMetric,
-                     DifferenceMetric)
+class RankingMetric(_Strict):
+    """The order of ``runs`` by the metric ``of``, smallest first; the row's ``paper`` is the
+    paper's order (run names, smallest first) and the row passes when the two are the same:
+    unit-free, for a paper's "least effort", "faster", "best"."""
+
+    kind: Literal["ranking"]
+    of: _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
+                 ReductionMetric)
+    runs: Annotated[list[str], Field(min_length=2)]
+
+    def label(self, baseline: str | None = None) -> str:
+        inner = self.of.label(baseline) if isinstance(self.of, ReductionMetric) else _label(self.of)
+        return f"order of {', '.join(self.runs)} by {inner}"
+
+
+class TrendMetric(_Strict):
+    """The change of the metric ``of`` from run ``runs[0]`` to run ``runs[1]`` (the second's
+    value minus the first's); the row's ``paper`` is the sign the paper states, "rises" or
+    "falls", and the row passes when the change has that sign."""
+
+    kind: Literal["trend"]
+    of: _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
+                 ReductionMetric)
+    runs: Annotated[list[str], Field(min_length=2, max_length=2)]
+
+    def label(self, baseline: str | None = None) -> str:
+        inner = self.of.label(baseline) if isinstance(self.of, ReductionMetric) else _label(self.of)
+        return f"change of {inner} from {self.runs[0]} to {self.runs[1]}"
+
+
+RowMetric = _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
+                     ReductionMetric, DifferenceMetric, RankingMetric, TrendMetric)
+ORDERED = (RankingMetric, TrendMetric)  # rows gated on an order or a sign, not a tolerance
+TRENDS = {"rises": 1.0, "falls": -1.0}
 
 
 # ---- the file -----------------------------------------------------------------------------
@@ -258,21 +321,97 @@ class Tolerance(_Strict):
         return ", ".join(parts)
 
 
+class Input(_Strict):
+    """One input of a run and where it comes from (``provenance``): ``printed``, the paper's value
+    as printed (``source``: where, and the unit read); ``calibrated``, fitted to measured data
+    (``source``: which figure, by which command; ``calibrated_by``: the ids of this file's rows it
+    was chosen on, which are then calibration rows); ``assumed``, by a stated rule (``source``:
+    the rule, a design method, a datasheet). With a ``value``, ``key`` is a scenario key (a
+    ``--set`` path) and the run checks that the scenario holds that value; ``low`` and ``high``
+    are the factors ``compare --sensitivity`` reruns an assumed number at."""
+
+    key: str
+    value: float | str | list[float] | None = None
+    provenance: Literal["printed", "calibrated", "assumed"]
+    source: Annotated[str, Field(min_length=1)]
+    calibrated_by: list[str] = []
+    low: Annotated[float, Field(gt=0)] = 0.5
+    high: Annotated[float, Field(gt=0)] = 2.0
+
+    @model_validator(mode="after")
+    def _calibrated(self):
+        if self.calibrated_by and self.provenance != "calibrated":
+            raise ValueError(f"calibrated_by: a {self.provenance} input was not chosen on a row")
+        return self
+
+
 class RunSpec(_Strict):
     scenario: str
     set: list[str] = []
     duration: Annotated[float, Field(gt=0)] | None = None
     seed: Annotated[int, Field(ge=0)] | None = None
     description: str = ""
+    inputs: list[Input] = []
 
 
 class Row(_Strict):
-    run: str
+    """One stated result of the paper. ``role``: ``validation`` (a prediction: nothing in its
+    runs was chosen using this number) or ``calibration`` (an input of its runs names the row's
+    ``id`` in ``calibrated_by``). ``reason``: why a row has no tolerance (reported, not gated);
+    ``sensitivity``: the keys of its runs' assumed inputs that ``--sensitivity`` varies."""
+
+    id: str | None = None
+    role: Literal["validation", "calibration"] = "validation"
+    run: str | None = None  # every row but a ranking or trend, whose metric names its runs
     metric: RowMetric
-    paper: float
+    paper: float | str | list[str]  # a number; a ranking: run names, smallest first; a trend: rises / falls
     tolerance: Tolerance | None = None  # None: the row is reported beside the paper, not gated
+    reason: str | None = None
     source: str
     label: str | None = None  # shown instead of the metric's own label
+    sensitivity: list[str] = []
+
+    def runs(self, baseline: str | None) -> list[str]:
+        """The runs the row's value reads."""
+        m = self.metric
+        names = list(m.runs) if isinstance(m, ORDERED) else [self.run]
+        if isinstance(m, DifferenceMetric):
+            names.append(m.minus)
+        inner = m.of if isinstance(m, (DifferenceMetric, *ORDERED)) else m
+        if isinstance(inner, ReductionMetric):
+            names.append(inner.baseline or baseline)
+        return list(dict.fromkeys(names))
+
+    @model_validator(mode="after")
+    def _gate(self):
+        m = self.metric
+        if isinstance(m, ORDERED):
+            if self.tolerance is not None or self.reason is not None:
+                raise ValueError(f"a {m.kind} row is gated on its {'order' if isinstance(m, RankingMetric) else 'sign'}: "
+                                 "no tolerance, no reason")
+            if isinstance(m, RankingMetric) and (not isinstance(self.paper, list) or sorted(self.paper) != sorted(m.runs)):
+                raise ValueError(f"paper: a ranking's paper value is the order of {m.runs} (smallest first)")
+            if isinstance(m, TrendMetric) and self.paper not in TRENDS:
+                raise ValueError(f"paper: a trend's paper value is one of {', '.join(TRENDS)}")
+            return self
+        if self.run is None:
+            raise ValueError("run: Field required")
+        if not isinstance(self.paper, (int, float)):
+            raise ValueError("paper: a number (a list for a ranking, rises / falls for a trend)")
+        if self.tolerance is None and not self.reason:
+            raise ValueError("reason: a row without tolerance says why the paper's figure cannot gate it")
+        if self.tolerance is not None and self.reason is not None:
+            raise ValueError("reason: only for a row without tolerance")
+        return self
+
+
+class PaperNote(_Strict):
+    """A paper-internal inconsistency: ``where`` in the paper, the ``note``, and what the file
+    does about it (``action``)."""
+
+    where: str
+    note: str
+    action: str
 
 
 class PlotSpec(_Strict):
@@ -288,6 +427,12 @@ class Reproduction(_Strict):
     runs: Annotated[dict[str, RunSpec], Field(min_length=1)]
     rows: Annotated[list[Row], Field(min_length=1)]
     plot: PlotSpec | None = None
+    paper_notes: list[PaperNote] = []
+    inputs: list[Input] = []  # the inputs every run shares (before each run's own)
+
+    def inputs_of(self, run: str) -> list[Input]:
+        """A run's inputs: the file's shared ones, then its own."""
+        return self.inputs + self.runs[run].inputs
 
     @model_validator(mode="after")
     def _names(self):
@@ -298,8 +443,13 @@ class Reproduction(_Strict):
         if self.baseline is not None:
             known(self.baseline, "baseline")
         for i, row in enumerate(self.rows):
-            known(row.run, f"rows[{i}].run")
             m = row.metric
+            if isinstance(m, ORDERED):
+                for j, run in enumerate(m.runs):
+                    known(run, f"rows[{i}].metric.runs[{j}]")
+                m = m.of
+            else:
+                known(row.run, f"rows[{i}].run")
             if isinstance(m, DifferenceMetric):
                 known(m.minus, f"rows[{i}].metric.minus")
                 m = m.of
@@ -309,13 +459,49 @@ class Reproduction(_Strict):
                 known(m.baseline or self.baseline, f"rows[{i}].metric.baseline")
         for run in (self.plot.runs or []) if self.plot else []:
             known(run, "plot.runs")
+        check_provenance(self)
         return self
 
     def label(self, row: Row) -> str:
         if row.label:
             return row.label
         m = row.metric
-        return m.label(self.baseline) if isinstance(m, (ReductionMetric, DifferenceMetric)) else _label(m)
+        return m.label(self.baseline) if isinstance(m, (ReductionMetric, DifferenceMetric, *ORDERED)) else _label(m)
+
+
+def check_provenance(rep: Reproduction) -> None:
+    """Calibration kept apart from validation: row ids are unique; an input's ``calibrated_by``
+    names rows of the file, each of role calibration (a validation row an input was chosen on
+    is an error); a calibration row is named by an input of a run it reads; a row's
+    ``sensitivity`` names assumed numeric inputs of its runs."""
+    ids = {}
+    for i, row in enumerate(rep.rows):
+        if row.id is not None:
+            if row.id in ids:
+                raise ValueError(f"rows[{i}].id: {row.id!r} is also rows[{ids[row.id]}]'s")
+            ids[row.id] = i
+    chosen_on: dict[str, set[str]] = {}  # row id -> the runs with an input calibrated on it
+    for name, run in rep.runs.items():
+        for j, put in enumerate(rep.inputs_of(name)):
+            for rid in put.calibrated_by:
+                shared = j < len(rep.inputs)
+                key = f"{'' if shared else f'runs.{name}.'}inputs[{j if shared else j - len(rep.inputs)}].calibrated_by"
+                if rid not in ids:
+                    raise ValueError(f"{key}: no row with id {rid!r}")
+                if rep.rows[ids[rid]].role != "calibration":
+                    raise ValueError(f"{key}: row {rid!r} (rows[{ids[rid]}]) is role = \"validation\", but "
+                                     f"{put.key} was chosen on it: it is a calibration row")
+                chosen_on.setdefault(rid, set()).add(name)
+    for i, row in enumerate(rep.rows):
+        reads = row.runs(rep.baseline)
+        if row.role == "calibration" and not chosen_on.get(row.id or "", set()) & set(reads):
+            raise ValueError(f"rows[{i}].role: calibration, but no input of its runs ({', '.join(reads)}) "
+                             f"names it{'' if row.id else ' (give the row an id)'} in calibrated_by")
+        for j, key in enumerate(row.sensitivity):
+            found = [p for r in reads for p in rep.inputs_of(r) if p.key == key]
+            if not found or any(p.provenance != "assumed" or not isinstance(p.value, (int, float)) for p in found):
+                raise ValueError(f"rows[{i}].sensitivity[{j}]: {key!r} is not an assumed numeric input of "
+                                 f"its runs ({', '.join(reads)})")
 
 
 @dataclass
@@ -385,11 +571,30 @@ class Task:
     modes: int  # how many model modes of each link the rows ask for (0: none, skip the modal analysis)
     source: str  # the reproduction file, for errors
     save: Path | None = None
+    inputs: list[tuple[str, object]] = field(default_factory=list)  # (key, value) the scenario must hold
+
+
+def scenario_value(scenario, key: str):
+    """The value at a dotted scenario key (``controllers.hub_pd.kp``), as a ``--set`` path names it."""
+    value = scenario
+    for part in key.split("."):
+        value = value[part] if isinstance(value, dict) else getattr(value, part)
+    return value
+
+
+def _same(actual, stated) -> bool:
+    if isinstance(stated, str):
+        return str(actual) == stated
+    try:
+        return bool(np.allclose(np.asarray(actual, float), np.asarray(stated, float), rtol=1e-9, atol=0.0))
+    except (TypeError, ValueError):
+        return False
 
 
 def execute(task: Task) -> RunData:
     """Run one scenario (``runner.run_one``) and keep what the rows need; with ``task.save``,
-    its recording is written there (one process per call from ``compare``)."""
+    its recording is written there (one process per call from ``compare``). The inputs the file
+    states are checked against the scenario as run."""
     from flexlink.runner import run_one
 
     built = {}
@@ -409,6 +614,14 @@ def execute(task: Task) -> RunData:
     if not record.ok:
         raise keyed(task.source, f"runs.{task.name}", record.error)
     exp = built["exp"]
+    for key, stated in task.inputs:
+        try:
+            actual = scenario_value(exp.scenario, key)
+        except (KeyError, AttributeError, TypeError):
+            raise keyed(task.source, f"runs.{task.name}", f"input {key}: no such scenario key") from None
+        if not _same(actual, stated):
+            raise keyed(task.source, f"runs.{task.name}",
+                        f"input {key}: the file says {stated!r}, the scenario as run has {actual!r}")
     modes = {}
     for link in exp.rig.links if task.modes else ():
         m, bending = exp.rig.bending_modes(link)
@@ -417,14 +630,23 @@ def execute(task: Task) -> RunData:
     return RunData(task.name, record.result, record.metrics, modes, default, record.wall_s, record.warnings)
 
 
+def _counts(rows: list[dict], role: str) -> dict:
+    return {"passed": sum(r["pass"] is True for r in rows if r["role"] == role),
+            "failed": sum(r["pass"] is False for r in rows if r["role"] == role)}
+
+
 @dataclass
 class Comparison:
-    """The comparison as data: rows of {run, metric, simulated, paper, tolerance, pass, source}."""
+    """The comparison as data: rows of {id, role, run, metric, simulated, paper, tolerance, pass,
+    reason, source}, each run's stated inputs, the paper's own inconsistencies."""
 
     reproduction: str
     rows: list[dict]
     notes: list[str]
     runs: dict[str, RunData]
+    inputs: dict[str, list[dict]] = field(default_factory=dict)
+    paper_notes: list[dict] = field(default_factory=list)
+    description: str = ""
 
     @property
     def passed(self) -> int:
@@ -435,8 +657,10 @@ class Comparison:
         return sum(r["pass"] is False for r in self.rows)
 
     def to_json(self) -> dict:
-        return {"reproduction": self.reproduction, "rows": self.rows, "passed": self.passed,
-                "failed": self.failed, "notes": self.notes}
+        return {"reproduction": self.reproduction, "description": self.description, "rows": self.rows,
+                "passed": self.passed, "failed": self.failed, "validation": _counts(self.rows, "validation"),
+                "calibration": _counts(self.rows, "calibration"), "inputs": self.inputs,
+                "paper_notes": self.paper_notes, "notes": self.notes}
 
 
 def _single(run: RunData, spec, source: str, key: str):
@@ -451,47 +675,85 @@ def _single(run: RunData, spec, source: str, key: str):
         raise keyed(source, key, exc.args[0]) from None
 
 
+def _run_value(rep: Reproduction, m, run: str, runs: dict[str, RunData], source: str, key: str):
+    """The metric ``m`` (a single-run metric or a reduction) of one run."""
+    if isinstance(m, ReductionMetric):
+        base = m.baseline or rep.baseline
+        return metrics.reduction_pct(*(_single(runs[r], m.of, source, f"{key}.of") for r in (run, base)))
+    return _single(runs[run], m, source, key)
+
+
 def _row_value(rep: Reproduction, row: Row, runs: dict[str, RunData], source: str, key: str):
+    """A row's value: a number; for a ranking, {run: value} smallest first."""
     m = row.metric
+    if isinstance(m, ORDERED):
+        values = {r: _run_value(rep, m.of, r, runs, source, f"{key}.of") for r in m.runs}
+        bad = next((v for v in values.values() if isinstance(v, Undefined)), None)
+        if bad is not None:
+            return bad
+        if isinstance(m, TrendMetric):
+            return values[m.runs[1]] - values[m.runs[0]]
+        return dict(sorted(values.items(), key=lambda kv: kv[1]))
     minus = None
     if isinstance(m, DifferenceMetric):
         minus, m = m.minus, m.of
-
-    def value(run: str):
-        if isinstance(m, ReductionMetric):
-            base = m.baseline or rep.baseline
-            return metrics.reduction_pct(*(_single(runs[r], m.of, source, f"{key}.of") for r in (run, base)))
-        return _single(runs[run], m, source, key)
-
-    ours = value(row.run)
+    ours = _run_value(rep, m, row.run, runs, source, key)
     if minus is None:
         return ours
-    theirs = value(minus)
+    theirs = _run_value(rep, m, minus, runs, source, key)
     for v in (ours, theirs):
         if isinstance(v, Undefined):
             return v
     return ours - theirs
 
 
-def compare(loaded: Loaded, save: Path | None = None, workers: int = WORKERS) -> Comparison:
-    """Run every run of the reproduction (``workers`` processes) and evaluate its rows."""
-    rep = loaded.reproduction
-    modes = max([leaf.mode for r in rep.rows for leaf in _leaves(r.metric)
-                 if isinstance(leaf, SpectralMetric) and leaf.frequencies_hz is None] + [0])
-    tasks = [Task(name, loaded.scenario_path(name), list(spec.set), spec.duration, spec.seed, modes, loaded.source,
-                  save / f"{name}.rrd" if save else None) for name, spec in rep.runs.items()]
+def _passes(row: Row, value) -> bool | None:
+    """A ranking: the paper's order; a trend: the paper's sign; else the tolerance (None: none)."""
+    if isinstance(row.metric, RankingMetric):
+        return isinstance(value, dict) and list(value) == list(row.paper)
+    if isinstance(row.metric, TrendMetric):
+        return isinstance(value, float) and value * TRENDS[row.paper] > 0
+    return None if row.tolerance is None else row.tolerance.passes(value, row.paper)
+
+
+def _spectral_modes(rep: Reproduction) -> int:
+    return max([leaf.mode for r in rep.rows for leaf in _leaves(r.metric)
+                if isinstance(leaf, SpectralMetric) and leaf.frequencies_hz is None] + [0])
+
+
+def _task(loaded: Loaded, name: str, extra: list[str] = (), save: Path | None = None) -> Task:
+    spec = loaded.reproduction.runs[name]
+    stated = [(p.key, p.value) for p in loaded.reproduction.inputs_of(name) if p.value is not None and not extra]
+    return Task(name, loaded.scenario_path(name), list(spec.set) + list(extra), spec.duration, spec.seed,
+                _spectral_modes(loaded.reproduction), loaded.source, save, stated)
+
+
+def run_tasks(tasks: list[Task], workers: int = WORKERS) -> list[RunData]:
+    """``execute`` every task, in ``workers`` processes."""
     if workers > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=min(workers, len(tasks), os.cpu_count() or 1)) as pool:
             futures = [pool.submit(execute, task) for task in tasks]
             try:
-                done = [f.result() for f in futures]
+                return [f.result() for f in futures]
             except BaseException:  # a bad run (or ^C): the runs not started yet are not started
                 for f in futures:
                     f.cancel()
                 raise
-    else:
-        done = [execute(t) for t in tasks]
-    runs = {d.name: d for d in done}
+    return [execute(t) for t in tasks]
+
+
+def _simulated(value):
+    if isinstance(value, Undefined):
+        return None
+    return list(value) if isinstance(value, dict) else float(value)
+
+
+def compare(loaded: Loaded, save: Path | None = None, workers: int = WORKERS, sensitivity: bool = False) -> Comparison:
+    """Run every run of the reproduction (``workers`` processes) and evaluate its rows; with
+    ``sensitivity``, also each row's assumed inputs at their low and high factors."""
+    rep = loaded.reproduction
+    tasks = [_task(loaded, name, save=save / f"{name}.rrd" if save else None) for name in rep.runs]
+    runs = {d.name: d for d in run_tasks(tasks, workers)}
     rows, notes = [], []
     for name in runs:
         notes += [f"{name}: {w}" for w in runs[name].warnings]
@@ -499,18 +761,81 @@ def compare(loaded: Loaded, save: Path | None = None, workers: int = WORKERS) ->
         value = _row_value(rep, row, runs, loaded.source, f"rows[{i}].metric")
         label = rep.label(row)
         if isinstance(value, Undefined):
-            notes.append(f"rows[{i}] {row.run} {label}: {value.reason}")
-        simulated = None if isinstance(value, Undefined) else float(value)
-        rows.append({"run": row.run, "metric": label, "simulated": simulated, "paper": row.paper,
-                     "tolerance": None if row.tolerance is None else row.tolerance.model_dump(exclude_none=True),
-                     "pass": None if row.tolerance is None else row.tolerance.passes(simulated, row.paper),
-                     "source": row.source})
-    return Comparison(rep.name, rows, notes, runs)
+            notes.append(f"rows[{i}] {row.run or ', '.join(row.metric.runs)} {label}: {value.reason}")
+        out = {"id": row.id, "role": row.role, "run": row.run, "metric": label, "simulated": _simulated(value),
+               "paper": row.paper,
+               "tolerance": None if row.tolerance is None else row.tolerance.model_dump(exclude_none=True),
+               "pass": _passes(row, value), "reason": row.reason, "source": row.source}
+        if isinstance(value, dict):
+            out["values"] = {k: float(v) for k, v in value.items()}
+        rows.append(out)
+    if sensitivity:
+        for row, ranges in zip(rows, sensitivities(loaded, runs, workers)):
+            if ranges:
+                row["sensitivity"] = ranges
+    inputs = {name: [p.model_dump(exclude_defaults=True) | {"provenance": p.provenance} for p in rep.inputs_of(name)]
+              for name in rep.runs}
+    return Comparison(rep.name, rows, notes, runs, inputs, [n.model_dump() for n in rep.paper_notes], rep.description)
+
+
+def sensitivities(loaded: Loaded, nominal: dict[str, RunData], workers: int = WORKERS) -> list[list[dict]]:
+    """For each row, each assumed input it names (``sensitivity``) at ``low`` and ``high`` times its
+    value: the runs that state the input rerun with it scaled, the others as run (``nominal``),
+    and the row's value at each end: [{input, value, low, high, at_low, at_high}] (a ranking's
+    value is its order)."""
+    rep = loaded.reproduction
+    knobs = {}  # (key, factor) -> {run: override}: the runs that state the input, rerun with it scaled
+    for row in rep.rows:
+        for key in row.sensitivity:
+            for r in row.runs(rep.baseline):
+                for p in rep.inputs_of(r):
+                    if p.key == key:
+                        for factor in (p.low, p.high):
+                            knobs.setdefault((key, factor), {})[r] = f"{key}={p.value * factor!r}"
+    tasks = [_task(loaded, r, [override]) for which in knobs.values() for r, override in which.items()]
+    done = iter(run_tasks(tasks, workers))
+    reruns = {knob: {r: next(done) for r in which} for knob, which in knobs.items()}
+    out = []
+    for i, row in enumerate(rep.rows):
+        ranges = []
+        for key in row.sensitivity:
+            p = next(p for r in row.runs(rep.baseline) for p in rep.inputs_of(r) if p.key == key)
+            ends = [_simulated(_row_value(rep, row, nominal | reruns[(key, factor)], loaded.source, f"rows[{i}].metric"))
+                    for factor in (p.low, p.high)]
+            ranges.append({"input": key, "value": p.value, "low": p.low, "high": p.high,
+                           "at_low": ends[0], "at_high": ends[1]})
+        out.append(ranges)
+    return out
 
 
 def tolerance_text(tolerance: dict | None) -> str:
     """A row's tolerance as a table shows it (``±30 %``, ``>= 90``; ``reported``: not gated)."""
     return "reported" if tolerance is None else Tolerance.model_validate(tolerance).text()
+
+
+def gate_text(row: dict) -> str:
+    """What gates a row of ``Comparison.rows``: its tolerance, ``same order``, ``same sign``, or
+    ``reported: <reason>``."""
+    if row["tolerance"] is not None:
+        return tolerance_text(row["tolerance"])
+    if row["reason"] is None:
+        return "same order" if isinstance(row["paper"], list) else "same sign"
+    return f"reported: {row['reason']}"
+
+
+def value_text(value) -> str:
+    """A row's simulated or paper value: a number, an order (``a < b < c``) or a sign."""
+    if isinstance(value, list):
+        return " < ".join(value)
+    return value if isinstance(value, str) else metrics.text(value)
+
+
+def counts_text(report: dict) -> str:
+    """``validation 10 passed, 4 failed; calibration 3 passed, 0 failed; 2 reported``."""
+    v, c = report["validation"], report["calibration"]
+    reported = sum(r["pass"] is None for r in report["rows"])
+    return (f"validation {v['passed']} passed, {v['failed']} failed; calibration {c['passed']} passed, "
+            f"{c['failed']} failed; {reported} reported")
 
 
 # ---- the paper's figures, side by side ----------------------------------------------------
@@ -554,9 +879,9 @@ def plot(loaded: Loaded, comparison: Comparison, path: Path) -> None:
 
 def _leaves(m):
     """The metric tables on series (window, spectral, amplitude error) inside a row's metric."""
-    if isinstance(m, (WindowMetric, SpectralMetric, AmplitudeErrorMetric)):
+    if isinstance(m, (WindowMetric, SpectralMetric, DominantPeakMetric, AmplitudeErrorMetric)):
         yield m
-    elif isinstance(m, (AttenuationMetric, ReductionMetric, DifferenceMetric)):
+    elif isinstance(m, (AttenuationMetric, ReductionMetric, DifferenceMetric, *ORDERED)):
         yield from _leaves(m.of)
 
 

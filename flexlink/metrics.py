@@ -347,6 +347,21 @@ def nearest_peaks(f: np.ndarray, a: np.ndarray, targets, prominence: float = PEA
     return out
 
 
+def dominant_peaks(f: np.ndarray, a: np.ndarray, k: int, prominence: float = PEAK_PROMINENCE) -> list[float] | Undefined:
+    """The frequencies [Hz] of the k highest peaks of a(f), whatever their frequency, ascending
+    (a paper's "dominated by the first three modes, 3.3, 19 and 48 Hz" read off its PSD): local
+    maxima standing ``prominence`` times above the higher of their bases (as ``nearest_peaks``),
+    ranked by height, refined between bins by a parabola through the log values."""
+    a = np.asarray(a, float)
+    if len(a) < 3 or not np.any(a > 0):
+        return Undefined("an empty spectrum")
+    p, _ = scipy.signal.find_peaks(np.log(np.maximum(a, 1e-300)), prominence=math.log(prominence))
+    if len(p) < k:
+        return Undefined(f"the spectrum has {len(p)} peaks standing {prominence:g}x above their surroundings, not {k}")
+    p = np.sort(p[np.argsort(a[p])[::-1][:k]])
+    return (f[0] + _refined_bins(a, p) * (f[1] - f[0])).tolist()
+
+
 # ---- simulated vs paper ---------------------------------------------------------------------
 def error_pct(ours: Value, paper) -> float | list[float | None] | None:
     """100 (ours / paper - 1); for lists of frequencies, each paper value against the nearest of
