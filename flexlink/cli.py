@@ -592,11 +592,11 @@ def compare_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML
                  "--sensitivity", help="Rerun each row's assumed inputs at their low and high factors (x0.5, x2).")] = False,
              strict: Annotated[bool, typer.Option("--strict", help="Exit 1 if a row fails.")] = False) -> None:
     """Rerun a paper's experiments and print simulated vs paper, with tolerances, roles and sources."""
-    from flexlink import compare
+    from flexlink import compare, reproduction
 
     if plot is not None and len(paths) > 1:
         fail("--plot: one reproduction file at a time")
-    loaded = [_checked(path, lambda path=path: compare.load(path)) for path in paths]
+    loaded = [_checked(path, lambda path=path: reproduction.load(path)) for path in paths]
     if save is not None:
         if save.exists() and not save.is_dir():
             fail(f"--save {save}: not a folder")
@@ -650,12 +650,12 @@ def report_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML 
                 "--sensitivity", help="Also the sensitivity ranges of the rows' assumed inputs (reruns).")] = False) -> None:
     """One static HTML page of reproductions: tables with roles and pass counts, the runs side by
     side, the papers' own inconsistencies, sensitivity ranges. Opens from disk; no server."""
-    from flexlink import compare, report
+    from flexlink import report, reproduction
 
     files_ = [p for path in paths for p in (sorted(path.glob("*.toml")) if path.is_dir() else [path])]
     if not files_:
         fail(f"{', '.join(map(str, paths))}: no reproduction files")
-    loaded = [_checked(path, lambda path=path: compare.load(path)) for path in files_]
+    loaded = [_checked(path, lambda path=path: reproduction.load(path)) for path in files_]
     if out.exists() and not out.is_dir():
         fail(f"-o {out}: not a folder")
     page = _checked(out, lambda: report.write(loaded, out, sensitivity=sensitivity))

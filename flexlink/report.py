@@ -13,6 +13,7 @@ import html
 from pathlib import Path
 
 from flexlink import compare, files
+from flexlink.reproduction import Loaded
 
 STYLE = """
 body { font: 14px/1.4 sans-serif; margin: 1.5em; max-width: 1350px; color: #222 }
@@ -100,7 +101,7 @@ def page(sections: list[str], reports: list[dict]) -> str:
             + "\n".join(summary) + "\n" + "\n".join(sections) + "</body></html>\n")
 
 
-def write(loaded: list[compare.Loaded], out: Path, sensitivity: bool = False) -> Path:
+def write(loaded: list[Loaded], out: Path, sensitivity: bool = False) -> Path:
     """Run every reproduction, draw its runs to ``out/<name>.png`` and write ``out/index.html``
     (last, whole or not at all); returns the page's path."""
     out.mkdir(parents=True, exist_ok=True)
