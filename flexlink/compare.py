@@ -54,8 +54,8 @@ def scenario_value(scenario, key: str):
 
 
 def _same(actual, stated) -> bool:
-    if isinstance(stated, str):
-        return str(actual) == stated
+    if isinstance(stated, (str, bool)):
+        return actual == stated
     try:
         return bool(np.allclose(np.asarray(actual, float), np.asarray(stated, float), rtol=1e-9, atol=0.0))
     except (TypeError, ValueError):

@@ -105,7 +105,7 @@ class Input(_Strict):
     are the factors ``compare --sensitivity`` reruns an assumed number at."""
 
     key: str
-    value: float | str | list[float] | None = None
+    value: bool | float | str | list[float] | None = None
     provenance: Literal["printed", "calibrated", "assumed"]
     source: Annotated[str, Field(min_length=1)]
     calibrated_by: list[str] = []
@@ -273,7 +273,8 @@ def check_provenance(rep: Reproduction) -> None:
                              f"names it{'' if row.id else ' (give the row an id)'} in calibrated_by")
         for j, key in enumerate(row.sensitivity):
             found = [p for r in reads for p in rep.inputs_of(r) if p.key == key]
-            if not found or any(p.provenance != "assumed" or not isinstance(p.value, (int, float)) for p in found):
+            if not found or any(p.provenance != "assumed" or isinstance(p.value, bool) or not isinstance(p.value, (int, float))
+                             for p in found):
                 raise ValueError(f"rows[{i}].sensitivity[{j}]: {key!r} is not an assumed numeric input of "
                                  f"its runs ({', '.join(reads)})")
 
