@@ -10,6 +10,7 @@ side by side (``compare.plot``, one PNG per file, its caption naming the paper's
 from __future__ import annotations
 
 import html
+import json
 from pathlib import Path
 
 from flexlink import compare, files
@@ -102,8 +103,9 @@ def page(sections: list[str], reports: list[dict]) -> str:
 
 
 def write(loaded: list[Loaded], out: Path, sensitivity: bool = False) -> Path:
-    """Run every reproduction, draw its runs to ``out/<name>.png`` and write ``out/index.html``
-    (last, whole or not at all); returns the page's path."""
+    """Run every reproduction, draw its runs to ``out/<name>.png``, keep its comparison as
+    ``out/<name>.json`` (``compare --json``'s) and write ``out/index.html`` (last, whole or not
+    at all); returns the page's path."""
     out.mkdir(parents=True, exist_ok=True)
     sections, reports = [], []
     for one in loaded:
@@ -112,6 +114,7 @@ def write(loaded: list[Loaded], out: Path, sensitivity: bool = False) -> Path:
         image = f"{result.reproduction}.png"
         with files.atomic_output(out / image) as tmp:
             compare.plot(one, result, tmp)
+        files.write_atomic(out / f"{result.reproduction}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
         spec = one.reproduction.plot
         title = spec.title if spec and spec.title else one.reproduction.description
         sections.append(section(report, image, title))

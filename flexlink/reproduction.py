@@ -37,10 +37,22 @@ Metrics of a row (``metric``): the metric language of ``flexlink.evaluation`` (a
 ``attenuation``, ``amplitude_error``, ``reduction`` or ``difference`` table).
 
 Tolerances (``tolerance``, every bound given must hold): ``rel`` (|sim - paper| <= rel |paper|),
-``abs`` (|sim - paper| <= abs), ``min`` (sim >= min), ``max`` (sim <= max). A row without a
+``abs`` (|sim - paper| <= abs), ``min`` (sim >= min), ``max`` (sim <= max). A ``ranking`` row
+(``paper``: run names, smallest first) or a ``trend`` row (``paper``: rises / falls) is gated on
+the order or the sign and names its runs in the metric, not in ``run``. A row without a
 tolerance is reported beside the paper and not gated (``"pass": null``, counted in neither
-``passed`` nor ``failed``), for figures that follow from values the paper does not give. A row
+``passed`` nor ``failed``), only with the ``reason`` the paper's figure cannot gate it. A row
 whose metric is undefined for the run fails, with the reason in the notes.
+
+Provenance (issue 17): each row has a ``role``, ``validation`` (default: a prediction) or
+``calibration``; each run lists its ``inputs`` (``[[runs.<name>.inputs]]``, and ``[[inputs]]``
+shared by every run): a scenario ``key``, its ``value`` (checked against the scenario as run),
+``provenance`` = printed / calibrated / assumed, the ``source`` (where and the unit read; the
+measured figure and the command; the rule) and, for a calibrated input, ``calibrated_by``: the
+``id`` of each row it was chosen on. A validation row named there is an error, as is a
+calibration row no input of its runs names. ``sensitivity`` on a row names assumed numeric
+inputs of its runs for ``compare --sensitivity`` (at ``low`` x and ``high`` x, default 0.5, 2).
+``[[paper_notes]]`` (``where``, ``note``, ``action``): the paper's own inconsistencies.
 """
 
 from __future__ import annotations
