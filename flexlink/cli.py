@@ -221,7 +221,7 @@ def run(path: ScenarioArg,
         set_: SetOpt = None) -> None:
     """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON.
     Exit status: 0 done, 2 bad input, 3 the simulation diverged, 130/143 interrupted."""
-    from flexlink import budget, metrics, recording
+    from flexlink import budget, metrics, recording, report_text
     from flexlink.runner import Watchers, run_one
 
     sinks = [flag for flag, given in (("--save", save), ("--spawn", spawn), ("--connect", connect)) if given]
@@ -262,7 +262,7 @@ def run(path: ScenarioArg,
         print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
     for message in lost:
         print(f"flexlink: warning: {message}; the metrics are kept", file=sys.stderr)
-    rows = metrics.comparison(record.metrics, record.paper)
+    rows = report_text.paper_table(metrics.paper_rows(record.metrics, record.paper))
     if rows:
         _print_metrics(rows)
     else:
@@ -621,22 +621,23 @@ def compare_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML
 
 
 def _print_comparison(report: dict) -> None:
-    from flexlink import compare
+    from flexlink import report_text
 
     console = _table_console(200)
-    table = Table(title=f"{report['reproduction']}: {compare.counts_text(report)}")
+    table = Table(title=f"{report['reproduction']}: {report_text.counts(report)}")
     for col in ("id", "role", "run", "metric", "simulated", "paper", "tolerance", "pass", "source"):
         table.add_column(col, justify="right" if col in ("simulated", "paper") else "left", overflow="fold")
     for row in report["rows"]:
-        table.add_row(row["id"] or "", row["role"], row["run"] or "", row["metric"], compare.value_text(row["simulated"]),
-                      compare.value_text(row["paper"]), compare.gate_text(row),
+        table.add_row(row["id"] or "", row["role"], row["run"] or "", row["metric"],
+                      report_text.order_or_value(row["simulated"]), report_text.order_or_value(row["paper"]),
+                      report_text.gate(row),
                       {True: "pass", False: "FAIL", None: "-"}[row["pass"]], row["source"])
     console.print(table)
     for row in report["rows"]:
         for s in row.get("sensitivity", []):
             print(f"sensitivity: {row['id'] or row['metric']}: {s['input']} x{s['low']:g} -> "
-                  f"{compare.value_text(s['at_low'])}, x{s['high']:g} -> {compare.value_text(s['at_high'])} "
-                  f"(nominal {compare.value_text(row['simulated'])})")
+                  f"{report_text.order_or_value(s['at_low'])}, x{s['high']:g} -> {report_text.order_or_value(s['at_high'])} "
+                  f"(nominal {report_text.order_or_value(row['simulated'])})")
     for note in report["paper_notes"]:
         print(f"paper note: {note['where']}: {note['note']} -> {note['action']}")
     for note in report["notes"]:

@@ -13,7 +13,7 @@ import html
 import json
 from pathlib import Path
 
-from flexlink import compare, files
+from flexlink import compare, files, report_text
 from flexlink.reproduction import Loaded
 
 STYLE = """
@@ -40,15 +40,15 @@ def _pass(value) -> str:
 def section(report: dict, image: str | None, title: str | None) -> str:
     """The HTML of one reproduction: counts, rows, inputs, paper notes, sensitivity, figure."""
     parts = [f"<h2 id=\"{_e(report['reproduction'])}\">{_e(report['reproduction'])}: {_e(report['description'])}</h2>",
-             f"<p class=\"counts\">{_e(compare.counts_text(report))}</p>",
+             f"<p class=\"counts\">{_e(report_text.counts(report))}</p>",
              "<table><tr><th>id</th><th>role</th><th>run</th><th>metric</th><th>simulated</th><th>paper</th>"
              "<th>gate</th><th>pass</th><th>source</th></tr>"]
     for row in report["rows"]:
         parts.append(f"<tr class=\"{row['role']}\"><td>{_e(row['id'] or '')}</td><td>{row['role']}</td>"
                      f"<td>{_e(row['run'] or '')}</td><td>{_e(row['metric'])}</td>"
-                     f"<td class=\"num\">{_e(compare.value_text(row['simulated']))}</td>"
-                     f"<td class=\"num\">{_e(compare.value_text(row['paper']))}</td>"
-                     f"<td>{_e(compare.gate_text(row))}</td><td>{_pass(row['pass'])}</td><td>{_e(row['source'])}</td></tr>")
+                     f"<td class=\"num\">{_e(report_text.order_or_value(row['simulated']))}</td>"
+                     f"<td class=\"num\">{_e(report_text.order_or_value(row['paper']))}</td>"
+                     f"<td>{_e(report_text.gate(row))}</td><td>{_pass(row['pass'])}</td><td>{_e(row['source'])}</td></tr>")
     parts.append("</table>")
     ranges = [(row, s) for row in report["rows"] for s in row.get("sensitivity", [])]
     if ranges:
@@ -57,9 +57,9 @@ def section(report: dict, image: str | None, title: str | None) -> str:
         for row, s in ranges:
             parts.append(f"<tr><td>{_e(row['id'] or row['metric'])}</td><td>{_e(s['input'])}</td>"
                          f"<td class=\"num\">{_e(s['value'])}</td>"
-                         f"<td class=\"num\">{_e(compare.value_text(row['simulated']))}</td>"
-                         f"<td class=\"num\">x{s['low']:g}: {_e(compare.value_text(s['at_low']))}</td>"
-                         f"<td class=\"num\">x{s['high']:g}: {_e(compare.value_text(s['at_high']))}</td></tr>")
+                         f"<td class=\"num\">{_e(report_text.order_or_value(row['simulated']))}</td>"
+                         f"<td class=\"num\">x{s['low']:g}: {_e(report_text.order_or_value(s['at_low']))}</td>"
+                         f"<td class=\"num\">x{s['high']:g}: {_e(report_text.order_or_value(s['at_high']))}</td></tr>")
         parts.append("</table>")
     if any(report["inputs"].values()):
         parts.append("<h3>Inputs of the runs</h3><table><tr><th>run</th><th>input</th><th>value</th>"
