@@ -645,7 +645,8 @@ def _print_comparison(report: dict) -> None:
 
 
 @app.command("report")
-def report_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML files, or folders of them.")],
+def report_(paths: Annotated[list[Path], typer.Argument(
+                help="Reproduction TOML files (run here), comparisons saved as JSON (compare --save), or folders of TOML files.")],
             out: Annotated[Path, typer.Option("-o", "--out", help="Folder for index.html and its PNGs.")],
             sensitivity: Annotated[bool, typer.Option(
                 "--sensitivity", help="Also the sensitivity ranges of the rows' assumed inputs (reruns).")] = False) -> None:
@@ -656,10 +657,10 @@ def report_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML 
     files_ = [p for path in paths for p in (sorted(path.glob("*.toml")) if path.is_dir() else [path])]
     if not files_:
         fail(f"{', '.join(map(str, paths))}: no reproduction files")
-    loaded = [_checked(path, lambda path=path: reproduction.load(path)) for path in files_]
+    items = [p if p.suffix == ".json" else _checked(p, lambda p=p: reproduction.load(p)) for p in files_]
     if out.exists() and not out.is_dir():
         fail(f"-o {out}: not a folder")
-    page = _checked(out, lambda: report.write(loaded, out, sensitivity=sensitivity))
+    page = _checked(out, lambda: report.write(items, out, sensitivity=sensitivity))
     print(page)
 
 

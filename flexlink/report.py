@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import html
 import json
+import shutil
 from pathlib import Path
 
 from flexlink import compare, files, report_text
@@ -102,23 +103,35 @@ def page(sections: list[str], reports: list[dict]) -> str:
             + "\n".join(summary) + "\n" + "\n".join(sections) + "</body></html>\n")
 
 
-def write(loaded: list[Loaded], out: Path, sensitivity: bool = False) -> Path:
-    """Run every reproduction, draw its runs to ``out/<name>.png``, keep its comparison as
-    ``out/<name>.json`` (``compare --json``'s) and write ``out/index.html`` (last, whole or not
-    at all); returns the page's path."""
+def write(items: list[Loaded | Path], out: Path, sensitivity: bool = False) -> Path:
+    """For each item, a reproduction file (run here) or a comparison already made (the JSON of
+    ``compare --save`` or of an earlier report, its PNG beside it if any): draw its runs to
+    ``out/<name>.png``, keep its comparison as ``out/<name>.json`` and write ``out/index.html``
+    with the items done so far after each (atomically: never half-written); returns the page's
+    path."""
     out.mkdir(parents=True, exist_ok=True)
-    sections, reports = [], []
-    for one in loaded:
-        result = compare.compare(one, sensitivity=sensitivity)
-        report = result.to_json()
-        image = f"{result.reproduction}.png"
-        with files.atomic_output(out / image) as tmp:
-            compare.plot(one, result, tmp)
-        files.write_atomic(out / f"{result.reproduction}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
-        spec = one.reproduction.plot
-        title = spec.title if spec and spec.title else one.reproduction.description
-        sections.append(section(report, image, title))
-        reports.append(report)
     path = out / "index.html"
-    files.write_atomic(path, page(sections, reports))
+    sections, reports = [], []
+    for item in items:
+        if isinstance(item, Path):
+            report, title = json.loads(item.read_text()), None
+            image = f"{report['reproduction']}.png"
+            drawn = item.with_name(image)
+            if drawn.is_file() and drawn.resolve() != (out / image).resolve():
+                with files.atomic_output(out / image) as tmp:
+                    shutil.copyfile(drawn, tmp)
+            image = image if (out / image).is_file() else None
+        else:
+            result = compare.compare(item, sensitivity=sensitivity)
+            report = result.to_json()
+            image = f"{result.reproduction}.png"
+            with files.atomic_output(out / image) as tmp:
+                compare.plot(item, result, tmp)
+            spec = item.reproduction.plot
+            title = spec.title if spec and spec.title else item.reproduction.description
+        if item != out / f"{report['reproduction']}.json":
+            files.write_atomic(out / f"{report['reproduction']}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
+        sections.append(section(report, image, title or report.get("description", "")))
+        reports.append(report)
+        files.write_atomic(path, page(sections, reports))  # the page so far: whole at every step
     return path

@@ -80,7 +80,14 @@ def test_a_wrong_paper_value_fails_its_row_and_strict_exits_1(tmp_path):
     assert sorted(p.name for p in (tmp_path / "saved").iterdir()) == ["again.rrd", "pd.rrd", "test.json"]
     assert (tmp_path / "runs.png").read_bytes()[:4] == b"\x89PNG"
     strict = invoke("compare", path, "--strict")
-    assert strict.exit_code == 1 and "2 passed, 1 failed" in strict.stdout and "FAIL" in strict.stdout
+    assert strict.exit_code == 1 and "validation 2 passed, 1 failed" in strict.stdout and "FAIL" in strict.stdout
+    # the saved comparison makes a static page without rerunning (the PNG beside it when given)
+    (tmp_path / "saved" / "test.png").write_bytes((tmp_path / "runs.png").read_bytes())
+    page = invoke("report", tmp_path / "saved" / "test.json", "-o", tmp_path / "page")
+    assert page.exit_code == 0, page.output
+    text = (tmp_path / "page" / "index.html").read_text()
+    assert text.startswith("<!DOCTYPE html>") and "validation 2 passed, 1 failed; calibration 0 passed" in text
+    assert '<img src="test.png"' in text and (tmp_path / "page" / "test.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_a_row_without_tolerance_is_reported_and_neither_passes_nor_fails(tmp_path):
@@ -152,6 +159,11 @@ def test_the_shipped_reproductions_load():
         loaded = reproduction_file.load(path)
         assert all(loaded.scenario_path(r).is_file() for r in loaded.reproduction.runs)
         assert not math.isnan(sum(r.paper for r in loaded.reproduction.rows if isinstance(r.paper, float)))
+    # issue 17: the stated results each have a row; seed 001's gated on their order and sign
+    rows = {p.stem: reproduction_file.load(p).reproduction.rows for p in (ROOT / "reproductions").glob("seed00?.toml")}
+    gated = {name: sum(r.tolerance is not None or r.reason is None for r in rs) for name, rs in rows.items()}
+    assert len(rows["seed004"]) >= 30 and len(rows["seed002"]) >= 14 and gated["seed001"] >= 6
+    assert len(rows["seed003"]) >= 6 and len(rows["seed000"]) >= 4
 
 
 def synthetic_run(name: str, amplitude_late: float) -> evaluation.RunData:
