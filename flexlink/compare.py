@@ -296,17 +296,20 @@ def plot(loaded: Loaded, comparison: Comparison, path: Path) -> None:
     series = spec.series if spec else sorted({key for r in rep.rows for leaf in evaluation.leaves(r.metric) for key in evaluation.keys(leaf)})
     if not series:
         raise keyed(loaded.source, "plot.series", "nothing to plot (give [plot] series = [...])")
+    for i, key in enumerate(series):  # a series no run has is a typo; one some runs lack, a blank panel
+        if not any(key in comparison.runs[name].record.result.series for name in names):
+            raise keyed(loaded.source, f"plot.series[{i}]", f"no run of {', '.join(names)} has a series {key!r}")
     fig, axes = plt.subplots(len(series), len(names), figsize=(3.2 * len(names), 2.4 * len(series)),
                              sharex=True, sharey="row", squeeze=False)
     for j, name in enumerate(names):
         run = comparison.runs[name]
         for i, key in enumerate(series):
             ax = axes[i, j]
-            try:
-                t, y = run.series(key)
-            except KeyError as exc:
-                raise keyed(loaded.source, f"plot.series[{i}]", exc.args[0]) from None
-            ax.plot(t, y, lw=0.6)
+            if key in run.record.result.series:
+                ax.plot(*run.series(key), lw=0.6)
+            else:
+                ax.text(0.5, 0.5, f"no {key.split('/', 1)[-1]} in this run", ha="center", va="center",
+                        transform=ax.transAxes, fontsize=8, color="0.4")
             ax.grid(alpha=0.3)
             if i == 0:
                 ax.set_title(name)

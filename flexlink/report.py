@@ -124,12 +124,13 @@ def write(items: list[Loaded | Path], out: Path, sensitivity: bool = False) -> P
         else:
             result = compare.compare(item, sensitivity=sensitivity)
             report = result.to_json()
+            files.write_atomic(out / f"{result.reproduction}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
             image = f"{result.reproduction}.png"
             with files.atomic_output(out / image) as tmp:
                 compare.plot(item, result, tmp)
             spec = item.reproduction.plot
             title = spec.title if spec and spec.title else item.reproduction.description
-        if item != out / f"{report['reproduction']}.json":
+        if isinstance(item, Path) and item != out / f"{report['reproduction']}.json":
             files.write_atomic(out / f"{report['reproduction']}.json", json.dumps(report, indent=2, allow_nan=False) + "\n")
         sections.append(section(report, image, title or report.get("description", "")))
         reports.append(report)
