@@ -1,4 +1,4 @@
-"""Layer 7: evaluating runs, what ``compare`` (reproductions) and ``sweep`` share.
+"""Layer 8, on ``runner``: evaluating runs, what ``compare`` (reproductions) and ``sweep`` share.
 
 The metric language of a reproduction's row and a sweep's kept metric (``metric``): a name of
 ``flexlink.metrics.evaluate`` (a number), or a table by ``kind``:
@@ -259,7 +259,7 @@ ORDERED = (RankingMetric, TrendMetric)  # rows gated on an order or a sign, not 
 TRENDS = {"rises": 1.0, "falls": -1.0}
 
 
-
+# ---- the runs metrics are evaluated on ----------------------------------------------------
 @dataclass
 class RunData:
     """One run a metric is evaluated on: its name and its record (``runner.RunRecord``: the
