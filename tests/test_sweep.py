@@ -108,7 +108,8 @@ scenario = "{PD}"
     s = sweep.load(path)
     shaped, pd = s.runs
     assert shaped.path == str(SCENARIOS / "seed004_single_link_zvdd_chain.toml")
-    assert shaped.overrides == ("controllers.hub_pd.reference.frequency_error=0.3",)  # the run's own set
+    assert shaped.overrides == ('controllers.hub_pd.reference={kind="shaped_step", amplitude=0.7853981633974483, '
+                                'shaper="zvdd", frequencies_hz=[4.3, 24.7, 62.4], damping=[0.005, 0.0036, 0.003]}',)  # the run's own set
     assert s.spec.metric_names == ["peak(actuators/drive, 0-0.01 s)"]
     rows = [sweep.execute(r) for r in s.runs]
     # the PD's first command is K_p times the whole step; the shaper's first impulse is a share of it
