@@ -21,7 +21,14 @@ and, across the runs of a reproduction:
 
 * ``reduction``: 100 (1 - m / m_baseline) [%] of the metric ``of`` of this run against the run
   ``baseline`` (default: the file's);
-* ``difference``: the metric ``of`` of this run minus that of the run ``minus``.
+* ``difference``: the metric ``of`` of this run minus that of the run ``minus``;
+* ``ranking``: the order of ``runs`` by the metric ``of``, smallest first (unit-free; a row
+  passes on the paper's order);
+* ``trend``: the change of the metric ``of`` from ``runs[0]`` to ``runs[1]`` (a row passes on the
+  paper's sign, ``rises`` / ``falls``).
+
+``dominant_peak`` (one run): the frequency of peak ``index`` (ascending) among the ``peaks``
+highest peaks of the Welch PSD of ``series``, wherever they lie.
 
 Runs are made by one worker (``run``: a ``Task`` in, ``RunData`` out) on one process pool
 (``in_processes``), for reproductions and sweeps alike.
@@ -107,6 +114,36 @@ class SpectralMetric(_Strict):
         return found[0] if self.kind == "spectral_peak" else found[1]
 
 
+class DominantPeakMetric(_Strict):
+    """The frequency [Hz] of peak ``index`` (1-based, ascending in frequency) among the ``peaks``
+    highest peaks of the Welch PSD of ``series`` over [t0, t1], wherever they lie (seed 004's
+    "dominated by the first three modes, 3.3, 19 and 48 Hz", Fig. 8): ``metrics.dominant_peaks``."""
+
+    kind: Literal["dominant_peak"]
+    series: str
+    peaks: Annotated[int, Field(ge=1)] = 3
+    index: Annotated[int, Field(ge=1)] = 1
+    t0: float | None = None
+    t1: float | None = None
+    segment: Annotated[float, Field(gt=0)] | None = None
+
+    @model_validator(mode="after")
+    def _index(self):
+        if self.index > self.peaks:
+            raise ValueError(f"index {self.index}: only the {self.peaks} highest peaks are taken")
+        return self
+
+    def label(self) -> str:
+        return f"dominant_peak({self.series}, {self.index} of the {self.peaks} highest PSD peaks{_span(self.t0, self.t1)})"
+
+    def evaluate(self, run: RunData, t0=None, t1=None):
+        t, y = metrics.window(*run.series(self.series), self.t0 if t0 is None else t0, self.t1 if t1 is None else t1)
+        if len(t) < 8:
+            return Undefined(f"{len(t)} samples in the window: too few for a spectrum")
+        found = metrics.dominant_peaks(*metrics.welch_psd(t, y, self.segment), self.peaks)
+        return found if isinstance(found, Undefined) else found[self.index - 1]
+
+
 class AttenuationMetric(_Strict):
     kind: Literal["attenuation"]
     of: Annotated[Union[WindowMetric, SpectralMetric], Field(discriminator="kind")]
@@ -150,7 +187,7 @@ def _metrics(*classes) -> object:
     return Annotated[Union[tuple(members)], Discriminator(_tag)]
 
 
-SingleRun = _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric)
+SingleRun = _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric)
 
 
 def label(spec) -> str:
@@ -177,7 +214,8 @@ class ReductionMetric(_Strict):
 
 class DifferenceMetric(_Strict):
     kind: Literal["difference"]
-    of: _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric, ReductionMetric)
+    of: _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
+                 ReductionMetric)
     minus: str
 
     def label(self, baseline: str | None = None) -> str:
@@ -185,8 +223,40 @@ class DifferenceMetric(_Strict):
         return f"{inner} minus {self.minus}"
 
 
-RowMetric = _metrics(WindowMetric, SpectralMetric, AttenuationMetric, AmplitudeErrorMetric, ReductionMetric,
-                     DifferenceMetric)
+class RankingMetric(_Strict):
+    """The order of ``runs`` by the metric ``of``, smallest first; the row's ``paper`` is the
+    paper's order (run names, smallest first) and the row passes when the two are the same:
+    unit-free, for a paper's "least effort", "faster", "best"."""
+
+    kind: Literal["ranking"]
+    of: _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
+                 ReductionMetric)
+    runs: Annotated[list[str], Field(min_length=2)]
+
+    def label(self, baseline: str | None = None) -> str:
+        inner = self.of.label(baseline) if isinstance(self.of, ReductionMetric) else label(self.of)
+        return f"order of {', '.join(self.runs)} by {inner}"
+
+
+class TrendMetric(_Strict):
+    """The change of the metric ``of`` from run ``runs[0]`` to run ``runs[1]`` (the second's
+    value minus the first's); the row's ``paper`` is the sign the paper states, "rises" or
+    "falls", and the row passes when the change has that sign."""
+
+    kind: Literal["trend"]
+    of: _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
+                 ReductionMetric)
+    runs: Annotated[list[str], Field(min_length=2, max_length=2)]
+
+    def label(self, baseline: str | None = None) -> str:
+        inner = self.of.label(baseline) if isinstance(self.of, ReductionMetric) else label(self.of)
+        return f"change of {inner} from {self.runs[0]} to {self.runs[1]}"
+
+
+RowMetric = _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
+                     ReductionMetric, DifferenceMetric, RankingMetric, TrendMetric)
+ORDERED = (RankingMetric, TrendMetric)  # rows gated on an order or a sign, not a tolerance
+TRENDS = {"rises": 1.0, "falls": -1.0}
 
 
 # ---- the runs metrics are evaluated on ----------------------------------------------------
@@ -223,9 +293,9 @@ class RunData:
 
 def leaves(m):
     """The metric tables on series (window, spectral, amplitude error) inside a row's metric."""
-    if isinstance(m, (WindowMetric, SpectralMetric, AmplitudeErrorMetric)):
+    if isinstance(m, (WindowMetric, SpectralMetric, DominantPeakMetric, AmplitudeErrorMetric)):
         yield m
-    elif isinstance(m, (AttenuationMetric, ReductionMetric, DifferenceMetric)):
+    elif isinstance(m, (AttenuationMetric, ReductionMetric, DifferenceMetric, *ORDERED)):
         yield from leaves(m.of)
 
 

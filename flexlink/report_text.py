@@ -6,6 +6,8 @@ where their numbers become the strings a table shows.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 from flexlink.metrics import PaperRow, Undefined
 
 
@@ -43,3 +45,29 @@ def tolerance(t) -> str:
     if t.max is not None:
         parts.append(f"<= {t.max:g}")
     return ", ".join(parts)
+
+
+def order_or_value(v) -> str:
+    """A reproduction row's simulated or paper value: a number, a ranking's order (``a < b < c``)
+    or a trend's sign (``falls``)."""
+    if isinstance(v, list) and all(isinstance(x, str) for x in v):
+        return " < ".join(v)
+    return value(v)
+
+
+def gate(row: dict) -> str:
+    """What gates a row of ``compare.Comparison.to_json()``: its tolerance, ``same order`` (a
+    ranking), ``same sign`` (a trend), or ``reported: <reason>``."""
+    if row["tolerance"] is not None:  # its JSON form: the bounds it gives
+        return tolerance(SimpleNamespace(**{k: row["tolerance"].get(k) for k in ("rel", "abs", "min", "max")}))
+    if row["reason"] is None:
+        return "same order" if isinstance(row["paper"], list) else "same sign"
+    return f"reported: {row['reason']}"
+
+
+def counts(report: dict) -> str:
+    """``validation 10 passed, 4 failed; calibration 3 passed, 0 failed; 2 reported``."""
+    v, c = report["validation"], report["calibration"]
+    reported = sum(r["pass"] is None for r in report["rows"])
+    return (f"validation {v['passed']} passed, {v['failed']} failed; calibration {c['passed']} passed, "
+            f"{c['failed']} failed; {reported} reported")

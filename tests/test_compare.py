@@ -67,17 +67,27 @@ def test_a_wrong_paper_value_fails_its_row_and_strict_exits_1(tmp_path):
     out = invoke("compare", path, "--json", "--save", tmp_path / "saved", "--plot", tmp_path / "runs.png")
     assert out.exit_code == 0, out.output
     report = json.loads(out.stdout)
-    assert set(report) == {"reproduction", "rows", "passed", "failed", "notes"}
+    assert set(report) == {"reproduction", "description", "rows", "passed", "failed", "validation", "calibration",
+                           "inputs", "paper_notes", "notes"}
     assert report["reproduction"] == "test" and (report["passed"], report["failed"]) == (2, 1)
+    assert report["validation"] == {"passed": 2, "failed": 1} and report["calibration"] == {"passed": 0, "failed": 0}
     right, wrong, same = report["rows"]
-    assert set(right) == {"run", "metric", "simulated", "paper", "tolerance", "pass", "source"}
+    assert set(right) == {"id", "role", "run", "metric", "simulated", "paper", "tolerance", "pass", "reason", "source"}
+    assert right["role"] == "validation"
     assert right["simulated"] == pytest.approx(KP * STEP, rel=1e-12) and right["pass"]
     assert not wrong["pass"] and wrong["tolerance"] == {"rel": 0.1}
     assert same["simulated"] == 0.0 and same["pass"] and same["metric"] == "reduction(effort.drive.rms vs pd)"
     assert sorted(p.name for p in (tmp_path / "saved").iterdir()) == ["again.rrd", "pd.rrd", "test.json"]
     assert (tmp_path / "runs.png").read_bytes()[:4] == b"\x89PNG"
     strict = invoke("compare", path, "--strict")
-    assert strict.exit_code == 1 and "2 passed, 1 failed" in strict.stdout and "FAIL" in strict.stdout
+    assert strict.exit_code == 1 and "validation 2 passed, 1 failed" in strict.stdout and "FAIL" in strict.stdout
+    # the saved comparison makes a static page without rerunning (the PNG beside it when given)
+    (tmp_path / "saved" / "test.png").write_bytes((tmp_path / "runs.png").read_bytes())
+    page = invoke("report", tmp_path / "saved" / "test.json", "-o", tmp_path / "page")
+    assert page.exit_code == 0, page.output
+    text = (tmp_path / "page" / "index.html").read_text()
+    assert text.startswith("<!DOCTYPE html>") and "validation 2 passed, 1 failed; calibration 0 passed" in text
+    assert '<img src="test.png"' in text and (tmp_path / "page" / "test.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_a_row_without_tolerance_is_reported_and_neither_passes_nor_fails(tmp_path):
@@ -88,15 +98,20 @@ def test_a_row_without_tolerance_is_reported_and_neither_passes_nor_fails(tmp_pa
 run = "pd"
 metric = {{ kind = "window", series = "actuators/drive", stat = "peak", t0 = 0.0, t1 = 0.0 }}
 paper = {3 * KP * STEP}
+reason = "the paper's gains are in other units"
 source = "reported only"
 """
     path = reproduction(tmp_path, row)
     report = json.loads(invoke("compare", path, "--json").stdout)
     (only,) = report["rows"]
     assert only["pass"] is None and only["tolerance"] is None and only["simulated"] == pytest.approx(KP * STEP)
+    assert only["reason"] == "the paper's gains are in other units"
     assert (report["passed"], report["failed"]) == (0, 0)
     strict = invoke("compare", path, "--strict")
     assert strict.exit_code == 0 and "reported" in strict.stdout
+    unreasoned = reproduction(tmp_path, row.replace('reason = "the paper\'s gains are in other units"\n', ""))
+    out = invoke("compare", unreasoned)
+    assert out.exit_code == 2 and "rows[0]: reason: a row without tolerance says why" in out.stderr, out.stderr
 
 
 @pytest.mark.parametrize("rows, key", [
@@ -143,7 +158,12 @@ def test_the_shipped_reproductions_load():
     for path in sorted((ROOT / "reproductions").glob("*.toml")):
         loaded = reproduction_file.load(path)
         assert all(loaded.scenario_path(r).is_file() for r in loaded.reproduction.runs)
-        assert not math.isnan(sum(r.paper for r in loaded.reproduction.rows))
+        assert not math.isnan(sum(r.paper for r in loaded.reproduction.rows if isinstance(r.paper, float)))
+    # issue 17: the stated results each have a row; seed 001's gated on their order and sign
+    rows = {p.stem: reproduction_file.load(p).reproduction.rows for p in (ROOT / "reproductions").glob("seed00?.toml")}
+    gated = {name: sum(r.tolerance is not None or r.reason is None for r in rs) for name, rs in rows.items()}
+    assert len(rows["seed004"]) >= 30 and len(rows["seed002"]) >= 14 and gated["seed001"] >= 6
+    assert len(rows["seed003"]) >= 6 and len(rows["seed000"]) >= 4
 
 
 def synthetic_run(name: str, amplitude_late: float) -> evaluation.RunData:
@@ -203,3 +223,110 @@ def test_amplitude_error_row_compares_two_series_of_one_run():
     values = [compare._row_value(rep, row, {"r": run}, "s.toml", "rows[0].metric") for row in rep.rows]
     assert values == [pytest.approx(10.0, rel=1e-9), pytest.approx(0.0, abs=1e-12)]
     assert rep.label(rep.rows[1]) == "amplitude_error(controllers/e/q vs sensors/q, -0.99 s)"
+
+
+def ranked(paper: list[str]) -> bool:
+    """A ranking row of runs a (late amplitude 1) and b (0.25) by their late RMS, against ``paper``."""
+    rms = {"kind": "window", "series": "sensors/x", "stat": "rms", "t0": 2.0, "t1": 4.0}
+    rep = reproduction_file.Reproduction.model_validate({
+        "name": "s", "runs": {"a": {"scenario": "x"}, "b": {"scenario": "x"}},
+        "rows": [{"metric": {"kind": "ranking", "runs": ["a", "b"], "of": rms}, "paper": paper, "source": "-"}]})
+    runs = {"a": synthetic_run("a", 1.0), "b": synthetic_run("b", 0.25)}
+    value = compare._row_value(rep, rep.rows[0], runs, "s.toml", "rows[0].metric")
+    assert list(value) == ["b", "a"] and value["a"] == pytest.approx(4 * value["b"])
+    return compare._passes(rep.rows[0], value)
+
+
+def test_a_ranking_row_passes_on_the_papers_order_and_fails_on_the_swapped_one():
+    assert ranked(["b", "a"]) is True
+    assert ranked(["a", "b"]) is False
+
+
+def test_a_trend_row_passes_on_the_papers_sign():
+    rms = {"kind": "window", "series": "sensors/x", "stat": "rms", "t0": 2.0, "t1": 4.0}
+    for paper, expected in (("falls", True), ("rises", False)):
+        rep = reproduction_file.Reproduction.model_validate({
+            "name": "s", "runs": {"a": {"scenario": "x"}, "b": {"scenario": "x"}},
+            "rows": [{"metric": {"kind": "trend", "runs": ["a", "b"], "of": rms}, "paper": paper, "source": "-"}]})
+        runs = {"a": synthetic_run("a", 1.0), "b": synthetic_run("b", 0.25)}
+        value = compare._row_value(rep, rep.rows[0], runs, "s.toml", "rows[0].metric")
+        assert value < 0 and compare._passes(rep.rows[0], value) is expected
+
+
+def test_dominant_peaks_are_the_highest_wherever_they_lie():
+    """Lines at 5 Hz (1.0) and 31 Hz (0.2) and a weaker one at 12 Hz (0.05): the two highest PSD
+    peaks are 5 and 31 Hz, with no model frequency to search near."""
+    t = np.arange(0, 8, 1e-3)
+    y = np.sin(2 * np.pi * 5 * t) + 0.2 * np.sin(2 * np.pi * 31 * t) + 0.05 * np.sin(2 * np.pi * 12 * t)
+    found = metrics.dominant_peaks(*metrics.welch_psd(t, y), 2)
+    assert found == pytest.approx([5.0, 31.0], abs=0.1)
+    assert metrics.dominant_peaks(*metrics.welch_psd(t, y), 3) == pytest.approx([5.0, 12.0, 31.0], abs=0.1)
+
+
+PROVENANCE_ROW = f"""
+[[rows]]
+id = "first_command"
+role = "ROLE"
+run = "pd"
+metric = {{ kind = "window", series = "actuators/drive", stat = "peak", t0 = 0.0, t1 = 0.0 }}
+paper = {KP * STEP}
+tolerance = {{ rel = 1e-9 }}
+source = "the PD law"
+"""
+PROVENANCE_RUN = f"""
+[runs.pd]
+scenario = "{PD}"
+duration = 0.01
+
+[[runs.pd.inputs]]
+key = "controllers.hub_pd.kp"
+value = VALUE
+provenance = "PROVENANCE"
+source = "a rule"
+CALIBRATED
+"""
+
+
+def provenance_file(tmp_path, role="validation", provenance="assumed", value=KP, calibrated="", extra=""):
+    runs = (PROVENANCE_RUN.replace("VALUE", repr(value)).replace("PROVENANCE", provenance)
+            .replace("CALIBRATED", calibrated))
+    return reproduction(tmp_path, PROVENANCE_ROW.replace("ROLE", role) + extra, runs=runs)
+
+
+def test_a_validation_row_an_input_was_calibrated_on_is_an_error(tmp_path):
+    calibrated = 'calibrated_by = ["first_command"]'
+    out = invoke("compare", provenance_file(tmp_path, provenance="calibrated", calibrated=calibrated))
+    assert out.exit_code == 2 and out.stdout == ""
+    (line,) = out.stderr.strip().splitlines()
+    assert "runs.pd.inputs[0].calibrated_by: row 'first_command' (rows[0]) is role = \"validation\"" in line, line
+    # the same row marked calibration is one, counted apart
+    path = provenance_file(tmp_path, role="calibration", provenance="calibrated", calibrated=calibrated)
+    report = json.loads(invoke("compare", path, "--json").stdout)
+    assert report["calibration"] == {"passed": 1, "failed": 0} and report["validation"] == {"passed": 0, "failed": 0}
+    assert report["rows"][0]["role"] == "calibration" and report["inputs"]["pd"][0]["calibrated_by"] == ["first_command"]
+    # a calibration row no input names is an error too
+    out = invoke("compare", provenance_file(tmp_path, role="calibration"))
+    assert out.exit_code == 2 and "rows[0].role: calibration, but no input of its runs (pd) names it" in out.stderr
+
+
+def test_a_stated_input_the_scenario_does_not_hold_is_an_error(tmp_path):
+    out = invoke("compare", provenance_file(tmp_path, value=3.0))
+    assert out.exit_code == 2
+    assert "runs.pd: input controllers.hub_pd.kp: the file says 3.0, the scenario as run has 2.0" in out.stderr
+
+
+def test_sensitivity_reruns_an_assumed_input_at_its_low_and_high_factors(tmp_path):
+    """The PD's first command is K_p times the step: with K_p an assumed input at x0.5 and x2,
+    the row's value moves to half and twice the nominal (the PD law, eq. 3 of seed 004)."""
+    path = reproduction(tmp_path, PROVENANCE_ROW.replace("ROLE", "validation") + 'sensitivity = ["controllers.hub_pd.kp"]\n',
+                        runs=PROVENANCE_RUN.replace("VALUE", repr(KP)).replace("PROVENANCE", "assumed")
+                        .replace("CALIBRATED", ""))
+    out = invoke("compare", path, "--json", "--sensitivity")
+    assert out.exit_code == 0, out.output
+    (row,) = json.loads(out.stdout)["rows"]
+    (s,) = row["sensitivity"]
+    assert s["input"] == "controllers.hub_pd.kp" and (s["low"], s["high"]) == (0.5, 2.0)
+    assert row["simulated"] == pytest.approx(KP * STEP, rel=1e-12)
+    assert s["at_low"] == pytest.approx(0.5 * KP * STEP, rel=1e-12) and s["at_high"] == pytest.approx(2 * KP * STEP, rel=1e-12)
+    text = invoke("compare", path, "--sensitivity").stdout
+    assert "sensitivity: first_command: controllers.hub_pd.kp x0.5 -> " in text
