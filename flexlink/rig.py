@@ -125,6 +125,9 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
         links[name] = DISCRETIZATIONS[ls.discretization].from_spec(name, ls)
         arm.place(mj, name, ls, links[name])
     spec = mujoco.MjSpec.from_string(ET.tostring(mj, encoding="unicode"))
+    air = scenario.simulation.air
+    if air is not None:  # MuJoCo's fluid forces (flexlink.scenario.AirSpec)
+        spec.option.density, spec.option.viscosity = air.density, air.viscosity
     for link in links.values():
         link.finalize(spec)
     model = _compile(spec, links)

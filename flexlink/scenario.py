@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Union, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
@@ -144,6 +144,9 @@ class LinkSpec(Strict):
     modes: Annotated[int, Field(ge=1, le=20)] = 3
     # the arm's mount body the root is placed on (``flexlink.arms``); the bench takes none
     mount: str | None = None
+    # chain only: C_d of the section moving face-on (a flat strip: about 1.2-2.0 by aspect ratio,
+    # Hoerner 1965 ch. 3; a circular tube in cross flow: about 1.0-1.2); needs simulation.air
+    drag_coefficient: Annotated[float, Field(gt=0, le=3)] | None = None
 
     @model_validator(mode="after")
     def _planar_flex(self):
@@ -151,11 +154,24 @@ class LinkSpec(Strict):
             raise ValueError("planar applies to the flex discretization (the chain is planar)")
         if not self.clamp_closure and self.discretization != "chain":
             raise ValueError("clamp_closure applies to the chain discretization")
+        if self.drag_coefficient is not None and self.discretization != "chain":
+            raise ValueError("drag_coefficient applies to the chain discretization")
         return self
 
     def beam(self) -> Beam:
         return Beam(self.length, self.material.build(), self.section.build(), self.plate,
                     tuple(self.damping_ratios))
+
+
+class AirSpec(Strict):
+    """The still air around the rig (MuJoCo's fluid model, ``option.density`` and
+    ``option.viscosity``): density rho [kg/m^3] and dynamic viscosity [Pa s] (air at 20 C:
+    1.2, 1.8e-5). Links with a ``drag_coefficient`` feel quadratic drag (``flexlink.links.chain``);
+    every other massive body MuJoCo's inertia-box drag (C_d = 1 on its equivalent inertia box)
+    and every body the Stokes drag of its equivalent sphere, 6 pi viscosity r v."""
+
+    density: NonNegative = 1.2
+    viscosity: NonNegative = 1.8e-5
 
 
 class SimulationSpec(Strict):
@@ -167,6 +183,8 @@ class SimulationSpec(Strict):
     # m/s^2 in world axes; the arms move in the horizontal x-y plane. An air-bearing rig (the
     # LSM's air pads) carries the weight: gravity = [0, 0, 0] there.
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    # still air (none: vacuum, no fluid forces)
+    air: AirSpec | None = None
 
 
 class RecordingSpec(Strict):
@@ -226,20 +244,64 @@ def apply_overrides(data: dict, overrides: list[str], source: str) -> dict:
         keys = path.strip().split(".")
         if not all(k.strip() for k in keys):
             raise keyed(source, f"--set {item!r}", "expected key.path=value (an empty key)")
-        node, schema = data, Scenario
-        for depth, key in enumerate(keys[:-1]):
-            field = schema.model_fields.get(key) if schema is not None else None
-            table = field.annotation if field is not None and isinstance(field.annotation, type) else None
-            if isinstance(node, dict) and key not in node and table is not None and issubclass(table, BaseModel):
-                node[key] = {}
-            if not isinstance(node, dict) or key not in node:
-                raise keyed(source, f"--set {path}", f"no key {'.'.join(keys[: depth + 1])!r}")
-            node = node[key]
-            schema = table if table is not None and issubclass(table, BaseModel) else None
-        if not isinstance(node, dict):
-            raise keyed(source, f"--set {path}", f"{'.'.join(keys[:-1])!r} is not a table")
-        node[keys[-1]] = _parse_value(text.strip())
+        assign(data, keys, _parse_value(text.strip()), source, f"--set {path}")
     return data
+
+
+def assign(data: dict, keys: list[str], value: Any, source: str, label: str) -> None:
+    """Set the key path ``keys`` of scenario data to ``value`` as a ``--set`` does (``label``
+    names it in errors)."""
+    node, schema = data, Scenario
+    for depth, key in enumerate(keys[:-1]):
+        field = schema.model_fields.get(key) if schema is not None else None
+        table = _table_type(field.annotation) if field is not None else None
+        if isinstance(node, dict) and key not in node and table is not None and issubclass(table, BaseModel):
+            node[key] = {}
+        if not isinstance(node, dict) or key not in node:
+            raise keyed(source, label, f"no key {'.'.join(keys[: depth + 1])!r}")
+        node = node[key]
+        schema = table if table is not None and issubclass(table, BaseModel) else None
+    if not isinstance(node, dict):
+        raise keyed(source, label, f"{'.'.join(keys[:-1])!r} is not a table")
+    node[keys[-1]] = value
+
+
+def _table_type(annotation: Any) -> type | None:
+    """The schema class of a table field (``AirSpec`` of ``AirSpec | None``), else None."""
+    if isinstance(annotation, type):
+        return annotation
+    tables = [a for a in get_args(annotation) if isinstance(a, type) and issubclass(a, BaseModel)]
+    return tables[0] if len(tables) == 1 else None
+
+
+def leaves(data: dict, prefix: tuple = ()) -> list[tuple[list[str], Any]]:
+    """(key path, value) of every value of nested tables that is not a table itself."""
+    out = []
+    for key, value in data.items():
+        if isinstance(value, dict) and value:
+            out += leaves(value, prefix + (key,))
+        else:
+            out.append((list(prefix + (key,)), value))
+    return out
+
+
+def read_layers(path: Path, seen: tuple = ()) -> dict:
+    """The data of a scenario file. A file with ``extends = "base.toml"`` (relative to it) is an
+    overlay: the base's data with each of the overlay's keys set as a ``--set`` would (a
+    calibrated rig, ``flexlink calibrate``)."""
+    data = read_toml(path, "scenario")
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise keyed(str(path), "extends", "must be the path of a scenario file")
+    base_path = (path.parent / base).resolve()
+    if base_path in seen:
+        raise keyed(str(path), "extends", f"{base!r} extends this file again (a cycle)")
+    merged = read_layers(base_path, seen + (path.resolve(),))
+    for keys, value in leaves(data):
+        assign(merged, keys, value, str(path), ".".join(keys))
+    return merged
 
 
 def read_toml(path: Path, what: str) -> dict:
@@ -258,17 +320,20 @@ def read_toml(path: Path, what: str) -> dict:
 
 
 def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """The validated scenario of a TOML file with ``--set`` style overrides. Every problem of
-    the file is reported at once, one ``file: key: message`` line each (``flexlink.validation``)."""
+    """The validated scenario of a TOML file (an overlay: ``read_layers``) with ``--set`` style
+    overrides. Every problem of the file is reported at once, one ``file: key: message`` line each (``flexlink.validation``)."""
     path = Path(path)
     source = str(path)
-    data = apply_overrides(read_toml(path, "scenario"), overrides or [], source)
+    data = apply_overrides(read_layers(path), overrides or [], source)
     problems = validation.number_problems(source, data)
     scenario = None
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
         problems += validation.validation_problems(source, data, exc)
+    if scenario is not None and scenario.simulation.air is None:
+        problems += [str(keyed(source, f"links.{name}.drag_coefficient", "needs simulation.air (the air's density)"))
+                     for name, link in scenario.links.items() if link.drag_coefficient is not None]
     configs = {section: {name: _kind_config(REGISTRIES[section], table, (section, name), data, source, problems)
                          for name, table in (data.get(section) or {}).items()}
                for section in INSTRUMENT_SECTIONS if isinstance(data.get(section, {}), dict)}

@@ -82,8 +82,9 @@ class ChainLink(Link):
     discretization = "chain"
     default_elements = 20
 
-    def __init__(self, name, beam, elements=None, clamped_root: bool = False):
+    def __init__(self, name, beam, elements=None, clamped_root: bool = False, drag_coefficient: float | None = None):
         super().__init__(name, beam, elements)
+        self.drag_coefficient = drag_coefficient
         n = self.elements
         gamma = clamp_gamma(n) if clamped_root else 0.5
         l = beam.length / (n - 0.5 + gamma)
@@ -96,7 +97,8 @@ class ChainLink(Link):
     @classmethod
     def from_spec(cls, name, spec):
         """The clamp closure where the root is clamped into a body: the ground or a hub."""
-        return cls(name, spec.beam(), spec.elements, spec.clamp_closure and spec.root.kind in ("clamped", "hub"))
+        return cls(name, spec.beam(), spec.elements, spec.clamp_closure and spec.root.kind in ("clamped", "hub"),
+                   spec.drag_coefficient)
 
     def panel_breaks(self):
         return np.unique(np.concatenate([self.hinge_x, self.cell_bounds]))
@@ -114,6 +116,27 @@ class ChainLink(Link):
         ET.SubElement(body, "geom", type="capsule", fromto=fmt([0, 0, 0, length, 0, 0]),
                       size=f"{h / 2:.6g}", mass="0", contype="0", conaffinity="0", group="1",
                       rgba="0.75 0.6 0.3 1")
+        if self.drag_coefficient is not None:
+            self._drag_geom(body, length)
+
+    def _drag_geom(self, body: ET.Element, length: float) -> None:
+        """Quadratic air drag on the piece, f = -1/2 rho C_d b l |v| v face-on (b: the section's
+        width across the flow), by MuJoCo's ellipsoid fluid model on a massless box of the
+        piece's size (semi-axes l/2, the half depth, b/2; ``computation/fluid.rst``). Its blunt
+        drag is rho C_blunt A_proj |v| v with A_proj = pi l b / 4 face-on, so C_blunt =
+        2 C_d / pi gives the plate's force at the piece's centre (the strip's drag by the
+        midpoint rule, O(l^2)); its angular drag rho C_ang (8 pi / 15) (b/2) (l/2)^4 |w| w equals
+        the strip's int 1/2 rho C_d b |w x| w x^2 dx = rho C_d b l^4 |w| w / 64 for
+        C_ang = 15 C_d / (16 pi). The slender drag (flow along the piece), the Kutta lift
+        (attached flow, not a plate near 90 deg incidence) and the Magnus force are set to 0;
+        the added mass of the fluid (unscaled in MuJoCo) is not part of the drag."""
+        cd = self.drag_coefficient
+        section = self.beam.section
+        width = getattr(section, "width", None) or section.outer_diameter
+        ET.SubElement(body, "geom", type="box", pos=fmt([length / 2, 0, 0]),
+                      size=fmt([length / 2, section.half_depth, width / 2]), mass="0", contype="0",
+                      conaffinity="0", group="3", fluidshape="ellipsoid",
+                      fluidcoef=fmt([2 * cd / np.pi, 0.0, 15 * cd / (16 * np.pi), 0.0, 0.0]))
 
     def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
         n, x, L = self.elements, self.hinge_x, self.beam.length
