@@ -621,6 +621,30 @@ def compare_(path: Annotated[Path, typer.Argument(help="Reproduction TOML file (
         raise typer.Exit(1)
 
 
+@app.command()
+def calibrate(path: ScenarioArg,
+              target: Annotated[Path, typer.Argument(help="Target TOML file: the measured data and the free parameters.")],
+              output: Annotated[Path, typer.Option("--output", "-o", help="Calibrated scenario (an overlay of SCENARIO) to write.")],
+              json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+              plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw data and model into FIT.png.")] = None) -> None:
+    """Fit physical parameters of a scenario to measured modes (bounded least squares on the
+    model's modes) and write the calibrated rig with the fit's record in its comments."""
+    from flexlink import calibration
+
+    fit = _checked(target, lambda: calibration.calibrate(path, target))
+    name = f"{scenario_mod.load(path).name}_calibrated"
+    text = calibration.overlay(fit, path, target, output, name)
+    if plot is not None:
+        with atomic_output(plot) as tmp:
+            calibration.plot(fit, tmp)
+    write_atomic(output, text)
+    if json_out:
+        print(json.dumps(fit.summary(), indent=2, allow_nan=False))
+        return
+    print("\n".join(line.removeprefix("# ").removeprefix("#") for line in text.splitlines() if line.startswith("#")))
+    print(f"wrote {output}")
+
+
 def _interrupted(signum, frame) -> None:
     """SIGTERM and SIGINT: unwind (the outputs' temporaries are removed on the way) and exit
     128 + the signal's number with one line."""

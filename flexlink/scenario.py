@@ -323,8 +323,11 @@ def load(path: str | Path, overrides: list[str] | None = None) -> Scenario:
     """The validated scenario of a TOML file (an overlay: ``read_layers``) with ``--set`` style
     overrides. Every problem of the file is reported at once, one ``file: key: message`` line each (``flexlink.validation``)."""
     path = Path(path)
-    source = str(path)
-    data = apply_overrides(read_layers(path), overrides or [], source)
+    return from_data(apply_overrides(read_layers(path), overrides or [], str(path)), str(path))
+
+
+def from_data(data: dict, source: str) -> Scenario:
+    """The validated scenario of the tables ``data`` read from the file ``source``."""
     problems = validation.number_problems(source, data)
     scenario = None
     try:

@@ -1,0 +1,371 @@
+"""Model updating: fit a scenario's physical parameters to a rig's measured modes.
+
+A target file names the measured data (natural frequencies of a link's in-plane bending modes
+by mode number, each with its uncertainty; optionally their damping ratios) and the free
+parameters: any scenario key (as ``--set`` names it) with bounds and a scale. The fit is bounded
+least squares (``scipy.optimize.least_squares``, trust region reflective) on the fast model,
+the modes of the rig's linearisation (``Rig.bending_modes``, what ``flexlink modes`` prints),
+of the normalised residuals r_i = (f_model,i - f_i) / sigma_i, sigma_i = u_i f_i.
+
+Uncertainty (Gauss-Newton, e.g. Bard 1974 ch. 7): with J = dr/dtheta at the optimum (theta: the
+parameter, or its natural log on a log scale), the covariance of theta is (J^T J)^-1, from the
+singular values of J (a direction with s < RCOND s_max has no bound: infinite variance); the
+standard error of a log-scaled value p is p sigma_theta. The residuals are scaled by the data's
+uncertainty, never by their own spread: a fit that leaves residuals beyond it says so.
+A parameter is *not determined by the data* when its +-2 sigma interval is wider than its
+bounds (4 sigma_theta > theta_max - theta_min): then the data could move it anywhere it is
+allowed to go, whatever value the optimiser stopped at.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from flexlink import scenario as scenario_mod
+from flexlink import validation
+from flexlink.errors import ScenarioError, keyed
+from flexlink.loop import Experiment
+
+RCOND = 1e-10  # singular values of J below RCOND x the largest: no information in that direction
+Positive = Annotated[float, Field(gt=0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Measured(_Strict):
+    """Natural frequencies [Hz] of one link's in-plane bending modes by mode number (1: the
+    first elastic mode), with a relative standard uncertainty [%] (one for all or one each);
+    optionally the modes' damping ratios with theirs."""
+
+    link: str
+    modes: Annotated[list[Annotated[int, Field(ge=1)]], Field(min_length=1)]
+    frequencies_hz: list[Positive]
+    uncertainty_pct: Positive | list[Positive]
+    damping_ratios: list[Annotated[float, Field(gt=0, lt=1)]] | None = None
+    damping_uncertainty_pct: Positive | list[Positive] = 20.0
+    source: str
+
+    @model_validator(mode="after")
+    def _lengths(self):
+        n = len(self.modes)
+        if len(set(self.modes)) != n:
+            raise ValueError("modes must be different mode numbers")
+        for key in ("frequencies_hz", "uncertainty_pct", "damping_ratios", "damping_uncertainty_pct"):
+            value = getattr(self, key)
+            if isinstance(value, list) and len(value) != n:
+                raise ValueError(f"{key} has {len(value)} values for {n} modes")
+        return self
+
+    def each(self, key: str) -> np.ndarray:
+        value = getattr(self, key)
+        return np.broadcast_to(np.asarray(value, float), (len(self.modes),))
+
+
+class Free(_Strict):
+    """A free parameter: bounds and a scale (log: fitted in ln p, for positive quantities that
+    span decades, e.g. a clamp's stiffness); ``initial`` defaults to the scenario's value, or
+    the bounds' (geometric) mean where it has none or it lies outside."""
+
+    min: float
+    max: float
+    scale: Literal["linear", "log"] = "linear"
+    initial: float | None = None
+
+    @model_validator(mode="after")
+    def _bounds(self):
+        if not self.min < self.max:
+            raise ValueError(f"needs min < max, got min = {self.min:g}, max = {self.max:g}")
+        if self.scale == "log" and self.min <= 0:
+            raise ValueError(f"a log scale needs min > 0, got {self.min:g}")
+        if self.initial is not None and not self.min <= self.initial <= self.max:
+            raise ValueError(f"initial {self.initial:g} lies outside [{self.min:g}, {self.max:g}]")
+        return self
+
+    def to_theta(self, p):
+        return np.log(p) if self.scale == "log" else p
+
+    def to_value(self, theta):
+        return float(np.exp(theta) if self.scale == "log" else theta)
+
+
+class Target(_Strict):
+    measured: Annotated[list[Measured], Field(min_length=1)]
+    free: Annotated[dict[str, Free], Field(min_length=1)]
+
+
+def load_target(path: str | Path) -> Target:
+    """The validated target file; every problem one ``file: key: message`` line."""
+    path = Path(path)
+    data = scenario_mod.read_toml(path, "target")
+    problems = validation.number_problems(str(path), data)
+    target = None
+    try:
+        target = Target.model_validate(data)
+    except ValidationError as exc:
+        problems += validation.validation_problems(str(path), data, exc)
+    if problems:
+        raise ScenarioError("\n".join(problems))
+    return target
+
+
+@dataclass
+class Fit:
+    """The fitted values and their standard errors (by key), the correlation matrix (keys in
+    order), the data with the model's values before and after, and the parameters the data do
+    not determine."""
+
+    keys: list[str]
+    values: np.ndarray
+    stderr: np.ndarray
+    correlation: np.ndarray
+    rows: list[dict]  # per datum: link, mode, quantity, measured, sigma, before, after, source
+    unidentifiable: list[str]
+    at_bounds: list[str]
+    scales: list[str]
+    bounds: list[tuple[float, float]]
+    evaluations: int
+
+    @property
+    def residuals_pct(self) -> list[float]:
+        return [100.0 * (r["after"] / r["measured"] - 1.0) for r in self.rows]
+
+    @property
+    def normalised(self) -> np.ndarray:
+        return np.array([(r["after"] - r["measured"]) / r["sigma"] for r in self.rows])
+
+    @property
+    def beyond_uncertainty(self) -> list[dict]:
+        """The data the fitted model misses by more than their uncertainty."""
+        return [r for r, z in zip(self.rows, self.normalised) if abs(z) > 1.0]
+
+    def summary(self) -> dict:
+        """What ``--json`` prints."""
+        return {
+            "parameters": {k: {"value": float(v), "stderr": float(s) if np.isfinite(s) else None}
+                           for k, v, s in zip(self.keys, self.values, self.stderr)},
+            "residuals_pct": self.residuals_pct,
+            "unidentifiable": self.unidentifiable,
+            "correlation": np.where(np.isfinite(self.correlation), self.correlation, None).tolist(),
+            "at_bounds": self.at_bounds,
+            "data": self.rows,
+            "chi_square": float(np.sum(self.normalised**2)),
+        }
+
+
+class Model:
+    """The fast model of a scenario with values for the free keys: its rig's bending modes
+    (instruments attached, no controllers), at the timestep the base scenario chose (the
+    modes do not depend on it; choosing it is most of a build's cost)."""
+
+    def __init__(self, scenario_path: str | Path, target: Target, target_source: str):
+        self.path, self.target, self.target_source = Path(scenario_path), target, target_source
+        self.base = scenario_mod.read_layers(self.path)
+        self.base.pop("controllers", None)
+        self.data_of = {}
+        base = self._experiment(self.base)
+        self.dt = float(base.rig.model.opt.timestep)
+        for k, m in enumerate(target.measured):
+            if m.link not in base.rig.links:
+                raise keyed(target_source, f"measured[{k}].link", f"no link {m.link!r} in {self.path} "
+                            f"(links: {', '.join(base.rig.links)})")
+            count = len(base.rig.bending_modes(m.link)[1])
+            if max(m.modes) > count:
+                raise keyed(target_source, f"measured[{k}].modes", f"link {m.link!r} has {count} in-plane bending modes")
+
+    def _experiment(self, data: dict) -> Experiment:
+        return Experiment(scenario_mod.from_data(data, str(self.path)))
+
+    def data(self, values: dict[str, float]) -> dict:
+        """The base scenario's tables with the free keys set (errors name the target's key)."""
+        data = copy.deepcopy(self.base)
+        for key, value in values.items():
+            scenario_mod.assign(data, key.split("."), value, self.target_source, f"free.{key}")
+        return data
+
+    def check(self, key: str, value: float) -> None:
+        """A free key that the scenario cannot take (no such key, a value it refuses) is an
+        error of the target's ``free.<key>``."""
+        try:
+            scenario_mod.from_data(self.data({key: value}), str(self.path))
+        except ScenarioError as exc:
+            message = str(exc).splitlines()[0].split(": ", 2)[-1]
+            raise keyed(self.target_source, f"free.{key}", f"{message} (in {self.path})") from None
+
+    def initial(self, key: str, free: Free) -> float:
+        if free.initial is not None:
+            return free.initial
+        node = self.base
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, (int, float)) and not isinstance(node, bool) and free.min <= node <= free.max:
+            return float(node)
+        return math.sqrt(free.min * free.max) if free.scale == "log" else 0.5 * (free.min + free.max)
+
+    def predict(self, values: dict[str, float]) -> np.ndarray:
+        """The model's value of every datum, in the target's order (frequencies, then damping
+        ratios, per measured table)."""
+        data = self.data(values)
+        scenario_mod.assign(data, ["simulation", "dt"], self.dt, self.target_source, "simulation.dt")
+        try:
+            rig = self._experiment(data).rig
+        except ScenarioError as exc:
+            raise ScenarioError(f"{self.target_source}: free: the scenario with {_listed(values)} is not valid: {exc}") from None
+        out = []
+        for m in self.target.measured:
+            modes, bending = rig.bending_modes(m.link)
+            idx = bending[np.asarray(m.modes) - 1]
+            out += list(modes.hz[idx])
+            if m.damping_ratios is not None:
+                out += list(modes.damping_ratio[idx])
+        return np.array(out)
+
+
+def _listed(values: dict[str, float]) -> str:
+    return ", ".join(f"{k} = {v:.6g}" for k, v in values.items())
+
+
+def _data_rows(target: Target) -> list[dict]:
+    rows = []
+    for m in target.measured:
+        for mode, f, u in zip(m.modes, m.frequencies_hz, m.each("uncertainty_pct")):
+            rows.append({"link": m.link, "mode": mode, "quantity": "frequency_hz", "measured": f,
+                         "sigma": float(f * u / 100.0), "source": m.source})
+        if m.damping_ratios is not None:
+            for mode, z, u in zip(m.modes, m.damping_ratios, m.each("damping_uncertainty_pct")):
+                rows.append({"link": m.link, "mode": mode, "quantity": "damping_ratio", "measured": z,
+                             "sigma": float(z * u / 100.0), "source": m.source})
+    return rows
+
+
+def covariance(J: np.ndarray) -> np.ndarray:
+    """(J^T J)^-1 from the singular values of J; directions with s < RCOND s_max get infinite
+    variance (every parameter that has a share in them an infinite standard error)."""
+    _, s, Vt = np.linalg.svd(J, full_matrices=False)
+    p = J.shape[1]
+    s = np.concatenate([s, np.zeros(p - len(s))])
+    Vt = np.vstack([Vt, scipy.linalg.null_space(Vt).T]) if len(Vt) < p else Vt
+    weak = s < RCOND * max(s.max(), np.finfo(float).tiny)
+    inv = np.where(weak, 0.0, 1.0 / np.where(weak, 1.0, s) ** 2)
+    cov = (Vt.T * inv) @ Vt
+    blind = np.any(np.abs(Vt[weak]) > 1e-8, axis=0) if weak.any() else np.zeros(p, bool)
+    cov[blind, :] = np.inf
+    cov[:, blind] = np.inf
+    return cov
+
+
+def calibrate(scenario_path: str | Path, target_path: str | Path, target: Target | None = None) -> Fit:
+    """Fit the target's free parameters of the scenario to its measured data (module docstring)."""
+    target = target or load_target(target_path)
+    source = str(target_path)
+    model = Model(scenario_path, target, source)
+    keys, frees = list(target.free), list(target.free.values())
+    for key, free in zip(keys, frees):  # each key on its own, so that an error names it
+        model.check(key, model.initial(key, free))
+    rows = _data_rows(target)
+    measured, sigma = np.array([r["measured"] for r in rows]), np.array([r["sigma"] for r in rows])
+    theta0 = np.array([f.to_theta(model.initial(k, f)) for k, f in zip(keys, frees)])
+    lo = np.array([f.to_theta(f.min) for f in frees])
+    hi = np.array([f.to_theta(f.max) for f in frees])
+    evaluations = [0]
+
+    def values(theta):
+        return {k: f.to_value(t) for k, f, t in zip(keys, frees, theta)}
+
+    def residuals(theta):
+        evaluations[0] += 1
+        return (model.predict(values(theta)) - measured) / sigma
+
+    before = measured + sigma * residuals(theta0)
+    result = scipy.optimize.least_squares(residuals, np.clip(theta0, lo, hi), bounds=(lo, hi), x_scale="jac",
+                                          xtol=1e-8, ftol=1e-10, gtol=1e-10)
+    cov = covariance(result.jac)
+    sd_theta = np.sqrt(np.diag(cov))
+    fitted = np.array([f.to_value(t) for f, t in zip(frees, result.x)])
+    stderr = np.array([v * s if f.scale == "log" else s for f, v, s in zip(frees, fitted, sd_theta)])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        correlation = cov / np.outer(sd_theta, sd_theta)
+    after = measured + sigma * result.fun
+    for r, b, a in zip(rows, before, after):
+        r["before"], r["after"] = float(b), float(a)
+    return Fit(keys=keys, values=fitted, stderr=stderr, correlation=correlation, rows=rows,
+               unidentifiable=[k for k, s, a, b in zip(keys, sd_theta, lo, hi) if not 4.0 * s <= b - a],
+               at_bounds=[k for k, m in zip(keys, result.active_mask) if m != 0],
+               scales=[f.scale for f in frees], bounds=[(f.min, f.max) for f in frees],
+               evaluations=evaluations[0])
+
+
+def _toml_key(key: str) -> str:
+    bare = all(part and all(c.isalnum() or c in "_-" for c in part) for part in key.split("."))
+    return key if bare else ".".join(f'"{p}"' for p in key.split("."))
+
+
+def overlay(fit: Fit, scenario_path: str | Path, target_path: str | Path, output: str | Path, name: str) -> str:
+    """The calibrated scenario as an overlay of the base (``extends``, ``flexlink.scenario.read_layers``)
+    whose comments record the data, the fitted values with their standard errors and
+    correlations, the residuals and the warnings."""
+    rel = Path(os.path.relpath(Path(scenario_path).resolve(), Path(output).resolve().parent))
+    lines = [f"# Calibrated rig: {Path(scenario_path).name} fitted to {Path(target_path).name} by bounded least",
+             "# squares on the model's bending modes (flexlink.calibration). Standard errors from the Jacobian,",
+             "# scaled by the data's stated uncertainty.", "#", "# data (measured +- 1 sigma: model before -> after, residual):"]
+    for r in fit.rows:
+        unit = " Hz" if r["quantity"] == "frequency_hz" else ""
+        what = "f" if r["quantity"] == "frequency_hz" else "zeta"
+        z = (r["after"] - r["measured"]) / r["sigma"]
+        lines.append(f"#   {r['link']} mode {r['mode']} {what} = {r['measured']:.6g} +- {r['sigma']:.3g}{unit}: "
+                     f"{r['before']:.6g} -> {r['after']:.6g}{unit} ({100 * (r['after'] / r['measured'] - 1):+.2f} %, "
+                     f"{z:+.2f} sigma)   [{r['source']}]")
+    lines += ["#", "# fitted (value +- standard error; scale; bounds):"]
+    for k, v, s, scale, (a, b) in zip(fit.keys, fit.values, fit.stderr, fit.scales, fit.bounds):
+        lines.append(f"#   {k} = {v:.6g} +- {s:.3g} ({scale}; [{a:g}, {b:g}])")
+    if len(fit.keys) > 1:
+        lines.append("# correlations:")
+        for i, k in enumerate(fit.keys):
+            lines.append("#   " + " ".join(f"{c:+.3f}" if np.isfinite(c) else "   n/a" for c in fit.correlation[i]) + f"  {k}")
+    lines.append(f"# chi-square {float(np.sum(fit.normalised ** 2)):.4g} over {len(fit.rows)} data, {len(fit.keys)} parameters")
+    for r in fit.beyond_uncertainty:
+        lines.append(f"# WARNING: {r['link']} mode {r['mode']} {r['quantity']}: residual "
+                     f"{100 * (r['after'] / r['measured'] - 1):+.2f} % lies beyond the data's uncertainty "
+                     f"({100 * r['sigma'] / r['measured']:.3g} %): no parameter set within the bounds fits it")
+    for k in fit.unidentifiable:
+        lines.append(f"# WARNING: {k}: the data do not determine it (+-2 sigma spans more than its bounds)")
+    for k in fit.at_bounds:
+        lines.append(f"# WARNING: {k}: the fit stopped at its bound")
+    lines += ["", f'extends = "{rel.as_posix()}"', f'name = "{name}"']
+    lines += [f"{_toml_key(k)} = {float(v)!r}" for k, v in zip(fit.keys, fit.values)]
+    return "\n".join(lines) + "\n"
+
+
+def plot(fit: Fit, path: str | Path) -> None:
+    """Measured data (+- 1 sigma) against the model before and after, relative to the data."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [f"{r['link']}\nmode {r['mode']}" + ("" if r["quantity"] == "frequency_hz" else " zeta") for r in fit.rows]
+    x = np.arange(len(fit.rows))
+    rel = lambda key: np.array([100 * (r[key] / r["measured"] - 1) for r in fit.rows])
+    sig = np.array([100 * r["sigma"] / r["measured"] for r in fit.rows])
+    fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(x) + 2), 3.5))
+    ax.errorbar(x, np.zeros(len(x)), yerr=sig, fmt="ks", label="measured +- 1 sigma")
+    ax.plot(x, rel("before"), "o", color="0.6", label="model before")
+    ax.plot(x, rel("after"), "o", color="C0", label="model calibrated")
+    ax.set_xticks(x, labels)
+    ax.set_ylabel("model / measured - 1 [%]")
+    ax.axhline(0.0, color="0.8", lw=0.5)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, format="png")
+    plt.close(fig)
