@@ -24,7 +24,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import scipy.linalg
@@ -101,8 +101,12 @@ class Free(_Strict):
 
 
 class Target(_Strict):
+    """``fixed``: scenario keys set before the fit and kept (the model the data are fitted
+    with, e.g. a tip body where the base has a free tip); ``free``: the fitted ones."""
+
     measured: Annotated[list[Measured], Field(min_length=1)]
     free: Annotated[dict[str, Free], Field(min_length=1)]
+    fixed: dict[str, Any] = {}
 
 
 def load_target(path: str | Path) -> Target:
@@ -128,6 +132,7 @@ class Fit:
 
     keys: list[str]
     values: np.ndarray
+    fixed: dict[str, Any]
     stderr: np.ndarray
     correlation: np.ndarray
     rows: list[dict]  # per datum: link, mode, quantity, measured, sigma, before, after, source
@@ -173,6 +178,8 @@ class Model:
         self.path, self.target, self.target_source = Path(scenario_path), target, target_source
         self.base = scenario_mod.read_layers(self.path)
         self.base.pop("controllers", None)
+        for key, value in target.fixed.items():
+            scenario_mod.assign(self.base, key.split("."), value, target_source, f"fixed.{key}")
         self.data_of = {}
         base = self._experiment(self.base)
         self.dt = float(base.rig.model.opt.timestep)
@@ -299,7 +306,7 @@ def calibrate(scenario_path: str | Path, target_path: str | Path, target: Target
     after = measured + sigma * result.fun
     for r, b, a in zip(rows, before, after):
         r["before"], r["after"] = float(b), float(a)
-    return Fit(keys=keys, values=fitted, stderr=stderr, correlation=correlation, rows=rows,
+    return Fit(keys=keys, values=fitted, fixed=dict(target.fixed), stderr=stderr, correlation=correlation, rows=rows,
                unidentifiable=[k for k, s, a, b in zip(keys, sd_theta, lo, hi) if not 4.0 * s <= b - a],
                at_bounds=[k for k, m in zip(keys, result.active_mask) if m != 0],
                scales=[f.scale for f in frees], bounds=[(f.min, f.max) for f in frees],
@@ -309,6 +316,19 @@ def calibrate(scenario_path: str | Path, target_path: str | Path, target: Target
 def _toml_key(key: str) -> str:
     bare = all(part and all(c.isalnum() or c in "_-" for c in part) for part in key.split("."))
     return key if bare else ".".join(f'"{p}"' for p in key.split("."))
+
+
+def _toml_value(value: Any) -> str:
+    """A fixed key's value as TOML (numbers, strings, booleans, arrays and inline tables)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()) + " }"
+    return repr(value)
 
 
 def overlay(fit: Fit, scenario_path: str | Path, target_path: str | Path, output: str | Path, name: str) -> str:
@@ -343,6 +363,7 @@ def overlay(fit: Fit, scenario_path: str | Path, target_path: str | Path, output
     for k in fit.at_bounds:
         lines.append(f"# WARNING: {k}: the fit stopped at its bound")
     lines += ["", f'extends = "{rel.as_posix()}"', f'name = "{name}"']
+    lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in fit.fixed.items()]
     lines += [f"{_toml_key(k)} = {float(v)!r}" for k, v in zip(fit.keys, fit.values)]
     return "\n".join(lines) + "\n"
 

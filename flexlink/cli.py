@@ -632,8 +632,7 @@ def calibrate(path: ScenarioArg,
     from flexlink import calibration
 
     fit = _checked(target, lambda: calibration.calibrate(path, target))
-    name = f"{scenario_mod.load(path).name}_calibrated"
-    text = calibration.overlay(fit, path, target, output, name)
+    text = calibration.overlay(fit, path, target, output, output.stem)
     if plot is not None:
         with atomic_output(plot) as tmp:
             calibration.plot(fit, tmp)

@@ -107,7 +107,7 @@ def test_cli_writes_an_overlay_that_loads(beam, tmp_path):
     value = report["parameters"]["links.beam.tip.mass"]["value"]
     assert set(report["parameters"]["links.beam.tip.mass"]) == {"value", "stderr"}
     calibrated = scenario.load(out)
-    assert calibrated.links["beam"].tip.mass == value and calibrated.name == "syn_calibrated"
+    assert calibrated.links["beam"].tip.mass == value and calibrated.name == "cal"
     assert "extends = " in out.read_text() and "# fitted" in out.read_text()
 
 
