@@ -22,6 +22,7 @@ qpos0 at rest and re-initialise the instruments' filters and generators, ``advan
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -285,7 +286,7 @@ class Experiment:
         # one output is a float, written as one (faster than numpy's item assignment)
         bus, outputs = (self._floats, slots.start) if len(slots) == 1 else (self.bus, slice(slots.start, slots.stop))
         law = ctrl.law(self.bus, ctrl.input_index)
-        compute = _delayed(law) if ctrl.config.delay else law
+        compute = _delayed(law, ctrl.config.delay) if ctrl.config.delay else law
 
         if window is None and not ctrl.config.delay:
             return lambda t: bus.__setitem__(outputs, law(t))
@@ -573,14 +574,14 @@ def _then(measure: Callable[[], object], chain: Callable | None) -> Callable[[],
     return measure if chain is None else lambda: chain(measure())
 
 
-def _delayed(law: Callable) -> Callable:
-    """``law`` with a one-sample computation delay: each call returns the outputs of the call
-    before (None at the first)."""
-    held = [None]
+def _delayed(law: Callable, samples: int) -> Callable:
+    """``law`` with a computation delay of ``samples`` samples: each call returns the outputs
+    of the call that many before (None before the first is due)."""
+    held = deque([None] * samples)
 
     def late(t):
-        y, held[0] = held[0], law(t)
-        return y
+        held.append(law(t))
+        return held.popleft()
 
     return late
 

@@ -25,8 +25,8 @@ class ControllerConfig(BaseModel):
     """``rate`` [Hz] is the controller's sample rate. ``inputs`` name bus slots read at its
     sample instants: a list in the order of the kind's ``input_ports``, or a table
     ``{port = slot}``. ``outputs`` name the actuators its commands drive (none: a controller
-    that only publishes signals). ``delay`` adds a one-sample computation delay: outputs
-    computed at t_k apply at t_k+1. ``active = [t_on, t_off]`` [s]: outside it the controller
+    that only publishes signals). ``delay`` is a computation delay of n samples (``true``: one):
+    outputs computed at t_k apply at t_k+n, a phase lag of n omega / rate. ``active = [t_on, t_off]`` [s]: outside it the controller
     is not stepped and its outputs are 0."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -34,8 +34,13 @@ class ControllerConfig(BaseModel):
     rate: Annotated[float, Field(gt=0)]
     inputs: list[str] | dict[str, str] = []
     outputs: list[str] = []
-    delay: bool = False
+    delay: Annotated[int, Field(ge=0, le=1000)] = 0
     active: tuple[float, float] | None = None
+
+    @field_validator("delay", mode="before")
+    @classmethod
+    def _samples(cls, delay):
+        return int(delay) if isinstance(delay, bool) else delay
 
     @field_validator("active")
     @classmethod

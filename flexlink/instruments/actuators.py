@@ -12,6 +12,7 @@ from pydantic import Field, field_validator
 
 from flexlink.beam import Rectangle
 from flexlink.instruments import piezo
+from flexlink.instruments.electrical import Amplifier
 from flexlink.instruments.base import Actuator, InstrumentConfig, InstrumentError, PiezoLayerConfig
 
 Positive = Annotated[float, Field(gt=0)]
@@ -110,6 +111,7 @@ class JointForceConfig(InstrumentConfig):
     kind: Literal["joint_force"] = "joint_force"
     joint: str
     limit: Positive | None = None
+    amplifier: Amplifier = Amplifier()
 
 
 class JointForce(Actuator):
@@ -131,7 +133,8 @@ class PZTActuatorConfig(PiezoLayerConfig):
     ``width`` b_p bonded over [x1, x2] on ``link``, its layer given by ``material`` (BM532 of
     seed 000, MFC_P1 of seed 003) and/or ``d31``, ``young``, ``thickness``. The command is the
     amplifier input [V]; the patch sees V = ``gain`` x command (seed 000: SS08 amplifier, gain
-    30), clipped to ``voltage_limits`` (min, max) [V] (e.g. seed 003's MFC: [-500, 1500]);
+    30), clipped to ``voltage_limits`` (min, max) [V] (e.g. seed 003's MFC: [-500, 1500]),
+    after the ``amplifier``'s dynamics (``electrical.Amplifier``, on the command);
     ``model`` picks the patch-beam coupling of ``piezo.patch_moment_per_volt``."""
 
     kind: Literal["pzt_actuator"] = "pzt_actuator"
@@ -143,6 +146,7 @@ class PZTActuatorConfig(PiezoLayerConfig):
     model: Literal["euler_bernoulli", "pin_force"] = "euler_bernoulli"
     gain: float = 30.0
     voltage_limits: tuple[float, float] | None = None
+    amplifier: Amplifier = Amplifier()
 
     @field_validator("x2")
     @classmethod
@@ -207,6 +211,7 @@ class ExciterConfig(InstrumentConfig):
     x: NonNegative
     gain: float = 1.0
     force_limit: Positive | None = None
+    amplifier: Amplifier = Amplifier()
 
 
 class Exciter(Actuator):

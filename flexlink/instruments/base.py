@@ -166,9 +166,14 @@ class Actuator(Instrument):
         self.writer(data, qfrc)(command)
 
     def writer(self, data: mujoco.MjData, qfrc: np.ndarray) -> Callable[[float], None]:
-        """``apply`` bound to ``data`` and ``qfrc``, as the loop calls it at every sample instant;
+        """``apply`` bound to ``data`` and ``qfrc``, as the loop calls it at every sample instant
+        (a fresh amplifier at rest, ``amplifier`` of the config, between command and ``apply``);
         a kind may define it instead, holding the arrays of ``data`` it writes."""
-        return lambda command: self.apply(data, command, qfrc)
+        amplifier = getattr(self.config, "amplifier", None)
+        if amplifier is None or amplifier.neutral:
+            return lambda command: self.apply(data, command, qfrc)
+        amplify = amplifier.realise()
+        return lambda command: self.apply(data, amplify(data.time, command), qfrc)
 
     def command_range(self) -> tuple[float, float]:
         """(min, max) of the commands that act: beyond it the actuator saturates (default:

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
+import scipy.linalg
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 NOISE_BLOCK = 1024  # noise samples drawn at a time for a scalar channel
@@ -201,3 +202,104 @@ def noise_rows(chains: list[tuple[RealisedChain | None, int]]) -> Iterator[list[
             chain.rng.normal(0.0, chain.config.noise_std, size=(NOISE_BLOCK, channels))
             if chain is not None and chain.config.noise_std > 0 else np.zeros((NOISE_BLOCK, channels))
             for chain, channels in chains]).tolist()
+
+
+class Amplifier(BaseModel):
+    """An actuator's power amplifier between the D/A's held command and the actuator: a
+    low-pass of ``order`` 1, 1 / (1 + s / w_c), or 2, w_c^2 / (s^2 + 2 damping w_c s + w_c^2),
+    w_c = 2 pi ``bandwidth_hz`` (e.g. a high-voltage PZT amplifier's small-signal bandwidth,
+    seed 000's D/A to amplifier low-pass), and a slew-rate limit [command units / s] on its
+    output (first order or no low-pass). Every stage off by default."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    bandwidth_hz: Positive | None = None
+    order: Literal[1, 2] = 1
+    damping: Positive = 0.7071067811865476
+    slew_rate: Positive | None = None
+
+    @model_validator(mode="after")
+    def _slew_first_order(self):
+        if self.slew_rate is not None and self.bandwidth_hz is not None and self.order == 2:
+            raise ValueError("slew_rate applies to a first-order amplifier (or one without bandwidth_hz)")
+        return self
+
+    @property
+    def neutral(self) -> bool:
+        return self.bandwidth_hz is None and self.slew_rate is None
+
+    def realise(self) -> RealisedAmplifier:
+        return RealisedAmplifier(self)
+
+
+class RealisedAmplifier:
+    """The amplifier between sample instants: called at each instant t with the new command u,
+    it returns the output to apply until the next instant.
+
+    The low-pass x' = A x + B u, y = C x is advanced exactly over the interval h since the last
+    instant under the command held there (zero-order hold: expm of [[A, B], [0, 0]] h), and
+    the output applied is the mean of y over the coming interval under u, C (int_0^h e^{As} ds
+    x + int_0^h int_0^s e^{Ar} B dr ds u) / h, with h the last interval (exact for one clock):
+    the structure gets the amplifier's exact impulse per interval, and no extra hold lag.
+    The slew limit caps the output's change per interval at slew_rate h (the first-order
+    state with it). Starts at rest."""
+
+    def __init__(self, config: Amplifier):
+        self.config = config
+        if config.bandwidth_hz is None:
+            self.A = np.zeros((0, 0))
+        else:
+            w = 2.0 * math.pi * config.bandwidth_hz
+            self.A = (np.array([[-w]]) if config.order == 1
+                      else np.array([[0.0, 1.0], [-w * w, -2.0 * config.damping * w]]))
+        n = len(self.A)
+        self.B = np.zeros(n)
+        if n:
+            self.B[-1] = -self.A[-1, 0]  # unit DC gain: w (first order), w^2 (second order)
+        self.C = np.zeros(n)
+        if n:
+            self.C[0] = 1.0
+        self._maps: dict[float, tuple] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self.x = np.zeros(len(self.A))
+        self.t = None
+        self.u = 0.0
+        self.h = 0.0
+        self.y = 0.0
+
+    def _map(self, h: float) -> tuple:
+        """(Phi, Gamma, mean state row, mean input gain) of an interval h."""
+        key = round(h, 15)
+        if key not in self._maps:
+            n = len(self.A)
+            M = np.zeros((2 * (n + 1), 2 * (n + 1)))
+            M[:n, :n], M[:n, n] = self.A * h, self.B * h
+            M[: n + 1, n + 1:] = np.eye(n + 1) * h
+            E = scipy.linalg.expm(M)
+            integral = E[: n + 1, n + 1:]  # int_0^h exp([[A, B], [0, 0]] s) ds
+            self._maps[key] = (E[:n, :n], E[:n, n], self.C @ integral[:n, :n] / h, self.C @ integral[:n, n] / h)
+        return self._maps[key]
+
+    def __call__(self, t: float, u: float) -> float:
+        if self.t is not None and t > self.t:
+            self.h = t - self.t
+            if len(self.A):
+                Phi, Gamma, _, _ = self._map(self.h)
+                self.x = Phi @ self.x + Gamma * self.u
+        self.t, self.u = t, u
+        if self.h == 0.0:  # the first instant: at rest (the interval to come is not known yet)
+            y = float(self.C @ self.x) if len(self.A) else (self.y if self.config.slew_rate is not None else u)
+        elif not len(self.A):
+            y = u
+        else:
+            _, _, row, gain = self._map(self.h)
+            y = float(row @ self.x + gain * u)
+        if self.config.slew_rate is not None and self.h > 0.0:
+            step = self.config.slew_rate * self.h
+            y = min(max(y, self.y - step), self.y + step)
+            if len(self.A):
+                self.x[0] = min(max(self.x[0], self.y - step), self.y + step)
+        self.y = y
+        return y
