@@ -125,9 +125,6 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
         links[name] = DISCRETIZATIONS[ls.discretization].from_spec(name, ls)
         arm.place(mj, name, ls, links[name])
     spec = mujoco.MjSpec.from_string(ET.tostring(mj, encoding="unicode"))
-    air = scenario.simulation.air
-    if air is not None:  # MuJoCo's fluid forces (flexlink.scenario.AirSpec)
-        spec.option.density, spec.option.viscosity = air.density, air.viscosity
     for link in links.values():
         link.finalize(spec)
     model = _compile(spec, links)
@@ -138,6 +135,8 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
     if attach is not None:
         attach(rig)
         rig.model = _compile(spec, links)
+    if scenario.simulation.air is not None:
+        _still_air(rig)
 
     for name, ls in scenario.links.items():
         if ls.damping_ratios:
@@ -146,6 +145,22 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
     _choose_integration(rig)
     rig.recompile()
     return rig
+
+
+def _still_air(rig: Rig) -> None:
+    """MuJoCo's fluid forces in the scenario's air (``flexlink.scenario.AirSpec``) on the
+    links' pieces that carry a drag geom (``ChainLink._drag_geom``) and on nothing else: every
+    other body gets a massless ellipsoid-model point geom with zero coefficients, which turns
+    MuJoCo's inertia-box model off for it (``computation/fluid.rst``). That model sizes a body
+    by its inertia, which for the rigs' stand-in bodies means nothing: the seed-004 hub
+    (1e-6 kg, 1.34e-3 kg m^2) would be a box 45 m wide and the step diverges at once."""
+    air, spec = rig.scenario.simulation.air, rig.spec
+    spec.option.density, spec.option.viscosity = air.density, air.viscosity
+    for body in spec.bodies[1:]:
+        if not any(g.fluid_ellipsoid for g in body.geoms):
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1e-9, 0, 0], mass=0.0, contype=0,
+                          conaffinity=0, group=4, fluid_ellipsoid=1, fluid_coefs=[0.0] * 5)
+    rig.model = _compile(spec, rig.links)
 
 
 def _add_modal_dampers(rig: Rig, name: str, ratios: list[float]) -> None:

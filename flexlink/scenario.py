@@ -166,9 +166,9 @@ class LinkSpec(Strict):
 class AirSpec(Strict):
     """The still air around the rig (MuJoCo's fluid model, ``option.density`` and
     ``option.viscosity``): density rho [kg/m^3] and dynamic viscosity [Pa s] (air at 20 C:
-    1.2, 1.8e-5). Links with a ``drag_coefficient`` feel quadratic drag (``flexlink.links.chain``);
-    every other massive body MuJoCo's inertia-box drag (C_d = 1 on its equivalent inertia box)
-    and every body the Stokes drag of its equivalent sphere, 6 pi viscosity r v."""
+    1.2, 1.8e-5). Links with a ``drag_coefficient`` feel quadratic drag and the Stokes drag of
+    each piece's equivalent sphere, 6 pi viscosity r v (``flexlink.links.chain``); no other body
+    feels the air (``flexlink.rig._still_air``)."""
 
     density: NonNegative = 1.2
     viscosity: NonNegative = 1.8e-5
