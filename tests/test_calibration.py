@@ -6,22 +6,19 @@ import json
 import re
 import subprocess
 import sys
+import tomllib
 
 import numpy as np
 import pytest
+import tomli_w
 
 from flexlink import calibration, rig, scenario
 from flexlink.errors import ScenarioError
 
-BEAM = """
-name = "syn"
-[links.beam]
-length = 0.5
-elements = 6
-material = { young = 60e9, density = 2700 }
-section = { kind = "rectangle", thickness = 0.002, width = 0.02 }
-tip = { kind = "body", mass = 0.02 }
-"""
+# an aluminium strip with a tip mass, clamped: three modes at 3, 31 and 96 Hz
+BEAM = tomli_w.dumps({"name": "syn", "links": {"beam": {
+    "length": 0.5, "elements": 6, "material": {"young": 60e9, "density": 2700},
+    "section": {"kind": "rectangle", "thickness": 0.002, "width": 0.02}, "tip": {"kind": "body", "mass": 0.02}}}})
 HIDDEN = {"links.beam.tip.mass": 0.05, "links.beam.material.young": 70e9}
 FREE = {"links.beam.tip.mass": {"min": 0.005, "max": 0.5, "scale": "log"},
         "links.beam.material.young": {"min": 3e10, "max": 2e11, "scale": "log"}}
@@ -73,7 +70,9 @@ def test_flags_parameters_the_data_cannot_see(beam, hidden_modes):
     free = {"links.beam.material.young": FREE["links.beam.material.young"],
             "links.beam.material.density": {"min": 1000.0, "max": 9000.0, "scale": "log"}}
     bare = beam.parent / "bare.toml"
-    bare.write_text(BEAM.replace('tip = { kind = "body", mass = 0.02 }', ""))
+    data = tomllib.loads(BEAM)
+    del data["links"]["beam"]["tip"]
+    bare.write_text(tomli_w.dumps(data))
     built = rig.build(scenario.load(bare, ["links.beam.material.young=70e9"]))
     modes, bending = built.bending_modes("beam")
     fit = calibration.calibrate(bare, "synthetic.toml", target(modes.hz[bending[:3]], free))
