@@ -267,7 +267,7 @@ class RealisedAmplifier:
         self.t = None
         self.u = 0.0
         self.h = 0.0
-        self.y = 0.0
+        self.y = self.y_last = 0.0
 
     def _map(self, h: float) -> tuple:
         """(Phi, Gamma, mean state row, mean input gain) of an interval h."""
@@ -283,8 +283,8 @@ class RealisedAmplifier:
         return self._maps[key]
 
     def __call__(self, t: float, u: float) -> float:
-        if self.t is not None and t > self.t:
-            self.h = t - self.t
+        if self.t is not None and t > self.t:  # a new instant (a call at the same t replaces its command)
+            self.h, self.y_last = t - self.t, self.y
             if len(self.A):
                 Phi, Gamma, _, _ = self._map(self.h)
                 self.x = Phi @ self.x + Gamma * self.u
@@ -298,8 +298,8 @@ class RealisedAmplifier:
             y = float(row @ self.x + gain * u)
         if self.config.slew_rate is not None and self.h > 0.0:
             step = self.config.slew_rate * self.h
-            y = min(max(y, self.y - step), self.y + step)
+            y = min(max(y, self.y_last - step), self.y_last + step)
             if len(self.A):
-                self.x[0] = min(max(self.x[0], self.y - step), self.y + step)
+                self.x[0] = min(max(self.x[0], self.y_last - step), self.y_last + step)
         self.y = y
         return y
