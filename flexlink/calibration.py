@@ -180,7 +180,6 @@ class Model:
         self.base.pop("controllers", None)
         for key, value in target.fixed.items():
             scenario_mod.assign(self.base, key.split("."), value, target_source, f"fixed.{key}")
-        self.data_of = {}
         base = self._experiment(self.base)
         self.dt = float(base.rig.model.opt.timestep)
         for k, m in enumerate(target.measured):
@@ -228,7 +227,9 @@ class Model:
         try:
             rig = self._experiment(data).rig
         except ScenarioError as exc:
-            raise ScenarioError(f"{self.target_source}: free: the scenario with {_listed(values)} is not valid: {exc}") from None
+            problem = str(exc).splitlines()[0].split(": ", 1)[-1]
+            raise keyed(self.target_source, "free", f"the scenario with {_listed(values)} is not valid: {problem} "
+                        "(narrow the bounds)") from None
         out = []
         for m in self.target.measured:
             modes, bending = rig.bending_modes(m.link)
@@ -362,7 +363,9 @@ def overlay(fit: Fit, scenario_path: str | Path, target_path: str | Path, output
         lines.append(f"# WARNING: {k}: the data do not determine it (+-2 sigma spans more than its bounds)")
     for k in fit.at_bounds:
         lines.append(f"# WARNING: {k}: the fit stopped at its bound")
-    lines += ["", f'extends = "{rel.as_posix()}"', f'name = "{name}"']
+    base = scenario_mod.read_layers(Path(scenario_path)).get("description", "")
+    description = f"{base} (calibrated to {Path(target_path).name})".strip()
+    lines += ["", f'extends = "{rel.as_posix()}"', f'name = "{name}"', f"description = {_toml_value(description)}"]
     lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in fit.fixed.items()]
     lines += [f"{_toml_key(k)} = {float(v)!r}" for k, v in zip(fit.keys, fit.values)]
     return "\n".join(lines) + "\n"
