@@ -4,7 +4,7 @@ where the scenario keys exist) against the drawn rig, per simulated second.
 Both runs of scenarios/seed004_single_link_pd_chain.toml for ``--duration`` simulated seconds,
 interleaved ``--repeat`` times, in CPU time (robust to other load on the machine); the figure is
 the ratio of the best runs. "As built" adds ``AS_BUILT`` (air at 20 C, C_d = 1.5 on the strip,
-MuJoCo's ellipsoid fluid model on each piece) and any ``--set`` given. Target: at most 1.15.
+MuJoCo's inertia-box fluid model on each piece) and any ``--set`` given. Target: at most 1.15.
 
     python benchmarks/rig_as_built.py [--duration 4] [--repeat 5] [--set KEY=VALUE ...]
 """

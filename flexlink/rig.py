@@ -149,15 +149,18 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
 
 def _still_air(rig: Rig) -> None:
     """MuJoCo's fluid forces in the scenario's air (``flexlink.scenario.AirSpec``) on the
-    links' pieces that carry a drag geom (``ChainLink._drag_geom``) and on nothing else: every
-    other body gets a massless ellipsoid-model point geom with zero coefficients, which turns
-    MuJoCo's inertia-box model off for it (``computation/fluid.rst``). That model sizes a body
-    by its inertia, which for the rigs' stand-in bodies means nothing: the seed-004 hub
-    (1e-6 kg, 1.34e-3 kg m^2) would be a box 45 m wide and the step diverges at once."""
+    pieces of links with a ``drag_coefficient`` (its inertia-box model, ``ChainLink._drag_box``)
+    and on nothing else: every other body gets a massless ellipsoid-model point geom with zero
+    coefficients, which turns the inertia-box model off for it (``computation/fluid.rst``).
+    That model sizes a body by its inertia, which for the rigs' stand-in bodies means nothing:
+    the seed-004 hub (1e-6 kg, 1.34e-3 kg m^2) would be a box 45 m wide and the step diverges."""
     air, spec = rig.scenario.simulation.air, rig.spec
     spec.option.density, spec.option.viscosity = air.density, air.viscosity
+    dragged = {rig.links[name].root_body for name, link in rig.scenario.links.items() if link.drag_coefficient}
+    dragged |= {f"{name}_seg{j + 1}" for name, link in rig.scenario.links.items() if link.drag_coefficient
+                for j in range(rig.links[name].elements)}
     for body in spec.bodies[1:]:
-        if not any(g.fluid_ellipsoid for g in body.geoms):
+        if body.name not in dragged:
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1e-9, 0, 0], mass=0.0, contype=0,
                           conaffinity=0, group=4, fluid_ellipsoid=1, fluid_coefs=[0.0] * 5)
     rig.model = _compile(spec, rig.links)

@@ -1,4 +1,4 @@
-"""Air drag on a chain link (flexlink/links/chain.py ``_drag_geom``, simulation.air) against the
+"""Air drag on a chain link (flexlink/links/chain.py ``_drag_box``, simulation.air) against the
 equivalent-linearised damping of quadratic drag, and the overlay scenario keys around it.
 
 Equivalent damping. A mode w(x, t) = a phi(x) cos(omega t) with phi(L) = 1 (a: the tip

@@ -106,37 +106,37 @@ class ChainLink(Link):
     def _inertial(self, body: ET.Element, length: float) -> None:
         """Mass mu*length at the piece's centre with the Euler–Bernoulli rotary inertia
         m length^2 / 12 about the bending axis (no section rotary inertia). Only I_zz enters
-        planar bending; I_xx, I_yy are bounded so the compiler's triangle inequality holds."""
+        planar bending; I_xx, I_yy are bounded so the compiler's triangle inequality holds,
+        or in air carry the piece's drag (``_drag_box``)."""
         m = self.beam.mu * length
         h = 2.0 * self.beam.section.half_depth
         izz = m * length**2 / 12.0
-        ixx = min(m * h**2 / 6.0, izz)
+        ixx, iyy = (min(m * h**2 / 6.0, izz), izz) if self.drag_coefficient is None else self._drag_box(m, length)
         ET.SubElement(body, "inertial", pos=fmt([length / 2, 0, 0]), mass=f"{m:.12g}",
-                      diaginertia=fmt([ixx, izz, izz]))
+                      diaginertia=fmt([ixx, iyy, izz]))
         ET.SubElement(body, "geom", type="capsule", fromto=fmt([0, 0, 0, length, 0, 0]),
                       size=f"{h / 2:.6g}", mass="0", contype="0", conaffinity="0", group="1",
                       rgba="0.75 0.6 0.3 1")
-        if self.drag_coefficient is not None:
-            self._drag_geom(body, length)
 
-    def _drag_geom(self, body: ET.Element, length: float) -> None:
-        """Quadratic air drag on the piece, f = -1/2 rho C_d b l |v| v face-on (b: the section's
-        width across the flow), by MuJoCo's ellipsoid fluid model on a massless box of the
-        piece's size (semi-axes l/2, the half depth, b/2; ``computation/fluid.rst``). Its blunt
-        drag is rho C_blunt A_proj |v| v with A_proj = pi l b / 4 face-on, so C_blunt =
-        2 C_d / pi gives the plate's force at the piece's centre (the strip's drag by the
-        midpoint rule, O(l^2)); its angular drag rho C_ang (8 pi / 15) (b/2) (l/2)^4 |w| w equals
-        the strip's int 1/2 rho C_d b |w x| w x^2 dx = rho C_d b l^4 |w| w / 64 for
-        C_ang = 15 C_d / (16 pi). The slender drag (flow along the piece), the Kutta lift
-        (attached flow, not a plate near 90 deg incidence) and the Magnus force are set to 0;
-        the added mass of the fluid (unscaled in MuJoCo) is not part of the drag."""
-        cd = self.drag_coefficient
+    def _drag_box(self, m: float, length: float) -> tuple[float, float]:
+        """(I_xx, I_yy) that give the piece the strip's quadratic air drag in MuJoCo's
+        inertia-box fluid model (``computation/fluid.rst``), keeping I_zz = m l^2 / 12.
+
+        That model sizes a body as the box of half sides r with the body's inertia,
+        I_xx = m (r_y^2 + r_z^2) / 3 (and cyclic), and applies at its centre
+        f_i = -2 rho r_j r_k |v_i| v_i and g_i = -1/2 rho r_i (r_j^4 + r_k^4) |w_i| w_i. The strip
+        (width b across the flow) feels -1/2 rho C_d b l |v| v face-on, so r_x r_z = C_d b l / 4;
+        with r_y -> 0 (no drag along the piece: skin friction) I_zz fixes r_x = l / 2, so
+        r_z = C_d b / 2, and its rotation then gets g_z = rho C_d b l^4 |w| w / 64, the strip's
+        int 1/2 rho C_d b |w x| w x^2 dx exactly: the drag integral by the midpoint rule, O(l^2).
+        I_xx and I_yy do not enter the planar chain's dynamics (every hinge turns about z). The
+        model is MuJoCo's cheapest (no added mass); its ellipsoid model costs ~4x more per body."""
         section = self.beam.section
         width = getattr(section, "width", None) or section.outer_diameter
-        ET.SubElement(body, "geom", type="box", pos=fmt([length / 2, 0, 0]),
-                      size=fmt([length / 2, section.half_depth, width / 2]), mass="0", contype="0",
-                      conaffinity="0", group="3", fluidshape="ellipsoid",
-                      fluidcoef=fmt([2 * cd / np.pi, 0.0, 15 * cd / (16 * np.pi), 0.0, 0.0]))
+        rx, ry = length / 2.0, 1e-3 * length
+        rx = (rx**2 - ry**2) ** 0.5
+        rz = self.drag_coefficient * width * length / (4.0 * rx)
+        return m * (ry**2 + rz**2) / 3.0, m * (rx**2 + rz**2) / 3.0
 
     def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
         n, x, L = self.elements, self.hinge_x, self.beam.length
