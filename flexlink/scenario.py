@@ -253,6 +253,11 @@ def assign(data: dict, keys: list[str], value: Any, source: str, label: str) -> 
     names it in errors)."""
     node, schema = data, Scenario
     for depth, key in enumerate(keys[:-1]):
+        if isinstance(node, list):  # an array's item by its index (``masses.0.mass``)
+            if not (key.isdigit() and int(key) < len(node)):
+                raise keyed(source, label, f"{'.'.join(keys[:depth])!r} has no item {key!r} ({len(node)} items)")
+            node, schema = node[int(key)], None
+            continue
         field = schema.model_fields.get(key) if schema is not None else None
         table = _table_type(field.annotation) if field is not None else None
         if isinstance(node, dict) and key not in node and table is not None and issubclass(table, BaseModel):
@@ -261,9 +266,12 @@ def assign(data: dict, keys: list[str], value: Any, source: str, label: str) -> 
             raise keyed(source, label, f"no key {'.'.join(keys[: depth + 1])!r}")
         node = node[key]
         schema = table if table is not None and issubclass(table, BaseModel) else None
-    if not isinstance(node, dict):
+    if isinstance(node, list) and keys[-1].isdigit() and int(keys[-1]) < len(node):
+        node[int(keys[-1])] = value
+    elif not isinstance(node, dict):
         raise keyed(source, label, f"{'.'.join(keys[:-1])!r} is not a table")
-    node[keys[-1]] = value
+    else:
+        node[keys[-1]] = value
 
 
 def _table_type(annotation: Any) -> type | None:
