@@ -17,7 +17,7 @@ import numpy as np
 import scipy.linalg
 
 from flexlink import fem
-from flexlink.link_modes import analytic_modes, analytic_root
+from flexlink.link_modes import analytic_hz as link_analytic_hz, analytic_modes, analytic_root  # noqa: F401 (re-exported)
 from flexlink.rig import Rig
 
 REFERENCE_ELEMENTS = 40  # Hermite elements: the first modes converge to ~1e-7 (fourth order)
@@ -46,16 +46,19 @@ def assembly_modes(rig: Rig, name: str, elements: int = REFERENCE_ELEMENTS) -> n
     a_j, p_j the hinge's axis and anchor; T = 1/2 q'^T M q' sums int mu |v|^2 dx over the beam,
     the payload (m_t at a_t beyond the tip, turning with the tip slope, I_t - m_t a_t^2 about its
     centre), the arm's rigid bodies (mass, inertia about the axis) and the drives' reflected
-    inertia on their joints; V = 1/2 int EI w''^2 dx. The rigid parts come from the compiled
-    model (they are the arm's definition), the beam and payload from the scenario."""
+    inertia on their joints, and the link's point bodies (mass at x, rotary inertia turning with the
+    slope there); V = 1/2 int EI w''^2 dx, EI(x) and mu(x) of the link as built. The rigid parts
+    come from the compiled model (they are the arm's definition), the beam and payload from the
+    scenario."""
     model, link, spec = rig.model, rig.links[name], rig.scenario.links[name]
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     joints = [int(model.dof_jntid[d]) for d in mount_dofs(rig, name)]
     if spec.tip.kind == "pinned" or any(model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE for j in joints):
         raise ModesError(f"link {name!r}: no assembly reference for pinned tips or slide joints")
-    beam = spec.beam()
-    fe = fem.HermiteBeam(beam.length, beam.EI, beam.mu, elements)
+    beam = link.beam
+    fe = (fem.HermiteBeam(beam.length, beam.EI, beam.mu, elements) if beam.uniform else
+          fem.HermiteBeam(beam.length, beam.ei_at, beam.mu_at, elements, tuple(beam.breaks())))
     nj, nw = len(joints), fe.ndof - 2  # the root node is clamped to the root frame
     axes, anchors = data.xaxis[joints], data.xanchor[joints]
     R = data.xmat[link.root_id].reshape(3, 3)
@@ -75,8 +78,14 @@ def assembly_modes(rig: Rig, name: str, elements: int = REFERENCE_ELEMENTS) -> n
     N, dN, ddN = (rows[:, 2:] for rows in fe.interpolation(x))
     J = rigid_rows(origin + x[:, None] * e1, every)
     J[:, :, nj:] += N[:, None, :] * e2[None, :, None]
-    M += beam.mu * np.einsum("p,pai,paj->ij", weight, J, J)
-    K[nj:, nj:] = beam.EI * ddN.T @ (weight[:, None] * ddN)
+    M += np.einsum("p,pai,paj->ij", beam.mu_at(x) * weight, J, J)
+    K[nj:, nj:] = fe.stiffness()[2:, 2:]
+    for body in beam.bodies:  # point bodies: mass at x, rotary inertia with the slope there
+        Nb, dNb, _ = (rows[:, 2:] for rows in fe.interpolation(body.x))
+        Jb = rigid_rows((origin + body.x * e1)[None], every)[0]
+        Jb[:, nj:] += np.outer(e2, Nb[0])
+        spin = np.concatenate([axes @ axes[0], dNb[0]])
+        M += body.mass * Jb.T @ Jb + body.inertia * np.outer(spin, spin)
     if spec.tip.kind == "body":
         m, a, inertia = spec.tip.mass, spec.tip.offset, spec.tip.inertia
         Nt, dNt, _ = (rows[:, 2:] for rows in fe.interpolation(beam.length))
@@ -128,7 +137,7 @@ def mode_table(rig: Rig, name: str, n: int | None = None) -> dict:
     model_hz = modes.hz[idx]
     analytic_hz = None
     if has_analytic_case(rig, name):
-        analytic_hz = analytic_modes(rig, name, n).hz
+        analytic_hz = link_analytic_hz(rig, name, n)
         case = f"{analytic_root(rig, name)[1]}, {spec.tip.kind} tip"
         reference, reference_hz = f"analytic Euler-Bernoulli: {case}", analytic_hz
     else:

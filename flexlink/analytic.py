@@ -61,15 +61,19 @@ class Hub:
     """Root only: rigid rotor turning about an axis fixed in space (seed 002 eq. 5).
 
     ``inertia`` I_h about the axis [kg m^2]; ``offset`` a_h from the axis to the beam root [m];
-    a ``locked`` hub is a clamped root (seed 002's cantilever frequencies).
+    a ``locked`` hub is a clamped root (seed 002's cantilever frequencies). A ``stiffness`` k_d
+    holds the hub to the ground (a drive's torsional compliance, its motor side held):
+    EI (phi''(0) - a_h phi'''(0)) = (k_d - omega^2 I_h) phi'(0).
     """
 
     inertia: float
     offset: float = 0.0
     locked: bool = False
+    stiffness: float = 0.0  # N m/rad: a torsional spring from the hub to the ground
 
     def __post_init__(self):
-        _check_nonnegative(**{"Hub inertia": self.inertia, "Hub offset": self.offset})
+        _check_nonnegative(**{"Hub inertia": self.inertia, "Hub offset": self.offset,
+                              "Hub stiffness": self.stiffness})
 
 
 @dataclass(frozen=True)
@@ -96,7 +100,23 @@ class TipBody:
             )
 
 
-End = Clamped | Pinned | Free | Sliding | Hub | TipBody
+@dataclass(frozen=True)
+class Spring:
+    """Root only: a compliant clamp, a rotational spring ``stiffness`` k [N m/rad] and
+    optionally a translational one ``translational`` k_t [N/m] (None: no translation):
+    EI phi''(0) = k phi'(0) and (EI phi'')'(0) = -k_t phi(0) (the natural conditions of
+    V = 1/2 int EI w''^2 dx + 1/2 k w'(0)^2 + 1/2 k_t w(0)^2); k -> inf is clamped, k -> 0 pinned."""
+
+    stiffness: float
+    translational: float | None = None
+
+    def __post_init__(self):
+        _check_nonnegative(**{"Spring stiffness": self.stiffness})
+        if self.translational is not None:
+            _check_nonnegative(**{"Spring translational": self.translational})
+
+
+End = Clamped | Pinned | Free | Sliding | Hub | TipBody | Spring
 
 _CLASSICAL = {
     Clamped: ((1, 0, 0, 0), (0, 1, 0, 0)),
@@ -120,9 +140,15 @@ def _conditions(end: End, beam: Beam, b: np.ndarray) -> np.ndarray:
         rows = np.array(_CLASSICAL[type(end)], dtype=float)
         return np.broadcast_to(rows, b.shape + (2, 4)).copy()
     b4 = b**4
+    if isinstance(end, Spring):
+        k = end.stiffness * L / beam.EI
+        shear = [one, zero, zero, zero] if end.translational is None else \
+            [end.translational * L**3 / beam.EI * one, zero, zero, one]
+        rows = [shear, [zero, -k * one, one, zero]]
+        return np.moveaxis(np.array(rows), (0, 1), (-2, -1))
     if isinstance(end, Hub):
-        a, J = end.offset / L, end.inertia / (mu * L**3)
-        rows = [[one, -a * one, zero, zero], [zero, J * b4, one, -a * one]]
+        a, J, k = end.offset / L, end.inertia / (mu * L**3), end.stiffness * L / beam.EI
+        rows = [[one, -a * one, zero, zero], [zero, J * b4 - k, one, -a * one]]
     else:
         a, M, j = end.offset / L, end.mass / (mu * L), end.inertia / (mu * L**3)
         rows = [[M * b4, M * a * b4, zero, one], [-M * a * b4, -j * b4, one, zero]]
@@ -215,6 +241,8 @@ def _validate(beam: Beam, root: End, tip: End, n: int) -> None:
             raise ValueError(f"{name} must be one of {kinds}, got {end!r}")
     if isinstance(root, TipBody):
         raise ValueError("TipBody is a tip condition; it cannot be the root")
+    if isinstance(tip, Spring):
+        raise ValueError("Spring is a root condition; it cannot be the tip")
     if isinstance(tip, Hub):
         raise ValueError("Hub is a root condition; it cannot be the tip")
     if isinstance(tip, TipBody):
@@ -366,3 +394,110 @@ class Modes:
         beam_part = self.beam.mu * L * (self.phi(nodes) @ (self._weights * spline(nodes)))
         w_ends = np.array([spline(0.0), spline(0.0, 1), spline(L), spline(L, 1)])
         return beam_part + self._ends() @ self._boundary_mass @ w_ends
+
+
+# ---- non-uniform beams: transfer matrices ------------------------------------------------------
+def _span_transfer(h: float, ei: float, mu: float, omega: float) -> np.ndarray:
+    """Field transfer matrix of a uniform span of length h on the state (w, w', M, V),
+    M = EI w'', V = (EI w'')', at frequency omega: EI w'''' = mu omega^2 w, solved with the
+    Krylov-Duncan functions of z = beta h, beta^4 = mu omega^2 / EI (Pestel & Leckie, *Matrix
+    Methods in Elastomechanics*, 1963): S = (cosh + cos) / 2, T = (sinh + sin) / 2,
+    U = (cosh - cos) / 2, V = (sinh - sin) / 2, with S' = V, T' = S, U' = T, V' = U."""
+    beta = (mu * omega**2 / ei) ** 0.25
+    ch, sh, c, sn = (f(beta * h) for f in (math.cosh, math.sinh, math.cos, math.sin))
+    S, T, U, V = (ch + c) / 2, (sh + sn) / 2, (ch - c) / 2, (sh - sn) / 2
+    b, e = beta, ei
+    return np.array([[S, T / b, U / (e * b**2), V / (e * b**3)],
+                     [b * V, S, T / (e * b), U / (e * b**2)],
+                     [e * b**2 * U, e * b * V, S, T / b],
+                     [e * b**3 * T, e * b**2 * U, b * V, S]])
+
+
+def _root_basis(root: End, omega: float) -> np.ndarray:
+    """Columns (4, 2) spanning the states (w, w', M, V) at x = 0 that meet the root condition,
+    polynomial in omega (so the characteristic function stays continuous)."""
+    if isinstance(root, Hub) and root.locked:
+        root = Clamped()
+    fixed = {Clamped: [[0, 0], [0, 0], [1, 0], [0, 1]], Pinned: [[0, 0], [1, 0], [0, 0], [0, 1]],
+             Free: [[1, 0], [0, 1], [0, 0], [0, 0]], Sliding: [[1, 0], [0, 0], [0, 1], [0, 0]]}
+    if type(root) in fixed:
+        return np.array(fixed[type(root)], dtype=float)
+    if isinstance(root, Spring):  # M = k w', V = -k_t w (w = 0 without translation)
+        if root.translational is None:
+            return np.array([[0, 0], [1, 0], [root.stiffness, 0], [0, 1]], dtype=float)
+        return np.array([[1, 0], [0, 1], [0, root.stiffness], [-root.translational, 0]], dtype=float)
+    # hub (seed 002 eq. 5): w = a_h w', M - a_h V = (k_d - omega^2 I_h) w'; parameters (w', V)
+    a = root.offset
+    return np.array([[a, 0], [1, 0], [root.stiffness - omega**2 * root.inertia, a], [0, 1]], dtype=float)
+
+
+def _tip_rows(tip: End, omega: float) -> np.ndarray:
+    """Rows (2, 4) on the state (w, w', M, V) at x = L that vanish under the tip condition."""
+    fixed = {Free: [[0, 0, 1, 0], [0, 0, 0, 1]], Pinned: [[1, 0, 0, 0], [0, 0, 1, 0]],
+             Clamped: [[1, 0, 0, 0], [0, 1, 0, 0]], Sliding: [[0, 1, 0, 0], [0, 0, 0, 1]]}
+    if type(tip) in fixed:
+        return np.array(fixed[type(tip)], dtype=float)
+    w2, m, a, j = omega**2, tip.mass, tip.offset, tip.inertia
+    # seed 002 eq. 5: V = -omega^2 m (w + a w'), M = omega^2 (I_t w' + m a w)
+    return np.array([[w2 * m, w2 * m * a, 0, 1], [-w2 * m * a, -w2 * j, 1, 0]])
+
+
+def _body_jump(mass: float, inertia: float, omega: float) -> np.ndarray:
+    """Point matrix of a rigid body on the centre line (mass m, rotary inertia J about the
+    bending axis there): w, w' continuous, V+ = V- + omega^2 m w, M+ = M- - omega^2 J w'."""
+    jump = np.eye(4)
+    jump[3, 0], jump[2, 1] = omega**2 * mass, -(omega**2) * inertia
+    return jump
+
+
+def stepped_characteristic(beam: Beam, root: End, tip: End, omega: float) -> float:
+    """det(R_L P B_0) at omega > 0: B_0 spans the root's admissible states, P multiplies the
+    spans' field and the point bodies' jump matrices from x = 0 to L, R_L holds the tip rows.
+    States are scaled by (1, L, L^2 / EI, L^3 / EI) and renormalised after each span (a positive
+    factor). An entire function of omega; its zeros are the natural frequencies."""
+    L, ei0 = beam.length, beam.EI
+    scale = np.diag([1.0, L, L**2 / ei0, L**3 / ei0])
+    unscale = np.diag(1.0 / np.diag(scale))
+    state = scale @ _root_basis(root, omega)
+    at = {}
+    for body in beam.bodies:
+        at.setdefault(body.x, []).append(body)
+
+    def jumps(x: float) -> None:
+        nonlocal state
+        for body in at.get(x, []):
+            state = scale @ _body_jump(body.mass, body.inertia, omega) @ unscale @ state
+
+    for start, end, ei, mu in beam.pieces():
+        jumps(start)
+        state = scale @ _span_transfer(end - start, ei, mu, omega) @ unscale @ state
+        state = state / np.abs(state).max()
+    jumps(L)
+    return float(np.linalg.det(_tip_rows(tip, omega) @ unscale @ state))
+
+
+_HZ_STEP = 0.05  # grid step in the bare beam's beta L (roots lie about pi apart)
+
+
+def stepped_hz(beam: Beam, root: End, tip: End, n: int) -> np.ndarray:
+    """First n elastic natural frequencies [Hz] of a non-uniform beam (``Beam.pieces``:
+    piecewise-uniform EI and mu, rigid point bodies; any end condition) by the transfer-matrix
+    method: sign changes of ``stepped_characteristic`` on a grid of omega, each refined by
+    brentq. The grid runs in the bare beam's beta L (steps of _HZ_STEP) up to (n + 3) pi, stretched by
+    (max mu / min EI)^(1/4) in the bare beam's units, past the n-th root."""
+    _validate(beam, root, tip, n)
+    c = math.sqrt(beam.EI / beam.mu) / beam.length**2  # omega = c (beta L)^2 on the bare beam
+    pieces = beam.pieces()
+    stretch = max(1.0, (max(p[3] for p in pieces) / beam.mu * beam.EI / min(p[2] for p in pieces)) ** 0.25)
+    grid = c * np.concatenate([np.geomspace(_B_MIN, 1.0, 40, endpoint=False),
+                               np.arange(1.0, (n + 3) * math.pi * stretch, _HZ_STEP)]) ** 2
+
+    def f(omega: float) -> float:
+        return stepped_characteristic(beam, root, tip, omega)
+
+    positive = np.array([f(w) for w in grid]) >= 0.0
+    found = [brentq(f, grid[k], grid[k + 1], xtol=1e-12, rtol=1e-14)
+             for k in np.flatnonzero(positive[:-1] != positive[1:])]
+    if len(found) < n:
+        raise RuntimeError(f"{len(found)} natural frequencies below {grid[-1] / (2 * math.pi):.6g} Hz, expected {n}")
+    return np.array(found[:n]) / (2.0 * math.pi)

@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Union
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class Material:
@@ -80,6 +82,58 @@ Section = Union[Rectangle, Tube]
 
 
 @dataclass(frozen=True)
+class Span:
+    """Bending rigidity ``ei`` [N m^2] and mass per length ``mu`` [kg/m] added to a beam over
+    [start, end] (negative where a segment is softer or lighter than the section; a bonded
+    patch, ``patch_span``)."""
+
+    start: float
+    end: float
+    ei: float = 0.0
+    mu: float = 0.0
+
+    def __post_init__(self):
+        if not (math.isfinite(self.start) and math.isfinite(self.end) and self.end > self.start):
+            raise ValueError(f"a span needs start < end, got [{self.start}, {self.end}]")
+
+
+@dataclass(frozen=True)
+class PointBody:
+    """A rigid body fixed to the centre line at ``x`` [m]: ``mass`` [kg], its centre
+    ``offset`` [m] from the centre line along the bending direction, and ``inertia`` [kg m^2]
+    about the bending axis through the centre-line point (>= mass offset^2); in linear bending
+    it adds mass at x and the rotary inertia ``inertia`` to the section there."""
+
+    x: float
+    mass: float
+    inertia: float = 0.0
+    offset: float = 0.0
+
+    def __post_init__(self):
+        if not (self.mass >= 0.0 and self.inertia >= 0.0 and math.isfinite(self.offset)):
+            raise ValueError("a point body needs mass >= 0, inertia >= 0 and a finite offset")
+        if self.inertia < self.mass * self.offset**2 * (1.0 - 1e-12):
+            raise ValueError(f"a point body's inertia about the centre line must be >= mass * offset^2 "
+                             f"(= {self.mass * self.offset**2:.6g}), got {self.inertia:.6g}")
+
+    @property
+    def central_inertia(self) -> float:
+        """Rotary inertia about the body's own centre of mass, I - m d^2."""
+        return max(self.inertia - self.mass * self.offset**2, 0.0)
+
+
+def patch_span(start: float, end: float, width: float, thickness: float, young: float, density: float,
+               half_depth: float, faces: int = 1) -> Span:
+    """The stiffness and mass a bonded layer adds over its span: per face, E_p I_p about the
+    beam's neutral axis with the parallel-axis term, E_p b_p t_p (c + t_p / 2)^2 + E_p b_p t_p^3 / 12
+    (c: the beam's half depth; bond line neglected, neutral-axis shift of a single face
+    neglected), and rho_p b_p t_p per length."""
+    area = width * thickness
+    ei = young * area * ((half_depth + thickness / 2.0) ** 2 + thickness**2 / 12.0)
+    return Span(start, end, faces * ei, faces * density * area)
+
+
+@dataclass(frozen=True)
 class Beam:
     """A uniform Euler–Bernoulli beam.
 
@@ -93,6 +147,23 @@ class Beam:
     section: Section
     plate: bool = False
     damping_ratios: tuple[float, ...] = field(default=())
+    # non-uniform links: rigidity and mass added over spans, rigid bodies at points
+    spans: tuple[Span, ...] = field(default=())
+    bodies: tuple[PointBody, ...] = field(default=())
+
+    def __post_init__(self):
+        for item in self.spans + self.bodies:
+            lo, hi = (item.start, item.end) if isinstance(item, Span) else (item.x, item.x)
+            if lo < -1e-12 or hi > self.length * (1 + 1e-12):
+                raise ValueError(f"{item} lies outside the beam [0, {self.length}] m")
+        for x in self.breaks():
+            if x < self.length and (self.ei_at(x) <= 0.0 or self.mu_at(x) <= 0.0):
+                raise ValueError(f"EI and mass per length must stay > 0 along the beam (at x = {x:.6g} m)")
+
+    @property
+    def uniform(self) -> bool:
+        """No spans and no point bodies: the classical uniform beam."""
+        return not self.spans and not self.bodies
 
     @property
     def EI(self) -> float:
@@ -107,7 +178,57 @@ class Beam:
 
     @property
     def mass(self) -> float:
+        """Mass of the bare uniform beam mu L (spans and point bodies not included)."""
         return self.mu * self.length
+
+    def breaks(self) -> list[float]:
+        """Ascending points where EI or mu may jump or a point body sits, 0 and L included."""
+        points = {0.0, self.length}
+        points.update(p for s in self.spans for p in (s.start, s.end))
+        points.update(b.x for b in self.bodies)
+        return sorted(points)
+
+    def _added(self, x, attr: str) -> np.ndarray:
+        """Sum of the spans' ``attr`` at x, spans closed on the left: [start, end) (the last
+        point L belongs to the span ending there)."""
+        x = np.asarray(x, dtype=float)
+        out = np.zeros_like(x)
+        for s in self.spans:
+            inside = (x >= s.start) & ((x < s.end) | ((s.end >= self.length) & (x <= s.end)))
+            out = out + np.where(inside, getattr(s, attr), 0.0)
+        return out
+
+    def ei_at(self, x):
+        """Bending rigidity EI(x) [N m^2]."""
+        return self.EI + self._added(x, "ei")
+
+    def mu_at(self, x):
+        """Mass per length mu(x) [kg/m] (point bodies not included)."""
+        return self.mu + self._added(x, "mu")
+
+    def pieces(self) -> list[tuple[float, float, float, float]]:
+        """(start, end, EI, mu) of the uniform pieces between ``breaks``."""
+        b = self.breaks()
+        return [(a, c, float(self.ei_at((a + c) / 2)), float(self.mu_at((a + c) / 2)))
+                for a, c in zip(b[:-1], b[1:]) if c > a]
+
+    def integrate(self, a: float, b: float, power: int = 0, about: float = 0.0) -> float:
+        """int_a^b mu(x) (x - about)^power dx (mass, first and second moments of a piece)."""
+        total = 0.0
+        for s, e, _, mu in self.pieces():
+            lo, hi = max(s, a), min(e, b)
+            if hi > lo:
+                total += mu * ((hi - about) ** (power + 1) - (lo - about) ** (power + 1)) / (power + 1)
+        return total
+
+    def compliance(self, a: float, b: float) -> float:
+        """int_a^b dx / EI(x): the rotation of [a, b] under a unit bending moment."""
+        total = 0.0
+        for s, e, ei, _ in self.pieces():
+            lo, hi = max(s, a), min(e, b)
+            if hi > lo:
+                total += (hi - lo) / ei
+        return total
 
 
 def searle_parameter(width: float, thickness: float, curvature: float) -> float:

@@ -11,6 +11,7 @@ converge with the fourth power of the element length.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,12 +31,15 @@ def shape_functions(xi: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, n
 
 @dataclass(frozen=True)
 class HermiteBeam:
-    """A beam of ``length`` in ``elements`` Hermite elements, EI and mu per length."""
+    """A beam of ``length`` in ``elements`` Hermite elements, EI and mu per length: numbers, or
+    functions of x for a non-uniform beam whose jumps lie at ``breaks`` (the quadrature panels
+    end there, so the integrals stay exact on piecewise-uniform beams)."""
 
     length: float
-    EI: float
-    mu: float
+    EI: float | Callable[[np.ndarray], np.ndarray]
+    mu: float | Callable[[np.ndarray], np.ndarray]
     elements: int = 40
+    breaks: tuple[float, ...] = ()
 
     @property
     def ndof(self) -> int:
@@ -56,20 +60,29 @@ class HermiteBeam:
         return tuple(out)
 
     def quadrature(self) -> tuple[np.ndarray, np.ndarray]:
-        """Gauss–Legendre points x and weights over the whole beam, GAUSS_POINTS per element."""
+        """Gauss–Legendre points x and weights over the whole beam, GAUSS_POINTS per element
+        (per panel where ``breaks`` split an element)."""
         t, w = np.polynomial.legendre.leggauss(GAUSS_POINTS)
         h = self.length / self.elements
-        starts = h * np.arange(self.elements)[:, None]
-        return (starts + h * (t + 1) / 2).ravel(), np.tile(h * w / 2, self.elements)
+        if not self.breaks:
+            starts = h * np.arange(self.elements)[:, None]
+            return (starts + h * (t + 1) / 2).ravel(), np.tile(h * w / 2, self.elements)
+        edges = np.unique(np.concatenate([h * np.arange(self.elements + 1), np.clip(self.breaks, 0, self.length)]))
+        half = np.diff(edges)[:, None] / 2
+        return (edges[:-1, None] + half * (t + 1)).ravel(), (half * w).ravel()
+
+    def _weighted(self, value, rows: int) -> np.ndarray:
+        """int value(x) R^T R dx for the interpolation rows R = ``interpolation(x)[rows]``."""
+        x, w = self.quadrature()
+        R = self.interpolation(x)[rows]
+        if callable(value):
+            return R.T @ ((value(x) * w)[:, None] * R)
+        return value * R.T @ (w[:, None] * R)
 
     def stiffness(self) -> np.ndarray:
         """K = int EI N''^T N'' dx over the nodal dofs."""
-        x, w = self.quadrature()
-        ddN = self.interpolation(x)[2]
-        return self.EI * ddN.T @ (w[:, None] * ddN)
+        return self._weighted(self.EI, 2)
 
     def mass(self) -> np.ndarray:
         """Consistent mass M = int mu N^T N dx over the nodal dofs."""
-        x, w = self.quadrature()
-        N = self.interpolation(x)[0]
-        return self.mu * N.T @ (w[:, None] * N)
+        return self._weighted(self.mu, 0)

@@ -8,6 +8,8 @@ this one basis, and ``flexlink.analysis`` compares the model's modes with it.
 
 from __future__ import annotations
 
+import numpy as np
+
 from flexlink import analytic
 from flexlink.rig import Rig
 
@@ -17,12 +19,22 @@ def analytic_root(rig: Rig, name: str) -> tuple[analytic.End, str]:
     reflected inertia of a drive on the hub's own joint (the last mount joint; a shoulder's
     drive does not turn the elbow) added to a hub, and a root that friction holds locked
     (``Rig.mount_state``)."""
-    root = rig.scenario.links[name].root
+    spec = rig.scenario.links[name]
+    root = spec.root
     end = root.end()
+    if spec.root_spring is not None:
+        end = analytic.Spring(spec.root_spring.stiffness, spec.root_spring.translational_stiffness)
+        return end, "compliant clamp"
     held = rig.mount_state(name)[0]
     if isinstance(end, analytic.Hub):
         joints = rig.mount_joints[name]
-        armature = float(rig.model.dof_armature[rig.model.joint(joints[-1]).dofadr[0]]) if joints else 0.0
+        joint = rig.model.joint(joints[-1]) if joints else None
+        armature = float(rig.model.dof_armature[joint.dofadr[0]]) if joint is not None else 0.0
+        stiffness = float(rig.model.jnt_stiffness[joint.id]) if joint is not None else 0.0
+        if stiffness > 0.0:  # a compliant drive (its motor side held by friction): the hub on its spring
+            own_held = bool(rig.model.dof_frictionloss[joint.dofadr[0]])
+            end = analytic.Hub(end.inertia + armature, end.offset, end.locked or own_held, stiffness)
+            return end, f"hub root on the drive's spring{' (held by friction)' if own_held else ''}"
         end = analytic.Hub(end.inertia + armature, end.offset, end.locked or held)
     elif isinstance(end, analytic.Pinned) and held:
         end = analytic.Clamped()
@@ -31,6 +43,17 @@ def analytic_root(rig: Rig, name: str) -> tuple[analytic.End, str]:
 
 def analytic_modes(rig: Rig, name: str, n: int | None = None) -> analytic.Modes:
     """The first ``n`` (default: the link's ``modes``) analytic modes of link ``name``, with the
-    root of ``analytic_root`` and the declared tip."""
+    root of ``analytic_root`` and the declared tip, on the link's bare uniform beam: the modal
+    basis. Segments, point masses and bonded transducers are not in it (on such a link the basis
+    is near the built link's modes, not exactly them; ``analytic_hz`` has their frequencies)."""
     spec = rig.scenario.links[name]
-    return analytic.modes(spec.beam(), analytic_root(rig, name)[0], spec.tip.end(), n or spec.modes)
+    return analytic.modes(spec.bare_beam(), analytic_root(rig, name)[0], spec.tip.end(), n or spec.modes)
+
+
+def analytic_hz(rig: Rig, name: str, n: int | None = None) -> np.ndarray:
+    """The first ``n`` natural frequencies [Hz] of link ``name`` as built (``Link.beam``:
+    segments, point masses, transducers), its root and tip as in ``analytic_modes``: the
+    classical solution on a uniform beam, the transfer-matrix one otherwise."""
+    spec, beam = rig.scenario.links[name], rig.links[name].beam
+    root, tip, n = analytic_root(rig, name)[0], spec.tip.end(), n or spec.modes
+    return analytic.modes(beam, root, tip, n).hz if beam.uniform else analytic.stepped_hz(beam, root, tip, n)

@@ -122,7 +122,7 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
     mj = arm.document()
     links: dict[str, Link] = {}
     for name, ls in scenario.links.items():
-        links[name] = DISCRETIZATIONS[ls.discretization].from_spec(name, ls)
+        links[name] = DISCRETIZATIONS[ls.discretization].from_spec(name, ls, scenario.structure(name))
         arm.place(mj, name, ls, links[name])
     spec = mujoco.MjSpec.from_string(ET.tostring(mj, encoding="unicode"))
     for link in links.values():

@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError,
 
 from flexlink import analytic
 from flexlink import validation
-from flexlink.beam import Beam, Material, Rectangle, Tube
+from flexlink.beam import Beam, Material, PointBody, Rectangle, Span, Tube
 from flexlink.errors import ScenarioError, keyed
 from flexlink.registry import ARMS, ACTUATORS, CONTROLLERS, SENSORS
 
@@ -121,6 +121,79 @@ class PinnedTip(Strict):
         return analytic.Pinned()
 
 
+class SegmentSpec(Strict):
+    """A stretch [``start``, ``end``] [m] of the link whose section differs from the link's:
+    its rigidity as ``young`` [Pa] (with the link's second moment) or ``ei`` [N m^2] directly,
+    its mass as ``density`` [kg/m^3] (with the link's area) or ``mass_per_length`` [kg/m];
+    what is not given stays the link's. Segments do not overlap; bonded transducers add on top."""
+
+    start: NonNegative
+    end: Positive
+    young: Positive | None = None
+    ei: Positive | None = None
+    density: Positive | None = None
+    mass_per_length: Positive | None = None
+
+    @model_validator(mode="after")
+    def _given(self):
+        if not self.start < self.end:
+            raise ValueError(f"a segment needs start < end, got [{self.start}, {self.end}]")
+        if self.young is not None and self.ei is not None:
+            raise ValueError("give young or ei, not both")
+        if self.density is not None and self.mass_per_length is not None:
+            raise ValueError("give density or mass_per_length, not both")
+        if (self.young, self.ei, self.density, self.mass_per_length) == (None,) * 4:
+            raise ValueError("give young or ei, and/or density or mass_per_length")
+        return self
+
+    def span(self, beam: Beam) -> Span:
+        """The segment as a change of the uniform beam's EI and mu over its stretch."""
+        ei = self.ei if self.ei is not None else (
+            beam.EI * self.young / beam.material.young if self.young is not None else beam.EI)
+        mu = self.mass_per_length if self.mass_per_length is not None else (
+            self.density * beam.section.area if self.density is not None else beam.mu)
+        return Span(self.start, self.end, ei - beam.EI, mu - beam.mu)
+
+
+class MassSpec(Strict):
+    """A rigid body at ``x`` [m] along the link: ``mass`` [kg], its centre ``offset`` [m] from
+    the centre line along the bending direction, and ``inertia`` [kg m^2] about the bending
+    axis through the centre-line point (default mass * offset^2, a point mass)."""
+
+    x: NonNegative
+    mass: Positive
+    inertia: NonNegative | None = None
+    offset: float = 0.0
+
+    @model_validator(mode="after")
+    def _parallel_axis(self):
+        if self.inertia is not None and self.inertia < self.mass * self.offset**2:
+            raise ValueError("inertia about the centre line must be at least mass * offset^2 (parallel-axis theorem)")
+        return self
+
+    def body(self) -> PointBody:
+        inertia = self.mass * self.offset**2 if self.inertia is None else self.inertia
+        return PointBody(self.x, self.mass, inertia, self.offset)
+
+
+class RootSpringSpec(Strict):
+    """A compliant clamp at a clamped root: a rotational spring-damper, ``stiffness``
+    [N m/rad] and ``damping`` [N m s/rad], about the bending axis at x = 0, and optionally a
+    translational one across the link, ``translational_stiffness`` [N/m] and
+    ``translational_damping`` [N s/m] (without it the root does not translate)."""
+
+    stiffness: Positive
+    damping: NonNegative = 0.0
+    translational_stiffness: Positive | None = None
+    translational_damping: NonNegative = 0.0
+
+    @model_validator(mode="after")
+    def _translational(self):
+        if self.translational_stiffness is None and self.translational_damping:
+            raise ValueError("translational_damping needs a translational_stiffness")
+        return self
+
+
 Section = Annotated[Union[RectangleSpec, TubeSpec], Field(discriminator="kind")]
 Root = Annotated[Union[ClampedRoot, PinnedRoot, HubRoot], Field(discriminator="kind")]
 Tip = Annotated[Union[FreeTip, BodyTip, PinnedTip], Field(discriminator="kind")]
@@ -144,6 +217,10 @@ class LinkSpec(Strict):
     modes: Annotated[int, Field(ge=1, le=20)] = 3
     # the arm's mount body the root is placed on (``flexlink.arms``); the bench takes none
     mount: str | None = None
+    # non-uniform links and compliant clamps (SegmentSpec, MassSpec, RootSpringSpec)
+    segments: list[SegmentSpec] = []
+    masses: list[MassSpec] = []
+    root_spring: RootSpringSpec | None = None
 
     @model_validator(mode="after")
     def _planar_flex(self):
@@ -151,11 +228,29 @@ class LinkSpec(Strict):
             raise ValueError("planar applies to the flex discretization (the chain is planar)")
         if not self.clamp_closure and self.discretization != "chain":
             raise ValueError("clamp_closure applies to the chain discretization")
+        if self.root_spring is not None and self.root.kind != "clamped":
+            raise ValueError("root_spring needs a clamped root (a hub's compliance is the arm's drive_stiffness)")
+        stretches = sorted((s.start, s.end) for s in self.segments)
+        for (_, end), (start, _) in zip(stretches[:-1], stretches[1:]):
+            if start < end:
+                raise ValueError(f"segments overlap at [{start}, {end}] m")
+        for what, xs in (("segments", [p for s in stretches for p in s]), ("masses", [m.x for m in self.masses])):
+            if any(x > self.length for x in xs):
+                raise ValueError(f"{what} must lie within the link's length {self.length} m")
         return self
 
-    def beam(self) -> Beam:
+    def bare_beam(self) -> Beam:
+        """The uniform beam of the link's section and material."""
         return Beam(self.length, self.material.build(), self.section.build(), self.plate,
                     tuple(self.damping_ratios))
+
+    def beam(self, added: tuple = ()) -> Beam:
+        """The link's beam with its segments and masses, and the ``added`` spans and point
+        bodies (what its transducers add, ``Scenario.structure``)."""
+        bare = self.bare_beam()
+        spans = tuple(s.span(bare) for s in self.segments) + tuple(a for a in added if isinstance(a, Span))
+        bodies = tuple(m.body() for m in self.masses) + tuple(a for a in added if isinstance(a, PointBody))
+        return Beam(self.length, bare.material, bare.section, self.plate, bare.damping_ratios, spans, bodies)
 
 
 class SimulationSpec(Strict):
@@ -205,6 +300,18 @@ class Scenario(Strict):
     @property
     def source(self) -> str:
         return self._source
+
+    def structure(self, name: str) -> Beam:
+        """The beam of link ``name`` as built: its own segments and masses and what the
+        instruments bonded to it add (each instrument config's ``added_structure``: a patch's
+        mass and stiffness over its span, an accelerometer's mass; ``mass = false`` leaves it
+        out)."""
+        spec = self.links[name]
+        bare = spec.bare_beam()
+        added = tuple(item for section in (self.sensors, self.actuators) for config in section.values()
+                      if getattr(config, "link", None) == name
+                      for item in getattr(config, "added_structure", lambda beam: ())(bare))
+        return spec.beam(added)
 
 
 def _parse_value(text: str) -> Any:

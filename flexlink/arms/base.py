@@ -150,9 +150,10 @@ class Arm:
                                  spec.tip.inertia)
 
     def mount_joints(self, model: mujoco.MjModel, link: Link) -> list[str]:
-        """Names of the joints between the world and the link's root, world first, less ``held``."""
+        """Names of the joints between the world and the link's root body, world first, less
+        ``held`` (the root body's own joints, a compliant clamp, are the link's)."""
         names = []
-        body = model.body(link.root_body).id
+        body = model.body_parentid[model.body(link.root_body).id]
         while body > 0:
             adr, num = model.body_jntadr[body], model.body_jntnum[body]
             names = [model.joint(j).name for j in range(adr, adr + num)] + names

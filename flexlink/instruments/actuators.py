@@ -144,6 +144,9 @@ class PZTActuatorConfig(PiezoLayerConfig):
     gain: float = 30.0
     voltage_limits: tuple[float, float] | None = None
 
+    def added_structure(self, beam):
+        return self.layer_span(beam, self.x1, self.x2, self.width, 2 if self.faces == "both" else 1)
+
     @field_validator("x2")
     @classmethod
     def _after_x1(cls, x2, info):
@@ -165,8 +168,10 @@ class PZTActuator(Actuator):
     M/V is the default Euler-Bernoulli (consistent-strain) model of Crawley & Anderson (1990):
     unlike the pin-force model it keeps the bending stiffness the patches add under them, which
     matters for thick patches on thin beams (BM532's 0.254 mm on seed 004's 1 mm steel strip).
-    The moment is applied to the bare beam, so it reproduces the induced curvature but not the
-    local stiffening or the patch mass (both left out of the structure)."""
+    M/V is the moment that gives the bare beam (EI_b) the induced curvature; where the built
+    link carries the patches' stiffness (``added_structure``), the moment is scaled by the
+    link's mean EI over [x1, x2] / EI_b (the harmonic mean, (x2 - x1) / int dx / EI), so that the stiffened section takes the same curvature
+    (for a pair, M = 2 E_p S1 Lambda, Crawley & Anderson's induced moment)."""
 
     Config = PZTActuatorConfig
 
@@ -179,7 +184,8 @@ class PZTActuator(Actuator):
         if isinstance(beam.section, Rectangle) and c.width > beam.section.width:
             raise InstrumentError("width", f"patch width {c.width} m exceeds the beam width {beam.section.width} m")
         patch = piezo.PiezoPatch(c.layer(), c.x1, c.x2, c.width)
-        self.moment_per_volt = piezo.patch_moment_per_volt(beam, patch, c.faces, c.model)
+        stiffening = 1.0 if beam.uniform else (c.x2 - c.x1) / (beam.compliance(c.x1, c.x2) * beam.EI)
+        self.moment_per_volt = piezo.patch_moment_per_volt(beam, patch, c.faces, c.model) * stiffening
         self._add_moment = self._link.moment_pair_operator(c.x1, c.x2)
 
     def patch_voltage(self, command: float) -> float:

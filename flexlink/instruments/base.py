@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from flexlink.beam import patch_span
 from flexlink.instruments import piezo
 from flexlink.instruments.electrical import ElectricalChain
 
@@ -33,6 +34,11 @@ class InstrumentConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     kind: str
 
+    def added_structure(self, beam) -> tuple:
+        """Spans and point bodies (``flexlink.beam``) the instrument adds to the bare ``beam``
+        of its link (``Scenario.structure``); default: none."""
+        return ()
+
 
 class SensorConfig(InstrumentConfig):
     electrical: ElectricalChain = ElectricalChain()
@@ -44,22 +50,36 @@ PiezoPreset = Literal["BM532", "PVDF", "MFC_P1"]
 
 class PiezoLayerConfig(InstrumentConfig):
     """Config keys of a piezo layer (patch sensors and actuators): ``material`` names a preset of
-    ``flexlink.instruments.piezo``; ``d31`` [C/N], ``young`` [Pa] and ``thickness`` [m] override
-    it (all three are needed without a preset)."""
+    ``flexlink.instruments.piezo``; ``d31`` [C/N], ``young`` [Pa], ``thickness`` [m] and
+    ``density`` [kg/m^3] override it (the first three are needed without a preset). The bonded
+    layer adds its mass and bending stiffness to the link over its span (``added_structure``);
+    ``mass = false`` leaves both out (the bare beam)."""
 
     material: PiezoPreset | None = None
     d31: float | None = None
     young: Annotated[float, Field(gt=0)] | None = None
     thickness: Annotated[float, Field(gt=0)] | None = None
+    density: Annotated[float, Field(gt=0)] | None = None
+    mass: bool = True
 
     @model_validator(mode="after")
     def _layer_given(self):
         if self.material is None and None in (self.d31, self.young, self.thickness):
             raise ValueError("give a material preset or all of d31, young and thickness")
+        if self.mass and self.material is None and self.density is None:
+            raise ValueError("give the layer's density (or mass = false to leave its mass and stiffness out)")
         return self
 
+    def layer_span(self, beam, x1: float, x2: float, width: float, faces: int) -> tuple:
+        """The span the layer adds to ``beam`` (``flexlink.beam.patch_span``), or none."""
+        if not self.mass:
+            return ()
+        layer = self.layer()
+        return (patch_span(x1, x2, width, layer.thickness, layer.young, layer.density,
+                           beam.section.half_depth, faces),)
+
     def layer(self) -> piezo.PiezoMaterial:
-        given = {k: getattr(self, k) for k in ("d31", "young", "thickness") if getattr(self, k) is not None}
+        given = {k: getattr(self, k) for k in ("d31", "young", "thickness", "density") if getattr(self, k) is not None}
         if self.material is None:
             return piezo.PiezoMaterial(**given)
         return dataclasses.replace(PIEZO_PRESETS[self.material], **given)

@@ -20,12 +20,14 @@ from flexlink.beam import Beam
 @dataclass(frozen=True)
 class PiezoMaterial:
     """Poled piezo layer: d31 [C/N = m/V], Young's modulus [Pa], thickness [m] (the electrode
-    gap), optional permittivity eps33 [F/m] at constant stress."""
+    gap), optional permittivity eps33 [F/m] at constant stress, density [kg/m^3] (the mass a
+    bonded layer adds, ``flexlink.beam.patch_span``)."""
 
     d31: float
     young: float
     thickness: float
     permittivity: float | None = None
+    density: float | None = None
 
     @property
     def e31(self) -> float:
@@ -39,16 +41,19 @@ class PiezoMaterial:
         return self.d31 * np.asarray(voltage, dtype=float) / self.thickness
 
 
-# Seed 000 section 6: Sensor Technology BM532, 25.4 x 25.4 x 0.254 mm actuators.
-BM532 = PiezoMaterial(d31=-270e-12, young=6.3e10, thickness=0.254e-3)
-# Seed 002 Table 2: KYNAR PVDF film, 52 um total thickness.
-PVDF = PiezoMaterial(d31=23e-12, young=2.0e9, thickness=52e-6)
+# Seed 000 section 6: Sensor Technology BM532, 25.4 x 25.4 x 0.254 mm actuators. The seed gives
+# no density: BM532 is a PZT-5H (Navy type VI) ceramic, 7500 kg/m^3 (PZT-5H datasheets give
+# 7500-7800, e.g. Morgan/CTS PZT-5H 7500).
+BM532 = PiezoMaterial(d31=-270e-12, young=6.3e10, thickness=0.254e-3, density=7500.0)
+# Seed 002 Table 2: KYNAR PVDF film, 52 um total thickness; density 1780 kg/m^3 (Measurement
+# Specialties, Piezo Film Sensors Technical Manual, Table 1: 1.78 g/cm^3).
+PVDF = PiezoMaterial(d31=23e-12, young=2.0e9, thickness=52e-6, density=1780.0)
 # Seed 003 Table 3: MFC 06L18-044D, 0.3 mm thick, d31 = -2.1e2 pm/V, d33 = 4.6e2 pm/V. A P1
 # MFC is driven in d33 mode through interdigitated electrodes whose pitch the seed does not give,
 # so the transverse-mode d31 with the full thickness as electrode gap is used: Lambda = d31 V/t.
 # The seed gives no modulus; 30.336 GPa is the fibre-direction E1 of Smart Material's MFC P1
-# datasheet.
-MFC_P1 = PiezoMaterial(d31=-210e-12, young=30.336e9, thickness=0.3e-3)
+# datasheet, and its density 5440 kg/m^3 is that datasheet's too.
+MFC_P1 = PiezoMaterial(d31=-210e-12, young=30.336e9, thickness=0.3e-3, density=5440.0)
 
 
 @dataclass(frozen=True)

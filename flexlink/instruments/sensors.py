@@ -20,7 +20,7 @@ from pydantic import Field, model_validator
 
 from flexlink import analytic
 from flexlink.link_modes import analytic_modes
-from flexlink.beam import Rectangle
+from flexlink.beam import PointBody, Rectangle
 from flexlink.instruments import piezo
 from flexlink.instruments.base import InstrumentError, PiezoLayerConfig, PiezoPreset, Sensor, SensorConfig
 
@@ -245,9 +245,12 @@ def _face_width(link) -> float | None:
 
 class PztPatchConfig(PiezoSensorConfig):
     """Rectangular patch over [``x1``, ``x2``] [m], ``width`` [m] across the face (seed 000
-    section 6: BM532 sensors 6.35 x 6.35 x 0.254 mm)."""
+    section 6: BM532 sensors 6.35 x 6.35 x 0.254 mm), adding its mass and stiffness there."""
 
     kind: Literal["pzt_patch"] = "pzt_patch"
+
+    def added_structure(self, beam):
+        return self.layer_span(beam, self.x1, self.x2, self.width, 1)
     x1: NonNegative
     x2: NonNegative
     width: Positive
@@ -293,6 +296,14 @@ class PvdfModalConfig(PiezoSensorConfig):
             raise ValueError("a modal film needs a mode; a uniform one takes none")
         return self
 
+    def added_structure(self, beam):
+        """The film as a uniform strip of the largest electrode width over the whole link (the
+        film is cut from such a strip; where it is cut to the electrode's shape this is an upper
+        bound). A tube has no flat face for it: nothing is added."""
+        if not isinstance(beam.section, Rectangle):
+            return ()
+        return self.layer_span(beam, 0.0, beam.length, self.width_fraction * beam.section.width, 1)
+
 
 class PvdfModal(PiezoSensor):
     """Shaped PVDF modal sensor (seed 002 eqs. 1-3): with b proportional to phi_i'', the
@@ -319,6 +330,11 @@ class PvdfModal(PiezoSensor):
         return piezo.modal_electrode_width(shape.ddphi(grid)[c.mode - 1], c.width_fraction * face)[: len(x)]
 
 
+# A miniature piezoelectric accelerometer's mass, 0.5 g (PCB Piezotronics 352C22 datasheet:
+# 0.5 gm): assumed where a scenario gives none (seed 004 names no type).
+ACCELEROMETER_MASS = 0.5e-3
+
+
 class AccelerometerConfig(LinkSensorConfig):
     """At ``x`` [m] (default: the tip), along ``axes`` of the link's local frame there ("y"
     transverse, "x" along the centre line; channels ``<name>.y``, ``<name>.x``), with gain
@@ -328,6 +344,14 @@ class AccelerometerConfig(LinkSensorConfig):
     x: NonNegative | None = None
     axes: Annotated[list[Literal["x", "y"]], Field(min_length=1, max_length=2)] = ["y"]
     K_a: float = 1.0
+    # its mass [kg] as a point mass at x: true = ACCELEROMETER_MASS, false = none
+    mass: bool | Positive = True
+
+    def added_structure(self, beam):
+        if self.mass is False:
+            return ()
+        mass = ACCELEROMETER_MASS if self.mass is True else float(self.mass)
+        return (PointBody(beam.length if self.x is None else self.x, mass),)
 
     @model_validator(mode="after")
     def _distinct(self):

@@ -36,19 +36,22 @@ class Link(ABC):
     discretization: str = ""
     default_elements: int = 20
 
-    def __init__(self, name: str, beam: Beam, elements: int | None = None):
+    def __init__(self, name: str, beam: Beam, elements: int | None = None, root_spring=None):
         self.name = name
         self.beam = beam
         self.elements = int(elements or self.default_elements)
         if self.elements < 2:
             raise ValueError(f"link {name!r}: elements must be >= 2")
+        # a compliant clamp (scenario ``RootSpringSpec``): joints of the root body, the link's own
+        self.root_spring = root_spring
         self.model: mujoco.MjModel | None = None
         self.root_id = -1
 
     @classmethod
-    def from_spec(cls, name: str, spec) -> Link:
-        """The link a scenario's ``LinkSpec`` describes."""
-        return cls(name, spec.beam(), spec.elements)
+    def from_spec(cls, name: str, spec, beam: Beam | None = None) -> Link:
+        """The link a scenario's ``LinkSpec`` describes; ``beam``: the link's beam as built
+        (``Scenario.structure``: transducers included), else the spec's own."""
+        return cls(name, beam or spec.beam(), spec.elements, spec.root_spring)
 
     @property
     def element_length(self) -> float:
@@ -59,6 +62,30 @@ class Link(ABC):
         return f"{self.name}_root"
 
     # ---- building -------------------------------------------------------------------------
+    def root_spring_joints(self) -> list[str]:
+        """Names of the compliant clamp's joints in the root body: a slide across the link (y),
+        when translational, then a hinge about the bending axis (z), both at x = 0."""
+        if self.root_spring is None:
+            return []
+        slide = [f"{self.name}_root_slide"] if self.root_spring.translational_stiffness is not None else []
+        return slide + [f"{self.name}_root_hinge"]
+
+    def add_root_spring(self, root: ET.Element) -> None:
+        """The compliant clamp's spring-dampers as joints of the root body (joint stiffness
+        and damping: k theta and c theta_t about x = 0, k_t y and c_t y_t across the link)."""
+        spring = self.root_spring
+        if spring is None:
+            return
+        if spring.translational_stiffness is not None:
+            ET.SubElement(root, "joint", name=f"{self.name}_root_slide", type="slide", axis="0 1 0",
+                          stiffness=f"{spring.translational_stiffness:.12g}",
+                          damping=f"{spring.translational_damping:.12g}")
+        ET.SubElement(root, "joint", name=f"{self.name}_root_hinge", type="hinge", axis="0 0 1",
+                      stiffness=f"{spring.stiffness:.12g}", damping=f"{spring.damping:.12g}")
+
+    def root_spring_dofs(self, model: mujoco.MjModel) -> np.ndarray:
+        return np.array([model.joint(j).dofadr[0] for j in self.root_spring_joints()], dtype=int)
+
     @abstractmethod
     def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
         """The ``<body name="<name>_root">`` element holding the link, to put in a mount body."""

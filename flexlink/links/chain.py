@@ -82,34 +82,52 @@ class ChainLink(Link):
     discretization = "chain"
     default_elements = 20
 
-    def __init__(self, name, beam, elements=None, clamped_root: bool = False):
-        super().__init__(name, beam, elements)
+    def __init__(self, name, beam, elements=None, clamped_root: bool = False, root_spring=None):
+        super().__init__(name, beam, elements, root_spring)
         n = self.elements
         gamma = clamp_gamma(n) if clamped_root else 0.5
         l = beam.length / (n - 0.5 + gamma)
         self.spacing = l
         self.hinge_x = gamma * l + l * np.arange(n)
-        # cell j = [bounds_j, bounds_j+1] holds the flexibility of hinge j
+        # cell j = [bounds_j, bounds_j+1] holds the flexibility of hinge j: on a non-uniform
+        # beam the series compliance of the cell, k_j = 1 / int_cell dx / EI(x)
         self.cell_bounds = np.concatenate([[0.0], self.hinge_x[:-1] + l / 2, [beam.length]])
-        self.hinge_stiffness = beam.EI / np.diff(self.cell_bounds)
+        if beam.uniform:
+            self.hinge_stiffness = beam.EI / np.diff(self.cell_bounds)
+        else:
+            bounds = self.cell_bounds
+            self.hinge_stiffness = np.array([1.0 / beam.compliance(a, b) for a, b in zip(bounds[:-1], bounds[1:])])
 
     @classmethod
-    def from_spec(cls, name, spec):
-        """The clamp closure where the root is clamped into a body: the ground or a hub."""
-        return cls(name, spec.beam(), spec.elements, spec.clamp_closure and spec.root.kind in ("clamped", "hub"))
+    def from_spec(cls, name, spec, beam=None):
+        """The clamp closure where the root is clamped into a body: the ground, a hub or a
+        compliant clamp."""
+        return cls(name, beam or spec.beam(), spec.elements,
+                   spec.clamp_closure and spec.root.kind in ("clamped", "hub"), spec.root_spring)
 
     def panel_breaks(self):
         return np.unique(np.concatenate([self.hinge_x, self.cell_bounds]))
 
-    def _inertial(self, body: ET.Element, length: float) -> None:
-        """Mass mu*length at the piece's centre with the Euler–Bernoulli rotary inertia
-        m length^2 / 12 about the bending axis (no section rotary inertia). Only I_zz enters
-        planar bending; I_xx, I_yy are bounded so the compiler's triangle inequality holds."""
-        m = self.beam.mu * length
+    def _piece_inertia(self, start: float, end: float) -> tuple[float, float, float]:
+        """(mass, centre from ``start``, I_zz about the centre) of the beam over [start, end]:
+        mu l, l / 2, m l^2 / 12 on a uniform beam; the integrals of mu(x) otherwise."""
+        length = end - start
+        if self.beam.uniform:
+            m = self.beam.mu * length
+            return m, length / 2, m * length**2 / 12.0
+        m = self.beam.integrate(start, end)
+        centre = self.beam.integrate(start, end, 1, start) / m
+        return m, centre, self.beam.integrate(start, end, 2, start + centre)
+
+    def _inertial(self, body: ET.Element, start: float, end: float) -> None:
+        """The piece's mass at its centre with its Euler–Bernoulli rotary inertia about the
+        bending axis (no section rotary inertia). Only I_zz enters planar bending; I_xx, I_yy
+        are bounded so the compiler's triangle inequality holds."""
+        length = end - start
+        m, centre, izz = self._piece_inertia(start, end)
         h = 2.0 * self.beam.section.half_depth
-        izz = m * length**2 / 12.0
         ixx = min(m * h**2 / 6.0, izz)
-        ET.SubElement(body, "inertial", pos=fmt([length / 2, 0, 0]), mass=f"{m:.12g}",
+        ET.SubElement(body, "inertial", pos=fmt([centre, 0, 0]), mass=f"{m:.12g}",
                       diaginertia=fmt([ixx, izz, izz]))
         ET.SubElement(body, "geom", type="capsule", fromto=fmt([0, 0, 0, length, 0, 0]),
                       size=f"{h / 2:.6g}", mass="0", contype="0", conaffinity="0", group="1",
@@ -118,16 +136,42 @@ class ChainLink(Link):
     def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
         n, x, L = self.elements, self.hinge_x, self.beam.length
         root = ET.Element("body", name=self.root_body, pos=fmt(pos), quat=fmt(quat))
-        self._inertial(root, x[0])
-        parent, start = root, 0.0
+        self.add_root_spring(root)
+        self._inertial(root, 0.0, x[0])
+        pieces, parent, start = [root], root, 0.0
         for j in range(n):
             seg = ET.SubElement(parent, "body", name=f"{self.name}_seg{j + 1}", pos=fmt([x[j] - start, 0, 0]))
             ET.SubElement(seg, "joint", name=f"{self.name}_hinge{j}", type="hinge", axis="0 0 1",
                           stiffness=f"{self.hinge_stiffness[j]:.12g}")
-            self._inertial(seg, (x[j + 1] if j < n - 1 else L) - x[j])
+            self._inertial(seg, x[j], x[j + 1] if j < n - 1 else L)
+            pieces.append(seg)
             parent, start = seg, x[j]
         ET.SubElement(parent, "site", name=f"{self.name}_tip", pos=fmt([L - x[-1], 0, 0]))
+        starts = np.concatenate([[0.0], x])
+        for k, b in enumerate(self.beam.bodies):
+            carrier = int(np.clip(np.searchsorted(starts, b.x, side="right") - 1, 0, n))
+            for j, share in self._inertia_shares(b.x):
+                mass, inertia = (b.mass, share * b.inertia - b.mass * b.offset**2) if j == carrier \
+                    else (0.0, share * b.inertia)
+                child = ET.SubElement(pieces[j], "body", name=f"{self.name}_mass{k}_{j}", pos=fmt([b.x - starts[j], 0, 0]))
+                ET.SubElement(child, "inertial", pos=fmt([0, b.offset, 0]), mass=f"{max(mass, 1e-12):.12g}",
+                              diaginertia=fmt([max(inertia, 1e-12)] * 3))
         return root
+
+    def _inertia_shares(self, x: float) -> list[tuple[int, float]]:
+        """(piece, share) of a point body's rotary inertia J at x. A rigid piece turns with the
+        chord of its stretch, the beam's slope at the piece's centre to O(l^2); so J is split
+        between the two pieces whose centres enclose x, by linear weights, which makes the
+        kinetic energy 1/2 J w_t'(x)^2 to O(l^2) (all on the piece at x carries an O(l) error
+        in the slope; beyond the first or last centre, all on the end piece). The body's mass
+        rides on the piece that carries x, its centre ``offset`` across the link."""
+        starts = np.concatenate([[0.0], self.hinge_x])
+        centres = (starts + np.append(starts[1:], self.beam.length)) / 2
+        if x <= centres[0] or x >= centres[-1]:
+            return [(0 if x <= centres[0] else self.elements, 1.0)]
+        a = int(np.searchsorted(centres, x, side="right") - 1)
+        t = (x - centres[a]) / (centres[a + 1] - centres[a])
+        return [(a, 1.0 - t), (a + 1, t)]
 
     def set_stiffness_damping(self, spec, beta):
         """The chain's stiffness matrix is diagonal in its hinge angles, K = diag(k_j), so
@@ -156,6 +200,7 @@ class ChainLink(Link):
         super().bind(model)
         n = self.elements
         self._hinge_dof = np.array([model.joint(f"{self.name}_hinge{j}").dofadr[0] for j in range(n)])
+        self._dofs = np.concatenate([self.root_spring_dofs(model), self._hinge_dof])
         self._hinge_qpos = np.array([model.joint(f"{self.name}_hinge{j}").qposadr[0] for j in range(n)])
         self._bodies = np.array([self.root_id] + [model.body(f"{self.name}_seg{j + 1}").id for j in range(n)])
         # piece j spans [start_j, end_j]; its frame origin is at start_j
@@ -163,10 +208,11 @@ class ChainLink(Link):
 
     @property
     def dofs(self) -> np.ndarray:
-        return self._hinge_dof
+        """The compliant clamp's dofs (if any), then the hinges."""
+        return self._dofs
 
     def inplane_mask(self) -> np.ndarray:
-        return np.ones(self.elements, bool)
+        return np.ones(len(self._dofs), bool)
 
     def _piece(self, x: np.ndarray) -> np.ndarray:
         return np.clip(np.searchsorted(self._piece_start, x, side="right") - 1, 0, self.elements)
@@ -214,7 +260,7 @@ class ChainLink(Link):
 
     def _curvature_matrix(self, x: np.ndarray) -> np.ndarray:
         """W with w''(x) = W q (q: hinge angles)."""
-        nodal = np.diag(self.hinge_stiffness / self.beam.EI)
+        nodal = np.diag(self.hinge_stiffness / (self.beam.EI if self.beam.uniform else self.beam.ei_at(self.hinge_x)))
         j = np.clip(np.searchsorted(self.cell_bounds, x, side="right") - 1, 0, self.elements - 1)
         return nodal[j] + np.gradient(nodal, self.hinge_x, axis=0)[j] * (x - self.hinge_x[j])[:, None]
 

@@ -50,14 +50,37 @@ class FlexLink(Link):
     discretization = "flex"
     default_elements = 24
 
-    def __init__(self, name: str, beam: Beam, elements: int | None = None, planar: bool = False):
-        super().__init__(name, beam, elements)
+    def __init__(self, name: str, beam: Beam, elements: int | None = None, planar: bool = False,
+                 root_spring=None):
+        super().__init__(name, beam, elements, root_spring)
+        if any(span.ei != 0.0 for span in beam.spans):
+            raise ValueError(f"link {name!r}: a flex rod has one EI (MuJoCo's flexcomp elasticity takes one "
+                             "Young's modulus per flex): stiffer or softer segments and bonded patches need the "
+                             "chain discretization (or mass = false on the patch)")
+        if any(b.central_inertia > 0.0 or b.offset != 0.0 for b in beam.bodies):
+            raise ValueError(f"link {name!r}: flex vertices only translate, so a point body on a flex rod is a "
+                             "point mass (inertia = 0, offset = 0); give its rotary inertia on a chain link")
         self.has_payload = False
         self.planar = planar
 
     @classmethod
-    def from_spec(cls, name, spec):
-        return cls(name, spec.beam(), spec.elements, spec.planar)
+    def from_spec(cls, name, spec, beam=None):
+        return cls(name, beam or spec.beam(), spec.elements, spec.planar, spec.root_spring)
+
+    def vertex_masses(self) -> np.ndarray:
+        """Lumped masses of the vertices 0..n: mu l inside, mu l / 2 at the ends on a uniform
+        beam; otherwise int mu dx over each vertex's half elements, and each point body split
+        between the two vertices around it by the linear weights that interpolate the rod
+        (which keeps its mass and first moment)."""
+        l, n, beam = self.element_length, self.elements, self.beam
+        if beam.uniform:
+            return np.array([beam.mu * l / 2] + [beam.mu * l] * (n - 1) + [beam.mu * l / 2])
+        x = np.arange(n + 1) * l
+        edges = np.clip(np.concatenate([[0.0], x[:-1] + l / 2, [beam.length]]), 0.0, beam.length)
+        masses = np.array([beam.integrate(a, b) for a, b in zip(edges[:-1], edges[1:])])
+        for body in beam.bodies:
+            masses += body.mass * linear_weights(x, np.array([body.x]))[0]
+        return masses
 
     @property
     def _axes(self) -> str:
@@ -112,9 +135,13 @@ class FlexLink(Link):
 
     def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
         root = ET.Element("body", name=self.root_body, pos=fmt(pos), quat=fmt(quat))
-        # the root vertex's half element moves with the root body
-        ET.SubElement(root, "inertial", pos="0 0 0", mass=f"{self.beam.mu * self.element_length / 2:.12g}",
-                      diaginertia="0 0 0")
+        self.add_root_spring(root)
+        # the root vertex's half element moves with the root body; on a compliant clamp it
+        # turns about x = 0 with the half element's rotary inertia, mu (l/2)^3 / 3
+        half = self.element_length / 2
+        inertia = self.beam.integrate(0.0, half, 2) if self.root_spring is not None else 0.0
+        ET.SubElement(root, "inertial", pos="0 0 0", mass=f"{self.vertex_masses()[0]:.12g}",
+                      diaginertia=fmt([inertia] * 3))
         comp_attrs, elastic_attrs = self._elasticity()
         flexcomp = ET.SubElement(root, "flexcomp", name=self.rod, type="direct", dim="1",
                                  dof="2d" if self.planar else "full",
@@ -138,7 +165,7 @@ class FlexLink(Link):
         planar)."""
         self.has_payload = True
         self._write_rod(root.find(f"flexcomp[@name='{self.rod}']"))
-        half = self.beam.mu * self.element_length / 2
+        half = self.vertex_masses()[-1]
         m = mass + half
         c = mass * offset / m
         # a point payload (I_t = 0) still needs rotary inertia for its hinges: at least that of
@@ -177,10 +204,10 @@ class FlexLink(Link):
     def finalize(self, spec: mujoco.MjSpec) -> None:
         """Lumped vertex masses, twist inertias, names for the vertex slides (for tendons) and,
         with a payload, the tip vertex and ghost re-pointed to the payload body."""
-        l, mu = self.element_length, self.beam.mu
+        l, masses = self.element_length, self.vertex_masses()
         for i in self._free_vertices():
             body = spec.body(f"{self.rod}_{i + 1}")
-            body.mass = mu * l / 2 if i == self.elements else mu * l
+            body.mass = masses[i]
             for joint, name in zip(body.joints, self._vertex_joints(i)):
                 joint.name = name
         section = self.beam.section
@@ -219,7 +246,8 @@ class FlexLink(Link):
 
     def bind(self, model: mujoco.MjModel) -> None:
         super().bind(model)
-        joints = [(j, a == "y") for i in self._free_vertices() for j, a in zip(self._vertex_joints(i), self._axes)]
+        joints = [(j, True) for j in self.root_spring_joints()]
+        joints += [(j, a == "y") for i in self._free_vertices() for j, a in zip(self._vertex_joints(i), self._axes)]
         joints += [(j, False) for j in self._twist_joints()]
         if self.has_payload:  # in plane: slide y and hinge z
             joints += [(j, (kind, axis) in (("slide", 1), ("hinge", 2)))
