@@ -32,8 +32,8 @@ def shape_functions(xi: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, n
 @dataclass(frozen=True)
 class HermiteBeam:
     """A beam of ``length`` in ``elements`` Hermite elements, EI and mu per length: numbers, or
-    functions of x for a non-uniform beam whose jumps lie at ``breaks`` (the quadrature panels
-    end there, so the integrals stay exact on piecewise-uniform beams)."""
+    functions of x for a non-uniform beam whose jumps lie at ``breaks`` (nodes are added there,
+    so the integrals stay exact and the convergence fourth order on piecewise-uniform beams)."""
 
     length: float
     EI: float | Callable[[np.ndarray], np.ndarray]
@@ -42,15 +42,31 @@ class HermiteBeam:
     breaks: tuple[float, ...] = ()
 
     @property
+    def nodes(self) -> np.ndarray:
+        """Node positions: ``elements`` equal elements, split at the ``breaks`` (a node on
+        each jump of EI or mu, so the shape functions can follow the kinks the jumps make)."""
+        uniform = self.length / self.elements * np.arange(self.elements + 1)
+        if not self.breaks:
+            return uniform
+        x = np.unique(np.concatenate([uniform, np.clip(self.breaks, 0.0, self.length)]))
+        return x[np.concatenate([[True], np.diff(x) > 1e-9 * self.length])]
+
+    @property
     def ndof(self) -> int:
-        return 2 * (self.elements + 1)
+        return 2 * (len(self.nodes) if self.breaks else self.elements + 1)
 
     def interpolation(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rows over all nodal dofs giving w, w', w'' at the points x (0 <= x <= L)."""
         x = np.atleast_1d(np.asarray(x, float))
-        h = self.length / self.elements
-        e = np.minimum((x / h).astype(int), self.elements - 1)
-        local = shape_functions(x / h - e, h)
+        if self.breaks:
+            nodes = self.nodes
+            e = np.clip(np.searchsorted(nodes, x, side="right") - 1, 0, len(nodes) - 2)
+            h = np.diff(nodes)[e][:, None]
+            local = shape_functions((x - nodes[e]) / h[:, 0], h)
+        else:
+            h = self.length / self.elements
+            e = np.minimum((x / h).astype(int), self.elements - 1)
+            local = shape_functions(x / h - e, h)
         out = []
         for part in local:
             rows = np.zeros((len(x), self.ndof))
@@ -60,14 +76,13 @@ class HermiteBeam:
         return tuple(out)
 
     def quadrature(self) -> tuple[np.ndarray, np.ndarray]:
-        """Gauss–Legendre points x and weights over the whole beam, GAUSS_POINTS per element
-        (per panel where ``breaks`` split an element)."""
+        """Gauss–Legendre points x and weights over the whole beam, GAUSS_POINTS per element."""
         t, w = np.polynomial.legendre.leggauss(GAUSS_POINTS)
         h = self.length / self.elements
         if not self.breaks:
             starts = h * np.arange(self.elements)[:, None]
             return (starts + h * (t + 1) / 2).ravel(), np.tile(h * w / 2, self.elements)
-        edges = np.unique(np.concatenate([h * np.arange(self.elements + 1), np.clip(self.breaks, 0, self.length)]))
+        edges = self.nodes
         half = np.diff(edges)[:, None] / 2
         return (edges[:-1, None] + half * (t + 1)).ravel(), (half * w).ravel()
 

@@ -14,7 +14,8 @@ from conftest import SCENARIOS, build
 from test_analytic import fe_frequencies
 
 from flexlink import fem
-from flexlink.analysis import ModesError, analytic_modes, assembly_modes, mode_table
+from flexlink.analysis import ModesError, assembly_modes, mode_table
+from flexlink.link_modes import analytic_hz
 from flexlink.analytic import Clamped, Free
 from flexlink.beam import Beam, Material, Rectangle
 
@@ -52,10 +53,12 @@ def test_hermite_beam_converges_with_the_fourth_power():
                                   "seed001_single_link_pid_chain", "seed004_clamped_chain"])
 def test_assembly_reference_is_the_analytic_solution_in_classical_cases(name):
     """Free hub with payload, hub held by friction, hub with a drive's reflected inertia and a tip
-    load, clamped: the hand-written assembly energies reproduce the analytic modes."""
+    load, clamped: the hand-written assembly energies reproduce the analytic modes of the link
+    as built (the transfer-matrix solution where its transducers make it non-uniform: seed 002's
+    PVDF films, seed 004's tip accelerometer)."""
     r = build(name)
     (link,) = r.links
-    np.testing.assert_allclose(assembly_modes(r, link)[:3], analytic_modes(r, link, 3).hz, rtol=2e-6)
+    np.testing.assert_allclose(assembly_modes(r, link)[:3], analytic_hz(r, link, 3), rtol=2e-6)
 
 
 def test_lsm_two_link_shoulder_decouples_at_a_right_angle_elbow():
@@ -64,10 +67,10 @@ def test_lsm_two_link_shoulder_decouples_at_a_right_angle_elbow():
     45 deg the shoulder takes part and mode 1 rises; the model follows the reference there too."""
     right = build("seed002_lsm_two_link_pd_chain")
     one_link = build("seed002_lsm_one_link_pd_chain")
-    np.testing.assert_allclose(assembly_modes(right, "outer")[:3], analytic_modes(one_link, "outer", 3).hz, rtol=2e-6)
+    np.testing.assert_allclose(assembly_modes(right, "outer")[:3], analytic_hz(one_link, "outer", 3), rtol=2e-6)
     oblique = build("seed002_lsm_two_link_pd_chain", "arm.elbow_deg=45")
     reference = assembly_modes(oblique, "outer")[:3]
-    assert reference[0] > 1.01 * analytic_modes(one_link, "outer", 1).hz[0]
+    assert reference[0] > 1.01 * analytic_hz(one_link, "outer", 1)[0]
     table = mode_table(oblique, "outer", 3)
     assert table["reference_hz"] == pytest.approx(reference.tolist(), rel=1e-12)
     assert np.all(np.abs(table["error_pct"]) < 0.5), table["error_pct"]
