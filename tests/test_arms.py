@@ -29,10 +29,17 @@ PRR = "seed000_3prr_circle_chain"
 PRR_LINKS = ("link1", "link2", "link3")
 
 
+PATCHES = ("pzt_patch", "pzt_actuator", "pvdf_modal")
+
+
 def flex(scenario: str) -> list[str]:
-    """Overrides that turn every link of a scenario into a flex rod (default elements)."""
-    names = load(scenario).links
-    return [f"links.{n}.discretization=flex" for n in names] + [f"links.{n}.elements=24" for n in names]
+    """Overrides that turn every link of a scenario into a flex rod (default elements). A flex
+    rod has one EI, so its bonded patches leave their mass and stiffness out (``mass = false``);
+    accelerometers stay, as point masses."""
+    s = load(scenario)
+    patches = [f"{section}.{name}.mass=false" for section in ("sensors", "actuators")
+               for name, c in getattr(s, section).items() if c.kind in PATCHES]
+    return [f"links.{n}.discretization=flex" for n in s.links] + [f"links.{n}.elements=24" for n in s.links] + patches
 
 
 @pytest.mark.parametrize("discretization", ["chain", "flex"])
