@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union, get_args
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
@@ -365,14 +365,12 @@ def assign(data: dict, keys: list[str], value: Any, source: str, label: str) -> 
                 raise keyed(source, label, f"{'.'.join(keys[:depth])!r} has no item {key!r} ({len(node)} items)")
             node, schema = node[int(key)], None
             continue
-        field = schema.model_fields.get(key) if schema is not None else None
-        table = _table_type(field.annotation) if field is not None else None
-        if isinstance(node, dict) and key not in node and table is not None and issubclass(table, BaseModel):
+        table = _field_table(schema, key)
+        if isinstance(node, dict) and key not in node and isinstance(table, type) and not isinstance(schema, tuple):
             node[key] = {}
         if not isinstance(node, dict) or key not in node:
             raise keyed(source, label, f"no key {'.'.join(keys[: depth + 1])!r}")
-        node = node[key]
-        schema = table if table is not None and issubclass(table, BaseModel) else None
+        node, schema = node[key], table
     if isinstance(node, list) and keys[-1].isdigit() and int(keys[-1]) < len(node):
         node[int(keys[-1])] = value
     elif not isinstance(node, dict):
@@ -381,10 +379,19 @@ def assign(data: dict, keys: list[str], value: Any, source: str, label: str) -> 
         node[keys[-1]] = value
 
 
-def _table_type(annotation: Any) -> type | None:
-    """The schema class of a table field (``AirSpec`` of ``AirSpec | None``), else None."""
+def _field_table(schema: Any, key: str) -> Any:
+    """The schema of the table at ``key`` under ``schema``: a model class (an optional table,
+    ``AirSpec`` of ``AirSpec | None``, which a key path may create), a tuple (model,) for the
+    tables of a mapping (``links``: each a ``LinkSpec``, not created), else None."""
+    if isinstance(schema, tuple):
+        return schema[0]
+    field = schema.model_fields.get(key) if isinstance(schema, type) else None
+    annotation = field.annotation if field is not None else None
+    if get_origin(annotation) is dict:
+        value = get_args(annotation)[1]
+        return (value,) if isinstance(value, type) and issubclass(value, BaseModel) else None
     if isinstance(annotation, type):
-        return annotation
+        return annotation if issubclass(annotation, BaseModel) else None
     tables = [a for a in get_args(annotation) if isinstance(a, type) and issubclass(a, BaseModel)]
     return tables[0] if len(tables) == 1 else None
 

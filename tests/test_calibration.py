@@ -139,3 +139,25 @@ def test_cli_bad_target_writes_nothing(beam, tmp_path):
     assert run.returncode == 2 and not out.exists()
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and re.match(r"flexlink: error: .*t.toml: invalid TOML", lines[0]), run.stderr
+
+
+def test_flags_a_mass_at_a_modes_node(beam):
+    """A point mass at the node of mode 2 (x / L = 0.7834 on a clamped-free beam, Blevins
+    table 8-1) does not move in that mode: fitted to mode 2 alone it is flagged; the same mass
+    at the tip, fitted to modes 1-3, is determined."""
+    data = tomllib.loads(BEAM)
+    del data["links"]["beam"]["tip"]
+    data["links"]["beam"]["elements"] = 20
+    bare = beam.parent / "node.toml"
+    bare.write_text(tomli_w.dumps(data))
+    free = {"links.beam.masses.0.mass": {"min": 1e-4, "max": 0.05, "scale": "log"}}
+    for x, modes, flagged in ((0.7834 * 0.5, [2], True), (0.5, [1, 2, 3], False)):
+        built = rig.build(scenario.load(bare, [f"links.beam.masses=[{{ x = {x!r}, mass = 0.01 }}]"]))
+        hz, bending = built.bending_modes("beam")
+        measured = hz.hz[bending[np.asarray(modes) - 1]]
+        t = calibration.Target.model_validate({
+            "measured": [{"link": "beam", "modes": modes, "frequencies_hz": list(measured), "uncertainty_pct": 0.2,
+                          "source": "synthetic"}],
+            "free": free, "fixed": {"links.beam.masses": [{"x": x, "mass": 0.002}]}})
+        fit = calibration.calibrate(bare, "synthetic.toml", t)
+        assert (fit.unidentifiable == list(free)) is flagged, (x, fit.values, fit.stderr)
