@@ -36,6 +36,7 @@ from flexlink import validation
 from flexlink.errors import ScenarioError, keyed
 from flexlink.loop import Experiment
 
+DIFF_STEP = 1e-4  # Jacobian step, relative to max(1, |theta|)
 RCOND = 1e-10  # singular values of J below RCOND x the largest: no information in that direction
 Positive = Annotated[float, Field(gt=0)]
 
@@ -296,8 +297,10 @@ def calibrate(scenario_path: str | Path, target_path: str | Path, target: Target
         return (model.predict(values(theta)) - measured) / sigma
 
     before = measured + sigma * residuals(theta0)
+    # forward differences of 1e-4 (relative, in theta): the modes come from a finite-difference
+    # linearisation whose rounding (~1e-9 relative) swamps scipy's default step (~1e-8)
     result = scipy.optimize.least_squares(residuals, np.clip(theta0, lo, hi), bounds=(lo, hi), x_scale="jac",
-                                          xtol=1e-8, ftol=1e-10, gtol=1e-10)
+                                          diff_step=DIFF_STEP, xtol=1e-8, ftol=1e-10, gtol=1e-10)
     cov = covariance(result.jac)
     sd_theta = np.sqrt(np.diag(cov))
     fitted = np.array([f.to_value(t) for f, t in zip(frees, result.x)])
