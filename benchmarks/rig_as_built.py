@@ -1,10 +1,12 @@
-"""Cost of the rig as built: the seed-004 PD experiment with air drag (and transducer masses,
-where the scenario keys exist) against the drawn rig, per simulated second.
+"""Cost of the rig as built: the seed-004 PD experiment with air drag and its transducers' mass
+against the drawn rig (no air, the accelerometer massless), per simulated second.
 
 Both runs of scenarios/seed004_single_link_pd_chain.toml for ``--duration`` simulated seconds,
 interleaved ``--repeat`` times, in CPU time (robust to other load on the machine); the figure is
-the ratio of the best runs. "As built" adds ``AS_BUILT`` (air at 20 C, C_d = 1.5 on the strip,
-MuJoCo's inertia-box fluid model on each piece) and any ``--set`` given. Target: at most 1.15.
+the ratio of the best runs. "As built" is the scenario with ``AS_BUILT`` (air at 20 C, C_d = 1.5
+on the strip, MuJoCo's inertia-box fluid model on each piece; the accelerometer's 0.5 g, on by
+default) and any ``--set`` given; "drawn" sets ``DRAWN``. Seed 004 has no patches (its strain
+gauges' mass is left out). Target: at most 1.15.
 
     python benchmarks/rig_as_built.py [--duration 4] [--repeat 5] [--set KEY=VALUE ...]
 """
@@ -20,6 +22,7 @@ from flexlink.loop import Experiment
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios/seed004_single_link_pd_chain.toml"
 AS_BUILT = ["simulation.air={ density = 1.2, viscosity = 1.8e-5 }", "links.beam.drag_coefficient=1.5"]
+DRAWN = ["sensors.tip_accel.mass=false"]
 
 
 def cpu_seconds(exp: Experiment, duration: float) -> float:
@@ -34,7 +37,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--set", action="append", default=[], dest="overrides")
     args = parser.parse_args()
-    drawn = Experiment.from_file(SCENARIO)
+    drawn = Experiment.from_file(SCENARIO, DRAWN)
     built = Experiment.from_file(SCENARIO, AS_BUILT + args.overrides)
     assert drawn.dt == built.dt, (drawn.dt, built.dt)
     times = {"drawn": [], "as built": []}
