@@ -1,7 +1,7 @@
 """Layer 6: the controllers and the actuators at a sample instant, on the signal bus.
 
 A controller's law (``Controller.law``) is stepped at its instants and its outputs are written
-back to its bus slots, one sample late with a computation delay (``delay``), zeros outside its
+back to its bus slots, ``delay`` samples late with a computation delay, zeros outside its
 active window (``active``). Each actuator's command is the sum of the held contributions of the
 controllers driving it (zeroed and added anew at every instant), plus any external command
 (``Experiment.inject``), then passes the actuator's own limits and dynamics (its writer).
@@ -9,6 +9,7 @@ controllers driving it (zeroed and added anew at every instant), plus any extern
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -24,7 +25,7 @@ def runner(ctrl, bus: np.ndarray, floats: memoryview, slots: range, inputs: np.n
     # one output is a float, written as one (faster than numpy's item assignment)
     out, outputs = (floats, slots.start) if len(slots) == 1 else (bus, slice(slots.start, slots.stop))
     law = ctrl.law(bus, inputs)
-    compute = delayed(law) if ctrl.config.delay else law
+    compute = delayed(law, ctrl.config.delay) if ctrl.config.delay else law
 
     if window is None and not ctrl.config.delay:
         return lambda t: out.__setitem__(outputs, law(t))
@@ -40,14 +41,14 @@ def runner(ctrl, bus: np.ndarray, floats: memoryview, slots: range, inputs: np.n
     return run
 
 
-def delayed(law: Callable) -> Callable:
-    """``law`` with a one-sample computation delay: each call returns the outputs of the call
-    before (None at the first)."""
-    held = [None]
+def delayed(law: Callable, samples: int) -> Callable:
+    """``law`` with a computation delay of ``samples`` samples: each call returns the outputs
+    of the call that many before (None before the first is due)."""
+    held = deque([None] * samples)
 
     def late(t):
-        y, held[0] = held[0], law(t)
-        return y
+        held.append(law(t))
+        return held.popleft()
 
     return late
 
