@@ -311,7 +311,10 @@ class Scenario(Strict):
         added = tuple(item for section in (self.sensors, self.actuators) for config in section.values()
                       if getattr(config, "link", None) == name
                       for item in getattr(config, "added_structure", lambda beam: ())(bare))
-        return spec.beam(added)
+        # an instrument off the link adds nothing here: its bind names the key that is wrong
+        inside = tuple(a for a in added if 0.0 <= (a.start if isinstance(a, Span) else a.x)
+                       and (a.end if isinstance(a, Span) else a.x) <= spec.length)
+        return spec.beam(inside)
 
 
 def _parse_value(text: str) -> Any:

@@ -72,8 +72,10 @@ MFC = dict(ep=30.336e9, tp=0.3e-3, d31=-210e-12)
 def test_pzt_patch_bends_the_clamped_beam_like_a_uniform_moment(tmp_path, scenario, layer, constants, x1, x2, gain,
                                                                  limits, command, volts):
     """Clamped beam, moment M over [x1, x2]: w'' = M / EI there and zero outboard, so
-    w'(L) = M (x2 - x1) / EI and w(L) = M (x2 - x1) (L - (x1 + x2) / 2) / EI."""
-    keys = dict(kind="pzt_actuator", link="beam", x1=x1, x2=x2, width=W, gain=gain, **layer)
+    w'(L) = M (x2 - x1) / EI and w(L) = M (x2 - x1) (L - (x1 + x2) / 2) / EI. The bare beam's
+    physics: ``mass = false`` leaves the patch's own mass and stiffness out (a flex rod has one
+    EI); with them the induced curvature is the same (tests/test_rig_structure.py)."""
+    keys = dict(kind="pzt_actuator", link="beam", x1=x1, x2=x2, width=W, gain=gain, mass=False, **layer)
     if limits:
         keys["voltage_limits"] = limits
     exp = experiment(tmp_path, scenario, table("actuators", "pzt", **keys))

@@ -197,3 +197,20 @@ def experiment_rig(name, *overrides):
     from flexlink.loop import Experiment
 
     return Experiment(load(SCENARIOS / f"{name}.toml", list(overrides))).rig
+
+
+def test_stiffened_patch_pair_keeps_the_induced_curvature(tmp_path):
+    """With the pair's stiffness in the chain, its moment acts on the stiffened section: the
+    static tip slope under a command is still the induced curvature of Crawley & Anderson's
+    consistent-strain model over the span, w'(L) = -kappa (x2 - x1) with
+    kappa (EI + 2 E_p S2) = 2 E_p S1 Lambda, Lambda = d31 V / t_p (``piezo.patch_moment_per_volt``'s
+    convention, kappa = -w''), to 1 %."""
+    from test_actuators import static_tip
+
+    exp = experiment(tmp_path, "seed004_clamped_chain", PATCH, *FAST)
+    x1, x2, tp, c = 0.06, 0.16, 0.254e-3, T / 2
+    s1, s2 = B * ((c + tp) ** 2 - c**2) / 2, B * ((c + tp) ** 3 - c**3) / 3
+    volts = 30.0  # command 1 V through the default gain 30
+    kappa = 2 * 63e9 * s1 * (-270e-12 * volts / tp) / (EI + 2 * 63e9 * s2)
+    _, slope = static_tip(exp, "pzt", 1.0)
+    assert slope == pytest.approx(-kappa * (x2 - x1), rel=0.01)

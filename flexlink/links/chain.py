@@ -271,8 +271,15 @@ class ChainLink(Link):
         return qfrc
 
     def moment_pair_operator(self, x1, x2):
-        """The shares do not depend on the state: computed once."""
-        dofs, frac = self._hinge_dof, self.region_overlap(self.cell_bounds[:-1], self.cell_bounds[1:], x1, x2)
+        """The shares do not depend on the state: computed once. On a non-uniform beam hinge j
+        takes k_j int_{cell j in [x1, x2]} dx / EI(x) times M, so that it turns by the
+        rotation M / EI(x) gives that stretch of the continuum (on a uniform beam: the share of
+        the cell inside [x1, x2])."""
+        lo, hi = self.cell_bounds[:-1], self.cell_bounds[1:]
+        dofs, frac = self._hinge_dof, self.region_overlap(lo, hi, x1, x2)
+        if not self.beam.uniform:
+            frac = np.array([k * self.beam.compliance(max(a, x1), min(b, x2)) if min(b, x2) > max(a, x1) else 0.0
+                             for k, a, b in zip(self.hinge_stiffness, lo, hi)])
 
         def add(data, moment, qfrc):
             qfrc[dofs] += moment * frac
