@@ -82,6 +82,7 @@ def modal_hinges(j: int, link) -> np.ndarray:
 
 
 # ---- static tip load ----------------------------------------------------------------------
+# the uniform beam's statics: the transducers' own mass and stiffness are left out (mass = false)
 STATIC = beam(extra=f"""
 [sensors.sg_root]
 kind = "strain_gauge"
@@ -108,6 +109,7 @@ link = "beam"
 gain = 1000.0
 [sensors.pzt_top]
 kind = "pzt_patch"
+mass = false
 link = "beam"
 x1 = 0.045
 x2 = {0.045 + PATCH}
@@ -116,6 +118,7 @@ material = "BM532"
 capacitance = 2.5e-9
 [sensors.pzt_bottom]
 kind = "pzt_patch"
+mass = false
 link = "beam"
 x1 = 0.045
 x2 = {0.045 + PATCH}
@@ -125,6 +128,7 @@ capacitance = 2.5e-9
 face = "-y"
 [sensors.mfc]
 kind = "pzt_patch"
+mass = false
 link = "beam"
 x1 = 0.2
 x2 = 0.3
@@ -135,6 +139,7 @@ thickness = {MFC_T}
 capacitance = 5e-9
 [sensors.film]
 kind = "pvdf_modal"
+mass = false
 link = "beam"
 width_profile = "uniform"
 capacitance = {C_FILM}
@@ -289,11 +294,13 @@ HUB = f'{{ kind = "hub", inertia = {HUB_INERTIA}, offset = {HUB_OFFSET} }}'
 ACCELEROMETERS = """
 [sensors.tip]
 kind = "accelerometer"
+mass = false
 link = "beam"
 axes = ["x", "y"]
 K_a = 2.0
 [sensors.inner]
 kind = "accelerometer"
+mass = false
 link = "beam"
 x = 0.2
 """

@@ -53,7 +53,8 @@ def test_the_linear_loop_without_control_has_the_free_hub_beam_modes(loop):
     spec = exp.scenario.links["beam"]
     hub = spec.root.end()
     _, armature = exp.rig.mount_state("beam")
-    exact = analytic.modes(spec.beam(), analytic.Hub(hub.inertia + armature, hub.offset, False), spec.tip.end(), 3).hz
+    built = exp.rig.links["beam"].beam  # with the tip accelerometer's mass: the transfer-matrix solution
+    exact = analytic.stepped_hz(built, analytic.Hub(hub.inertia + armature, hub.offset, False), spec.tip.end(), 3)
     poles = np.linalg.eigvals(sf.A)
     hz = np.sort(np.abs(poles[poles.imag > 1e-6])) / (2 * np.pi)
     assert hz[:3] == pytest.approx(exact, rel=5e-3)  # the chain's 20 elements: within 0.5 %
