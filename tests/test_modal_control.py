@@ -6,7 +6,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
-from conftest import experiment
+from conftest import experiment, load
 from scipy import signal
 
 from flexlink.analysis import analytic_modes
@@ -31,9 +31,14 @@ mode = 2
 
 @pytest.fixture(scope="module")
 def prr(tmp_path_factory):
-    """The seed 000 circle rig with link 3 in 40 elements (chain curvature error << 1 %)."""
+    """The seed 000 circle rig with link 3 in 40 elements (chain curvature error << 1 %), its
+    patches' mass and stiffness left out (``mass = false``): the bare beam whose analytic modes
+    the modal filter and synthesizer use."""
+    s = load("seed000_3prr_circle_chain")
+    bare = [f"{section}.{name}.mass=false" for section in ("sensors", "actuators")
+            for name, c in getattr(s, section).items() if getattr(c, "link", None) == LINK and hasattr(c, "layer")]
     return experiment(tmp_path_factory.mktemp("imsc"), "seed000_3prr_circle_chain", TRUTH,
-                      f"links.{LINK}.elements=40")
+                      f"links.{LINK}.elements=40", *bare)
 
 
 @pytest.fixture(scope="module")
