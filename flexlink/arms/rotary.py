@@ -50,6 +50,4 @@ class Rotary(Arm):
         drive.append(planar_inertial(ROTOR_MASS, (0.0, 0.0, 0.0), TINY_INERTIA))
         ET.SubElement(hub, "joint", name="hub_twist", type="hinge", axis="0 0 1",
                       stiffness=f"{c.drive_stiffness:.12g}", damping=f"{c.drive_damping:.12g}")
-        hub.insert(0, hub[-1])
-        hub.remove(hub[-1])
         drive.append(hub)
