@@ -1,8 +1,8 @@
 """Analytic Euler–Bernoulli modes of a uniform beam 0 <= x <= L with general end conditions.
 
-Free vibration EI w'''' + mu w_tt = 0 (seed 002 eq. 4, D written EI) separates into
+Free vibration EI w'''' + mu w_tt = 0 (the LSM paper's eq. 4, D written EI) separates into
 phi'''' = beta^4 phi with omega = beta^2 sqrt(EI / mu). Each end imposes two linear conditions
-on (phi, phi', phi'', phi''') there; the end bodies follow seed 002 eq. (5) with
+on (phi, phi', phi'', phi''') there; the end bodies follow the LSM paper's eq. (5) with
 w_tt = -omega^2 w:
 
 * Hub (root): phi(0) = a_h phi'(0) and EI (phi''(0) - a_h phi'''(0)) = -omega^2 I_h phi'(0);
@@ -12,7 +12,7 @@ w_tt = -omega^2 w:
 
 Both follow from T = 1/2 I_h theta_t^2 + 1/2 int mu w_t^2 dx + 1/2 m_t (w_t + a_t w_t')^2(L)
 + 1/2 (I_t - m_t a_t^2) w_t'(L)^2 and V = 1/2 int EI w''^2 dx, the kinetic energy whose inner
-product makes the modes orthogonal (seed 002 eq. 6).
+product makes the modes orthogonal (the LSM paper's eq. 6).
 
 The solution is written in the bounded basis cos(b xi), sin(b xi), exp(-b xi), exp(-b (1 - xi))
 with xi = x / L and b = beta L, so the 4 x 4 characteristic matrix never overflows.
@@ -58,10 +58,10 @@ class Sliding:
 
 @dataclass(frozen=True)
 class Hub:
-    """Root only: rigid rotor turning about an axis fixed in space (seed 002 eq. 5).
+    """Root only: rigid rotor turning about an axis fixed in space (the LSM paper's eq. 5).
 
     ``inertia`` I_h about the axis [kg m^2]; ``offset`` a_h from the axis to the beam root [m];
-    a ``locked`` hub is a clamped root (seed 002's cantilever frequencies). A ``stiffness`` k_d
+    a ``locked`` hub is a clamped root (the LSM paper's cantilever frequencies). A ``stiffness`` k_d
     holds the hub to the ground (a drive's torsional compliance, its motor side held):
     EI (phi''(0) - a_h phi'''(0)) = (k_d - omega^2 I_h) phi'(0).
     """
@@ -78,7 +78,7 @@ class Hub:
 
 @dataclass(frozen=True)
 class TipBody:
-    """Tip only (x = L): rigid payload (seed 002 eq. 5).
+    """Tip only (x = L): rigid payload (the LSM paper's eq. 5).
 
     ``mass`` m_t [kg]; ``offset`` a_t from the attachment point to the payload centre of mass,
     along the beam axis [m]; ``inertia`` I_t about the attachment point [kg m^2], which cannot be
@@ -129,7 +129,7 @@ _CLASSICAL = {
 def _conditions(end: End, beam: Beam, b: np.ndarray) -> np.ndarray:
     """Rows (..., 2, 4) acting on (phi, phi_xi, phi_xixi, phi_xixixi) at the end, b = beta L.
 
-    Seed 002 eq. (5) in xi = x / L with omega^2 / EI = beta^4 / mu.
+    The LSM paper's eq. (5) in xi = x / L with omega^2 / EI = beta^4 / mu.
     """
     b = np.asarray(b, dtype=float)
     one, zero = np.ones_like(b), np.zeros_like(b)
@@ -426,7 +426,7 @@ def _root_basis(root: End, omega: float) -> np.ndarray:
         if root.translational is None:
             return np.array([[0, 0], [1, 0], [root.stiffness, 0], [0, 1]], dtype=float)
         return np.array([[1, 0], [0, 1], [0, root.stiffness], [-root.translational, 0]], dtype=float)
-    # hub (seed 002 eq. 5): w = a_h w', M - a_h V = (k_d - omega^2 I_h) w'; parameters (w', V)
+    # hub (the LSM paper's eq. 5): w = a_h w', M - a_h V = (k_d - omega^2 I_h) w'; parameters (w', V)
     a = root.offset
     return np.array([[a, 0], [1, 0], [root.stiffness - omega**2 * root.inertia, a], [0, 1]], dtype=float)
 
@@ -438,7 +438,7 @@ def _tip_rows(tip: End, omega: float) -> np.ndarray:
     if type(tip) in fixed:
         return np.array(fixed[type(tip)], dtype=float)
     w2, m, a, j = omega**2, tip.mass, tip.offset, tip.inertia
-    # seed 002 eq. 5: V = -omega^2 m (w + a w'), M = omega^2 (I_t w' + m a w)
+    # the LSM paper's eq. 5: V = -omega^2 m (w + a w'), M = omega^2 (I_t w' + m a w)
     return np.array([[w2 * m, w2 * m * a, 0, 1], [-w2 * m * a, -w2 * j, 1, 0]])
 
 

@@ -138,7 +138,7 @@ class Beam:
     """A uniform Euler–Bernoulli beam.
 
     ``plate=True`` uses the cylindrical-bending rigidity D = EI / (1 - nu^2) of a wide beam
-    (seed 002, below eq. 5). ``damping_ratios`` are the structural damping ratios of the first
+    (the LSM paper, below eq. 5). ``damping_ratios`` are the structural damping ratios of the first
     modes (zeta_1, ..., zeta_k); modes beyond the list get zeta_k omega / omega_k (``flexlink.rig``).
     """
 

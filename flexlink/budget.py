@@ -5,7 +5,7 @@ link whose auto dt is 2e-8 s) is refused with an estimate instead of silently st
 The estimate times the experiment's own loop (``start`` + ``advance`` in chunks of at most a
 sample period) for ``CALIBRATION_S`` of wall time and extrapolates per step; a run of at most
 ``UNCHECKED_STEPS`` steps is not timed. Bare ``mj_step`` calls from rest would not do: at rest
-the constraint solver has almost nothing to do, and they came out 4x fast (seed 004 PD, 3-PRR).
+the constraint solver has almost nothing to do, and they came out 4x fast (Mohamed 2005 PD, 3-PRR).
 """
 
 from __future__ import annotations

@@ -380,7 +380,7 @@ def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]
     raise typer.Exit(subprocess.call([exe, str(path)]))
 
 
-# ---- design-time tools: robust synthesis (seed 001) and ARX identification (seed 003) --------
+# ---- design-time tools: robust synthesis (the hub-angle paper) and ARX identification (the tube paper) --------
 def _as_options(words: dict[str, str], make):
     """``make()``, with a library error that starts with one of its argument words
     (``actuator: ...``) given the command's option for it (``--input: ...``)."""
@@ -411,10 +411,10 @@ def synthesize(path: ScenarioArg,
                                      "(default: links.beam.tip.mass=0.4).")] = None,
                rate: Annotated[float, typer.Option("--rate", help="Controller rate [Hz].")] = 10000.0,
                scale: Annotated[Optional[float], typer.Option(
-                   "--scale", help="Design units per sensor unit (default: 1e3, seed 001's mm/m).")] = None,
+                   "--scale", help="Design units per sensor unit (default: 1e3, the hub-angle paper's mm/m).")] = None,
                json_out: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
                set_: SetOpt = None) -> None:
-    """Seed 001: an H-inf, loop-shaping or mu controller from the 2-mode uncertain model (eq. 8-21)
+    """The hub-angle paper: an H-inf, loop-shaping or mu controller from the 2-mode uncertain model (eq. 8-21)
     of the scenario and of its --perturb variant, for the statespace kind."""
     import warnings
 
@@ -488,7 +488,7 @@ def identify(path: ScenarioArg,
              controller: Annotated[Optional[Path], typer.Option(
                  "-o", "--controller", help="Write the designed controller (.npz for the statespace kind).")] = None,
              set_: SetOpt = None) -> None:
-    """Seed 003: run the scenario, fit an ARX model (eq. 1) from --input to --output, report the
+    """The tube paper: run the scenario, fit an ARX model (eq. 1) from --input to --output, report the
     held-out fit, resonances and damping; with --tune-pid, PD gains for the pid kind tuned on
     the identified model; with --design lqg -o FILE, an LQG controller designed on the
     identified resonances up to --band (``identification.design_lqg``) for the statespace kind."""

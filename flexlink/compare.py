@@ -284,7 +284,7 @@ def _succeeded(loaded: Loaded, task: evaluation.Task, data) -> evaluation.RunDat
 # ---- the paper's figures, side by side ----------------------------------------------------
 def plot(loaded: Loaded, comparison: Comparison, path: Path) -> None:
     """One column per run, one row per series of ``[plot]`` (default: the series every run
-    has that a row names), as seed 004 Figs 7-13 show hub angle and end-point acceleration."""
+    has that a row names), as Mohamed 2005 Figs 7-13 show hub angle and end-point acceleration."""
     import matplotlib
 
     matplotlib.use("Agg")

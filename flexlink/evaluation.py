@@ -12,7 +12,7 @@ The metric language of a reproduction's row and a sweep's kept metric (``metric`
   shows a), the amplitude at a mode;
 * ``attenuation``: 100 (1 - m_after / m_before) [%] of a ``window`` / ``mode_amplitude`` metric
   ``of`` between the windows ``before`` and ``after`` ([t0, t1]) of one run;
-* ``amplitude_error``: seed 002's maximum amplitude error [%] of an estimate ``series`` against
+* ``amplitude_error``: the LSM paper's maximum amplitude error [%] of an estimate ``series`` against
   a ``reference`` series of the same run (an estimator's output against a true value the rig
   measures independently, e.g. ``modal_coordinate`` sensors), 100 max |series - reference| /
   max |reference| over [t0, t1] at the estimate's instants (``metrics.amplitude_error_pct``);
@@ -116,7 +116,7 @@ class SpectralMetric(_Strict):
 
 class DominantPeakMetric(_Strict):
     """The frequency [Hz] of peak ``index`` (1-based, ascending in frequency) among the ``peaks``
-    highest peaks of the Welch PSD of ``series`` over [t0, t1], wherever they lie (seed 004's
+    highest peaks of the Welch PSD of ``series`` over [t0, t1], wherever they lie (Mohamed 2005's
     "dominated by the first three modes, 3.3, 19 and 48 Hz", Fig. 8): ``metrics.dominant_peaks``."""
 
     kind: Literal["dominant_peak"]

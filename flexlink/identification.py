@@ -1,4 +1,4 @@
-"""Design-time tool beside the loop: ARX identification from a run (seed 003, section 3, eq. 1)
+"""Design-time tool beside the loop: ARX identification from a run (the tube paper, section 3, eq. 1)
 and the discrete PID of eq. 2 tuned on the identified model.
 
 ARX (eq. 1): y(t) + a_1 y(t-1) + ... + a_na y(t-na) = b_1 u(t-nk) + ... + b_nb u(t-nk-nb+1)
@@ -438,7 +438,7 @@ def design_lqg(model: ARX, band_hz: float, rhos: np.ndarray | None = None) -> LQ
 
 def arx_lqg_design(plant, rate: float, inputs: list[str], outputs: list[str], excitation: dict, duration: float,
                    na: int, nb: int, nk: int = 1, band_hz: float = 1000.0) -> control.StateSpace:
-    """The ``statespace`` design ``arx_lqg`` (seed 003 section 3 and 6): run the plant's rig
+    """The ``statespace`` design ``arx_lqg`` (the tube paper's section 3 and 6): run the plant's rig
     with the ``excitation`` signal (a ``signals`` table, e.g. a chirp) on the controller's one
     actuator at its rate for ``duration`` [s], every sensor recorded at that rate and no other
     controller; fit ARX(``na``, ``nb``, ``nk``) from the command to the controller's one input

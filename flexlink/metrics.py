@@ -276,7 +276,7 @@ def reduction_pct(value: Value, reference: Value) -> float | Undefined:
 
 
 def amplitude_error_pct(t, y, t_ref, y_ref, t0: float | None = None, t1: float | None = None) -> float | Undefined:
-    """Seed 002's "maximum amplitude error" of an estimate y against the reference y_ref over
+    """The LSM paper's "maximum amplitude error" of an estimate y against the reference y_ref over
     [t0, t1] (the LQE against the true modal coordinates, Figs. 8-9): the largest |y - y_ref|
     relative to the largest |y_ref|, 100 max |y - y_ref| / max |y_ref| [%], at the instants of
     y; the reference must be sampled at each of them (a record rate that is a multiple of the

@@ -62,7 +62,7 @@ class Rig:
     def _free_mount_dofs(self, name: str) -> list[int]:
         """Dofs of the link's mount joints that are free to vibrate: a joint with Coulomb
         friction is held, since vibration torques below the breakaway torque do not turn it
-        (seed 004: the harmonic drive's hub does not rotate in free vibration)."""
+        (Mohamed 2005: the harmonic drive's hub does not rotate in free vibration)."""
         dofs = [self.model.joint(j).dofadr[0] for j in self.mount_joints[name]]
         return [d for d in dofs if self.model.dof_frictionloss[d] == 0.0]
 
@@ -157,7 +157,7 @@ def _still_air(rig: Rig) -> None:
     and on nothing else: every other body gets a massless ellipsoid-model point geom with zero
     coefficients, which turns the inertia-box model off for it (``computation/fluid.rst``).
     That model sizes a body by its inertia, which for the rigs' stand-in bodies means nothing:
-    the seed-004 hub (1e-6 kg, 1.34e-3 kg m^2) would be a box 45 m wide and the step diverges."""
+    Mohamed 2005's hub (1e-6 kg, 1.34e-3 kg m^2) would be a box 45 m wide and the step diverges."""
     air, spec = rig.scenario.simulation.air, rig.spec
     spec.option.density, spec.option.viscosity = air.density, air.viscosity
     dragged = {rig.links[name].root_body for name, link in rig.scenario.links.items() if link.drag_coefficient}
@@ -310,7 +310,7 @@ def link_stability_limit(rig: Rig, name: str) -> float:
 
 def idle_stages(m: mujoco.MjModel) -> int:
     """MuJoCo disable flags for the pipeline stages that cannot act on this model, skipped
-    without changing a result (the seed-004 bare chain: ~10 % per step): collision when no
+    without changing a result (Mohamed 2005's bare chain: ~10 % per step): collision when no
     geom or flex can touch another (no explicit pairs, every contype or every conaffinity 0),
     and the constraint solver when, besides, nothing else makes a constraint row (equalities,
     friction loss, joint or tendon limits)."""
@@ -337,7 +337,7 @@ def _choose_integration(rig: Rig) -> None:
     rig.spec.option.integrator = INTEGRATORS[integrator]
     # Without equality constraints (pins, flex edges) the constraints are box constraints on
     # single dofs (a drive's Coulomb friction, joint limits), which projected Gauss-Seidel
-    # solves in a sweep or two, cheaper than Newton's factorisation (seed 004 PD: ~1.3x per step)
+    # solves in a sweep or two, cheaper than Newton's factorisation (Mohamed 2005 PD: ~1.3x per step)
     rig.spec.option.solver = mujoco.mjtSolver.mjSOL_PGS if rig.model.neq == 0 else mujoco.mjtSolver.mjSOL_NEWTON
     rig.spec.option.disableflags |= idle_stages(rig.model)
     if sim.dt == "auto":

@@ -1,8 +1,8 @@
 """Reference shaping: input shapers (impulse sequences) and the Butterworth command filter.
 
-Input shaping (Singer & Seering 1990; seed 004 section 3.2.1): convolving a command with a
+Input shaping (Singer & Seering 1990; Mohamed 2005 section 3.2.1): convolving a command with a
 sequence of impulses A_i at t_i whose vibration cancels on a mode (omega_n, zeta) of
-G(s) = omega_n^2 / (s^2 + 2 zeta omega_n s + omega_n^2) (seed 004 eq. 6). With
+G(s) = omega_n^2 / (s^2 + 2 zeta omega_n s + omega_n^2) (Mohamed 2005 eq. 6). With
 K = exp(-zeta pi / sqrt(1 - zeta^2)) and the damped half period T = pi / omega_d:
 
 * ZV (eq. 10):   A = [1, K] / (1 + K),                     t = [0, T]
@@ -54,7 +54,7 @@ class Shaper:
         return float(self.times[-1])
 
     def residual_vibration(self, omega_n: float, zeta: float = 0.0) -> float:
-        """V / V_unshaped of seed 004 eq. 9 on the mode (omega_n, zeta): the amplitude of the
+        """V / V_unshaped of Mohamed 2005 eq. 9 on the mode (omega_n, zeta): the amplitude of the
         vibration after the last impulse relative to that of a single unit impulse."""
         wd = omega_n * math.sqrt(1.0 - zeta**2)
         decay = np.exp(-zeta * omega_n * (self.duration - self.times))
@@ -71,7 +71,7 @@ def _merged(amplitudes: np.ndarray, times: np.ndarray) -> Shaper:
 
 
 def single_mode(kind: str, frequency_hz: float, zeta: float = 0.0) -> Shaper:
-    """ZV, ZVD or ZVDD shaper (seed 004 eq. 10, 12, 13) for one mode of natural frequency
+    """ZV, ZVD or ZVDD shaper (Mohamed 2005 eq. 10, 12, 13) for one mode of natural frequency
     ``frequency_hz`` and damping ratio ``zeta``."""
     if kind not in ORDERS:
         raise ValueError(f"unknown shaper {kind!r} (one of {', '.join(ORDERS)})")

@@ -2,7 +2,7 @@
 
 Each signal is a frozen pydantic model tagged by ``kind``; calling it with a time ``t`` [s]
 (a float or a numpy array) returns the value(s). A scenario writes one as a TOML table, e.g.
-``{kind = "chirp", f0_hz = 1, f1_hz = 1000, duration = 30}`` (the MFC excitation of seed 003).
+``{kind = "chirp", f0_hz = 1, f1_hz = 1000, duration = 30}`` (the MFC excitation of the tube paper).
 A signal whose design comes from the model or the sample grid (a shaped or low-pass filtered
 step) is ``bind``-ed by the controller that uses it to the built rig and its rate.
 """
@@ -141,7 +141,7 @@ class Chirp(_Signal):
     """Swept sine y = amplitude sin(theta(t - t0)) on [t0, t0 + duration], 0 outside.
 
     theta is scipy.signal.chirp's phase: linear 2 pi (f0 t + (f1 - f0) t^2 / (2 T)), logarithmic
-    2 pi f0 T / ln(f1/f0) ((f1/f0)^(t/T) - 1). Seed 003 sweeps 1 Hz to 1 kHz over 30 s.
+    2 pi f0 T / ln(f1/f0) ((f1/f0)^(t/T) - 1). The tube paper sweeps 1 Hz to 1 kHz over 30 s.
     """
 
     kind: Literal["chirp"]
@@ -170,7 +170,7 @@ class PointToPoint(_Signal):
     """Rest-to-rest move from ``start`` to ``end`` over [t0, t0 + duration]:
     y = start + (end - start)(10 s^3 - 15 s^4 + 6 s^5), s = (t - t0)/duration clipped to [0, 1],
     the quintic with zero velocity and acceleration at both ends (the fifth-order spline time
-    profile of seed 002's Cartesian moves)."""
+    profile of the LSM paper's Cartesian moves)."""
 
     kind: Literal["point_to_point"]
     start: float = 0.0
@@ -183,7 +183,7 @@ class PointToPoint(_Signal):
         return self.start + (self.end - self.start) * s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
 
 
-# ---- shaped and filtered steps (seed 004 sections 3.2, 4.2) ----------------------------------
+# ---- shaped and filtered steps (Mohamed 2005 sections 3.2, 4.2) ----------------------------------
 # an instant on the sample grid compared with a time accumulated in floating point
 _TIME_TOLERANCE = 1e-9
 
@@ -204,7 +204,7 @@ def _model_modes(rig, link: str | None, n: int | None) -> tuple[np.ndarray, np.n
 
 class _FromModel(StepCommand):
     """Design values given, or taken from the model's modes of ``link`` when bound
-    (``from_model = true``), scaled by 1 + ``frequency_error`` (seed 004's robustness case:
+    (``from_model = true``), scaled by 1 + ``frequency_error`` (Mohamed 2005's robustness case:
     +0.3). ``sample_rate`` [Hz] is the controller's, set when bound."""
 
     from_model: bool = False
@@ -218,7 +218,7 @@ class _FromModel(StepCommand):
 
 
 class ShapedStep(_FromModel):
-    """The step convolved with a ZV, ZVD or ZVDD shaper (``flexlink.shaping``, seed 004
+    """The step convolved with a ZV, ZVD or ZVDD shaper (``flexlink.shaping``, Mohamed 2005
     eq. 10-13) for each mode of ``frequencies_hz`` with ``damping`` (default 0); impulse times
     on the sample grid of ``sample_rate`` when it is set."""
 
@@ -283,8 +283,8 @@ class ShapedStep(_FromModel):
 
 class LowpassStep(_FromModel):
     """The step through an n-th order Butterworth low-pass discretised at ``sample_rate``
-    (seed 004 section 3.2.2), held between samples. Cut-off ``cutoff_hz``, or from the model:
-    ``cutoff_ratio`` times its first mode (seed 004 section 4.2: 50 %)."""
+    (Mohamed 2005 section 3.2.2), held between samples. Cut-off ``cutoff_hz``, or from the model:
+    ``cutoff_ratio`` times its first mode (Mohamed 2005 section 4.2: 50 %)."""
 
     kind: Literal["lowpass_step"]
     order: Annotated[int, Field(ge=1, le=10)] = 3

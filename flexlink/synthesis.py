@@ -1,7 +1,7 @@
 """Design-time tool beside the loop: robust controllers for a piezo actuator on a flexible link
-(seed 001, sections II.B and III).
+(the hub-angle paper, sections II.B and III).
 
-The design model is seed 001's parametric LFT model (eq. 8-21): each of the first two
+The design model is the hub-angle paper's parametric LFT model (eq. 8-21): each of the first two
 vibration modes is phi12 / (s^2 + 2 xi omega s + omega^2) (eq. 8) with the four uncertain
 parameters phi12, 2 xi, omega and omega^2 (eq. 9-12), each p (1 + p delta) with |delta| <= 1,
 pulled out of the mode as in eq. 13-20; a feedthrough term carries the modes above (the
@@ -182,7 +182,7 @@ def modal_model(plant: control.StateSpace, n_modes: int = 2) -> ModalModel:
 
 def uncertain_model(models: list[ModalModel], margin: float = 1.1, floor: float = 0.05,
                     damping_floor: float = 0.5) -> tuple[ModalModel, Ranges]:
-    """The nominal model and the box of eq. 9-12 that spans ``models`` (seed 001: its nominal
+    """The nominal model and the box of eq. 9-12 that spans ``models`` (the hub-angle paper: its nominal
     0.1 kg and perturbed 0.4 kg tip loads). Each parameter's nominal value is the middle of its
     range over the models and p = max(floor, margin x half the range / the middle); 2 xi gets at
     least ``damping_floor`` (damping is the least known parameter), and every p stays below 0.95
@@ -517,14 +517,14 @@ HINF_WEIGHTS = Weights(error=3.0, effort=0.1, rolloff_hz=20.0)
 MU_WEIGHTS = Weights(error=1.0, effort=0.1, rolloff_hz=10.0)
 LSDP_W1 = 30.0
 MU_GRID = np.logspace(-1, 3, 60)  # rad/s
-# seed 001's perturbed model: the 0.4 kg tip load (the nominal is 0.1 kg)
+# the hub-angle paper's perturbed model: the 0.4 kg tip load (the nominal is 0.1 kg)
 PERTURBATION = ("links.beam.tip.mass=0.4",)
-SCALE = 1e3  # design units per sensor unit: seed 001's tip deflection in mm
+SCALE = 1e3  # design units per sensor unit: the hub-angle paper's tip deflection in mm
 
 
 def design(method: str, nominal: ModalModel, ranges: Ranges,
            admissible: Callable[[control.StateSpace], bool] = lambda K: True) -> Design:
-    """One of seed 001's three designs on the uncertain model. Weights (the paper gives none,
+    """One of the hub-angle paper's three designs on the uncertain model. Weights (the paper gives none,
     assumed): plant output in mm, command in amplifier volts; ``hinf`` W_d = 1 V, W_n = 0.1 mm,
     W_e = 3 / mm, W_u = 0.1 / V rising 100-fold from 20 Hz (above mode 2); ``lsdp`` W_1 = 30 V/mm
     (loop gain about 10 at mode 1), W_2 = 1, gamma = 1.1 gamma_min; ``mu`` W_e = 1 / mm, the
@@ -572,7 +572,7 @@ class Synthesis:
 
 def synthesize(nominal_plant, method: str, rate: float, actuator: str = "pzt", sensor: str = "tip",
                scale: float = SCALE, perturb: Sequence[str] = PERTURBATION) -> Synthesis:
-    """Seed 001's design on a rig (an ``Experiment`` or a controller's ``Plant``): the 2-mode
+    """The hub-angle paper's design on a rig (an ``Experiment`` or a controller's ``Plant``): the 2-mode
     uncertain model (sensor output times ``scale``) spanning the rig and its variant with the
     ``perturb`` overrides (``key.path=value``; its ``pid`` loops closed as on the rig, no other
     controller), the ``method``'s design and its checks."""
@@ -605,7 +605,7 @@ def _built_in(method: str):
         return synthesize(plant, method, rate, outputs[0], inputs[0], scale, perturb).controller
 
     robust.__name__ = robust.__qualname__ = f"{method}_design"
-    robust.__doc__ = (f"The ``statespace`` design ``{method}``: seed 001's {method} controller (``synthesize``) "
+    robust.__doc__ = (f"The ``statespace`` design ``{method}``: the hub-angle paper's {method} controller (``synthesize``) "
                       "from the controller's one input channel to its one actuator, at its rate.")
     return robust
 

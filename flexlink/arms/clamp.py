@@ -1,4 +1,4 @@
-"""Clamped cantilever stand (seed 003's tube): one link with a ``clamped`` root on the fixed
+"""Clamped cantilever stand (the tube of the tube paper): one link with a ``clamped`` root on the fixed
 mount ``clamp`` of ``models/clamp.xml``."""
 
 from __future__ import annotations

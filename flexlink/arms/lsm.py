@@ -1,4 +1,4 @@
-"""Two-link planar Large Space Manipulator (seed 002), ``models/lsm.xml``.
+"""Two-link planar Large Space Manipulator (the LSM paper), ``models/lsm.xml``.
 
 The rigid inner link turns on the hinge ``shoulder``; the elbow rotor, mount ``elbow`` on the
 hinge ``elbow``, carries the flexible outer link as a ``hub`` root (I_h, a_h of Table 1) with

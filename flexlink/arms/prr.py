@@ -1,4 +1,4 @@
-"""Planar 3-PRR parallel manipulator (seed 000), ``models/prr.xml``, and its inverse kinematics.
+"""Planar 3-PRR parallel manipulator (the 3-PRR paper), ``models/prr.xml``, and its inverse kinematics.
 
 Guide i (i = 1, 2, 3) is the line through G_i = d (cos g_i, sin g_i), g_i = -90 + 120 (i - 1)
 deg, along u_i = (-sin g_i, cos g_i): the three guides are the sides of an equilateral

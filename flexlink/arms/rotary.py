@@ -1,7 +1,7 @@
-"""Single-link rotary arm (seeds 004 and 001): one link on a driven hub, ``models/rotary.xml``.
+"""Single-link rotary arm (Mohamed 2005 and the hub-angle paper): one link on a driven hub, ``models/rotary.xml``.
 
 Mount ``hub``, turning on the hinge ``hub``: the link's root is a ``hub`` root whose inertia
-I_h is the hub's own and whose offset is the hub radius r (seed 004: r = 0.075 m; seed 001:
+I_h is the hub's own and whose offset is the hub radius r (Mohamed 2005: r = 0.075 m; the hub-angle paper:
 the beam clamped to the motor shaft). The drive (gear, rotor inertia, Coulomb friction of a
 harmonic drive, torque limits) is the scenario's ``motor`` actuator on joint ``hub``.
 

@@ -1,7 +1,7 @@
-"""Estimators of a link's flexible states (seed 002, "One-Link Case" and "Two-Link Case").
+"""Estimators of a link's flexible states (the LSM paper, "One-Link Case" and "Two-Link Case").
 
 The design model is the rig linearised (``flexlink.lti.jacobians``) between actuator commands
-and sensor channels, truncated to a link's first elastic modes in second-order form (seed 002
+and sensor channels, truncated to a link's first elastic modes in second-order form (the LSM paper
 eqs. 8-9 and 13: q_i'' + 2 zeta_i omega_i q_i' + omega_i^2 q_i = b_i u, "no rigid body
 dynamics"), its states expressed as the link's modal coordinates q_i = (1 / omega_i^2)
 int EI phi_i'' w'' dx of the analytic modes (``Link.modal_operator``, what the recording
@@ -131,7 +131,7 @@ class KalmanFilter:
 
 
 class LQEConfig(ControllerConfig):
-    """Seed 002's LQE as a signal-only controller. ``inputs``: the bus slots of the commands of
+    """The LSM paper's LQE as a signal-only controller. ``inputs``: the bus slots of the commands of
     ``actuators`` (e.g. ``elbow_pd.elbow_drive``), in that order, then the measured sensor
     channels (e.g. the two strain gauges). The design model is linearised between ``actuators``
     and those channels at ``operating_point`` ({joint: displacement from qpos0 [rad or m]}; the

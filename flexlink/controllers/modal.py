@@ -1,9 +1,9 @@
-"""Independent modal space control (IMSC) of a smart link (seed 000): the ``imsc`` kind and
+"""Independent modal space control (IMSC) of a smart link (the 3-PRR paper): the ``imsc`` kind and
 its design-time helpers.
 
 A link carries m strain sensors (PZT patches read as V_k = K_s w''(x_k)) and p PZT actuators
 (moment pairs over [x1_k, x2_k]). In mass-normalised modal coordinates eta the link obeys
-eta_i'' + 2 xi_i omega_i eta_i' + omega_i^2 eta_i = f_i (seed 000 eq. 1 with m_ii = 1), and
+eta_i'' + 2 xi_i omega_i eta_i' + omega_i^2 eta_i = f_i (the 3-PRR paper's eq. 1 with m_ii = 1), and
 IMSC closes one loop per mode (eq. 5-6):
 
 * modal filter (eq. 9-11): eta = Phi_m V_s, Phi_m = (Psi^T Psi)^-1 Psi^T / K_s with
@@ -33,13 +33,13 @@ from flexlink.instruments import piezo
 
 
 def curvature_matrix(modes, x) -> np.ndarray:
-    """Psi (m, n): the modes' curvatures phi_i''(x_k) at the sensor points x_k (seed 000 eq. 11
+    """Psi (m, n): the modes' curvatures phi_i''(x_k) at the sensor points x_k (the 3-PRR paper's eq. 11
     with phi'' for phi, as eq. 2 needs)."""
     return modes.ddphi(np.asarray(x, dtype=float)).T
 
 
 def modal_filter_matrix(psi: np.ndarray, K_s: float) -> np.ndarray:
-    """Phi_m (n, m) = (Psi^T Psi)^-1 Psi^T / K_s (seed 000 eq. 10): the least-squares modal
+    """Phi_m (n, m) = (Psi^T Psi)^-1 Psi^T / K_s (the 3-PRR paper's eq. 10): the least-squares modal
     coordinates of sensor voltages V = K_s Psi eta. Needs m >= n sensors that tell the modes apart."""
     psi = np.atleast_2d(np.asarray(psi, dtype=float))
     m, n = psi.shape
@@ -54,7 +54,7 @@ def modal_filter_matrix(psi: np.ndarray, K_s: float) -> np.ndarray:
 def modal_input_matrix(modes, spans, moment_per_command) -> np.ndarray:
     """B (n, p): modal force on mode i per command of actuator k, a moment pair -M at x1_k and
     +M at x2_k with M = moment_per_command_k u_k: the virtual work M (w'(x2) - w'(x1)) gives
-    B_ik = moment_per_command_k (phi_i'(x2_k) - phi_i'(x1_k)) (seed 000 eq. 3, before its
+    B_ik = moment_per_command_k (phi_i'(x2_k) - phi_i'(x1_k)) (the 3-PRR paper's eq. 3, before its
     phi'' l_a approximation)."""
     spans = np.atleast_2d(np.asarray(spans, dtype=float))
     gain = np.broadcast_to(np.asarray(moment_per_command, dtype=float), (len(spans),))
@@ -72,7 +72,7 @@ def modal_synthesizer(B: np.ndarray) -> np.ndarray:
 
 
 def lqr_gains(omega: float, zeta: float, beta: float) -> tuple[float, float]:
-    """(k_p, k_d) of f = -k_p eta - k_d eta' minimising seed 000 eq. 7,
+    """(k_p, k_d) of f = -k_p eta - k_d eta' minimising the 3-PRR paper's eq. 7,
     J = int (omega^2 eta^2 + eta'^2) + beta f^2 dt, for eta'' + 2 zeta omega eta' + omega^2 eta = f:
     ``control.lqr`` on the mode's state (eta, eta'); eq. 8 is its closed form."""
     if not beta > 0:
@@ -83,7 +83,7 @@ def lqr_gains(omega: float, zeta: float, beta: float) -> tuple[float, float]:
 
 
 def srf_compensator(omega_c: float, zeta_c: float, rate: float, c2: float = 1.0):
-    """Discrete state space (A, B, C, D) at ``rate`` [Hz] of the compensator of seed 000 eq. 14,
+    """Discrete state space (A, B, C, D) at ``rate`` [Hz] of the compensator of the 3-PRR paper's eq. 14,
     eta_c'' + 2 zeta_c omega_c eta_c' + omega_c^2 eta_c = c2 omega_c^2 eta_s', from the modal
     coordinate eta_s to eta_c: C(s) = c2 omega_c^2 s / (s^2 + 2 zeta_c omega_c s + omega_c^2),
     a rate estimate (c2 eta_s' well below omega_c, eq. 18) that rolls off above it. State
@@ -104,7 +104,7 @@ def srf_compensator(omega_c: float, zeta_c: float, rate: float, c2: float = 1.0)
 
 @dataclass(frozen=True)
 class ModalPlant:
-    """The design model of a smart link (seed 000 eq. 1-4): N modes eta'' + 2 zeta omega eta' +
+    """The design model of a smart link (the 3-PRR paper's eq. 1-4): N modes eta'' + 2 zeta omega eta' +
     omega^2 eta = B u, sensors V = K_s Psi eta (m, N); the first ``controlled`` modes are the
     filter's and the synthesizer's, the rest the residual modes that spill over."""
 
@@ -184,7 +184,7 @@ def actuator_moment_per_command(config, beam) -> float:
 
 
 class IMSCConfig(ControllerConfig):
-    """IMSC of the first ``modes`` modes of ``link`` (seed 000): ``inputs`` its PZT patch sensors,
+    """IMSC of the first ``modes`` modes of ``link`` (the 3-PRR paper): ``inputs`` its PZT patch sensors,
     ``outputs`` its PZT actuators (all on ``link``). ``beta``: the LQR weight of eq. 7; ``law``
     "rate" feeds back the compensated modal rate only (f_i = -k_d^i eta_c,i, the paper's
     experiment), "lqr" adds -k_p^i eta_i; without ``beta``, the weight with ``gain_margin_db`` on
@@ -214,7 +214,7 @@ class IMSCConfig(ControllerConfig):
 
 class IMSC(Controller):
     """Modal filter -> per-mode compensated rate (and position) feedback -> modal synthesizer
-    (seed 000 eq. 5-14), designed on the plant from the link's analytic modes (the paper's
+    (the 3-PRR paper's eq. 5-14), designed on the plant from the link's analytic modes (the paper's
     assumed modes) and its bound PZT patches."""
 
     Config = IMSCConfig

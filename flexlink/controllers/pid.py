@@ -2,7 +2,7 @@
 
 ``pid``: u = K_p e + K_i integral(e) dt - K_d dy/dt with e = r(t) - y (derivative on the
 measurement, so a reference step gives no derivative kick). Input ports: ``measured`` y and,
-optionally, ``rate``, the measured dy/dt (a tachometer: seed 004's collocated PD
+optionally, ``rate``, the measured dy/dt (a tachometer: Mohamed 2005's collocated PD
 tau = K_p (theta_r - theta) - K_v theta_dot); without it, dy/dt is the backward difference of y. Output limited to
 ``output_limit`` with conditional integration (no wind-up).
 ``open_loop``: u = signal(t), e.g. an exciter voltage or a chirp.

@@ -12,8 +12,8 @@ at its rate. The matrices come from one of
   the rate [Hz], the controller's input slots and output actuators, and the scenario's
   ``parameters`` table; it returns (A, B, C, D) at that rate or a ``control.StateSpace``: a
   continuous one is discretised with a zero-order hold at the rate (``flexlink.lti.discretize``,
-  as the loop holds the commands), a discrete one must be at the rate. Built in: seed 001's
-  robust designs ``hinf``, ``lsdp`` and ``mu`` (``flexlink.synthesis``) and seed 003's
+  as the loop holds the commands), a discrete one must be at the rate. Built in: the hub-angle paper's
+  robust designs ``hinf``, ``lsdp`` and ``mu`` (``flexlink.synthesis``) and the tube paper's
   ``arx_lqg`` (``flexlink.identification``).
 
 The inputs y are the listed bus slots, the outputs u the commands (u = K y: any feedback sign

@@ -1,6 +1,6 @@
 """Strain feedback: a hub torque from a strain gauge, added on the bus to the joint's PD.
 
-``strain_feedback`` (seed 004 section 3.3, eq. 14): the PD's
+``strain_feedback`` (Mohamed 2005 section 3.3, eq. 14): the PD's
 U = K_p (R - theta) - K_v theta_dot - K_s d^2v/dx^2 is the sum of the ``pid`` controller and
 this one, u = -K_s s on the same actuator, s the gauge signal (the gauge at 4.5 cm from the hub:
 V_s proportional to the curvature, eq. 1). The two controllers drive one actuator and the bus
@@ -9,7 +9,7 @@ adds their commands.
 ``strain_rate_feedback``: u = -K_s ds/dt, with ds/dt the backward difference of s at the
 controller rate, optionally through a first-order low-pass (``rate_lowpass_hz``, discretised
 exactly: y_k = y_k-1 + (1 - exp(-2 pi f_c dt)) (x_k - y_k-1)) to tame the differentiated noise
-(seed 000's strain-rate loops).
+(the 3-PRR paper's strain-rate loops).
 
 ``StrainLoop.root_locus_gain`` chooses K_s where the paper gives none: the gain at which the linearised
 closed loop (the PD and this law on the rig at qpos0, Coulomb friction left out, every other
@@ -76,7 +76,7 @@ class StrainRateFeedback(Controller):
 
 # ---- design -----------------------------------------------------------------------------------
 # central-difference step of the sensors' linearisation [rad, m, rad/s]: many counts of an
-# encoder (a quantised transducer: 0.3 % at seed 004's 0.0018 deg), and small enough that a
+# encoder (a quantised transducer: 0.3 % at Mohamed 2005's 0.0018 deg), and small enough that a
 # geometric nonlinearity errs by ~ step^2 / 6
 LINEAR_STEP = 1e-2
 

@@ -1,6 +1,6 @@
 """Joint servos that track a task-space path through an arm's inverse kinematics.
 
-``prr_circle`` (seed 000): the 3-PRR platform centre runs a circle of ``radius`` R that starts
+``prr_circle`` (the 3-PRR paper): the 3-PRR platform centre runs a circle of ``radius`` R that starts
 at the home pose, p(theta) = (R (cos theta - 1), R sin theta), platform angle 0. theta(t)
 accelerates at a constant alpha to a constant rate omega, chosen from the closed-form inverse
 kinematics (``flexlink.arms.prr``) so that no slider exceeds ``max_speed`` or

@@ -32,10 +32,10 @@ def saturate(value: float, limit: float | None) -> float:
 class MotorConfig(InstrumentConfig):
     """Hub DC motor behind a gear of ratio N. ``command = "torque"`` takes the motor torque
     tau_m [N m], ``"current"`` the armature current i [A] (tau_m = K_t i); the joint receives
-    N tau_m. ``torque_limit`` (motor side, e.g. seed 001's 3.54 N m stall torque) and
+    N tau_m. ``torque_limit`` (motor side, e.g. the hub-angle paper's 3.54 N m stall torque) and
     ``current_limit`` saturate the command. The rotor inertia J_r appears at the joint as
     N^2 J_r (reflected inertia); viscous and Coulomb friction act at the output (joint) side,
-    e.g. seed 004's high-friction 50:1 harmonic drive. With ``current_bandwidth_hz`` f_c the
+    e.g. Mohamed 2005's high-friction 50:1 harmonic drive. With ``current_bandwidth_hz`` f_c the
     torque follows the command through the first-order lag 1 / (1 + s / (2 pi f_c)) of the
     current loop."""
 
@@ -131,9 +131,9 @@ class JointForce(Actuator):
 class PZTActuatorConfig(PiezoLayerConfig):
     """Piezo patch (``faces = "both"``: a pair wired to bend, ``"one"``: a single patch) of
     ``width`` b_p bonded over [x1, x2] on ``link``, its layer given by ``material`` (BM532 of
-    seed 000, MFC_P1 of seed 003) and/or ``d31``, ``young``, ``thickness``. The command is the
-    amplifier input [V]; the patch sees V = ``gain`` x command (seed 000: SS08 amplifier, gain
-    30), clipped to ``voltage_limits`` (min, max) [V] (e.g. seed 003's MFC: [-500, 1500]),
+    the 3-PRR paper, MFC_P1 of the tube paper) and/or ``d31``, ``young``, ``thickness``. The command is the
+    amplifier input [V]; the patch sees V = ``gain`` x command (the 3-PRR paper: SS08 amplifier, gain
+    30), clipped to ``voltage_limits`` (min, max) [V] (e.g. the tube paper's MFC: [-500, 1500]),
     after the ``amplifier``'s dynamics (``electrical.Amplifier``, on the command);
     ``model`` picks the patch-beam coupling of ``piezo.patch_moment_per_volt``."""
 
@@ -171,7 +171,7 @@ class PZTActuator(Actuator):
 
     M/V is the default Euler-Bernoulli (consistent-strain) model of Crawley & Anderson (1990):
     unlike the pin-force model it keeps the bending stiffness the patches add under them, which
-    matters for thick patches on thin beams (BM532's 0.254 mm on seed 004's 1 mm steel strip).
+    matters for thick patches on thin beams (BM532's 0.254 mm on Mohamed 2005's 1 mm steel strip).
     M/V is the moment that gives the bare beam (EI_b) the induced curvature; where the built
     link carries the patches' stiffness (``added_structure``), the moment is scaled by the
     link's mean EI over [x1, x2] / EI_b (the harmonic mean, (x2 - x1) / int dx / EI), so that the stiffened section takes the same curvature

@@ -2,8 +2,8 @@
 
 Order: gain -> first-order high-pass -> first-order low-pass -> offset -> Gaussian noise ->
 saturation -> ADC quantisation. The high-pass models e.g. the PVDF film with a voltage
-follower, corner 1/(2 pi R C) (seed 002, "Modal Sensor Output Gains"); the gain models e.g. the
-x30 amplifier of seed 000 section 6 or the constants K_s, K_a of seed 004 eqs. 1-2.
+follower, corner 1/(2 pi R C) (the LSM paper, "Modal Sensor Output Gains"); the gain models e.g. the
+x30 amplifier of the 3-PRR paper's section 6 or the constants K_s, K_a of Mohamed 2005 eqs. 1-2.
 """
 
 from __future__ import annotations
@@ -208,7 +208,7 @@ class Amplifier(BaseModel):
     """An actuator's power amplifier between the D/A's held command and the actuator: a
     low-pass of ``order`` 1, 1 / (1 + s / w_c), or 2, w_c^2 / (s^2 + 2 damping w_c s + w_c^2),
     w_c = 2 pi ``bandwidth_hz`` (e.g. a high-voltage PZT amplifier's small-signal bandwidth,
-    seed 000's D/A to amplifier low-pass), and a slew-rate limit [command units / s] on its
+    the 3-PRR paper's D/A to amplifier low-pass), and a slew-rate limit [command units / s] on its
     output (first order or no low-pass). Every stage off by default."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)

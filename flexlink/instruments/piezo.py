@@ -1,6 +1,6 @@
 """Electromechanics of strain gauges, piezo patches and shaped PVDF film sensors.
 
-Sign convention (seed 002 eq. 1): the axial strain at distance z from the neutral axis is
+Sign convention (the LSM paper's eq. 1): the axial strain at distance z from the neutral axis is
 eps = -z w''; a bending moment M gives w'' = M / EI. Patches sit on the +z face (z > 0); in a
 bonded pair the -z patch is wired for the opposite free strain, so the pair bends the beam.
 """
@@ -31,7 +31,7 @@ class PiezoMaterial:
 
     @property
     def e31(self) -> float:
-        """Charge per area per axial strain [C/m^2] under uniaxial stress, e31 = d31 E: seed 002's
+        """Charge per area per axial strain [C/m^2] under uniaxial stress, e31 = d31 E: the LSM paper's
         e31 = (d31 + nu_f d32) E_f / (1 - nu_f^2) with the transverse terms dropped (a narrow
         beam whose film is free to contract sideways)."""
         return self.d31 * self.young
@@ -41,17 +41,17 @@ class PiezoMaterial:
         return self.d31 * np.asarray(voltage, dtype=float) / self.thickness
 
 
-# Seed 000 section 6: Sensor Technology BM532, 25.4 x 25.4 x 0.254 mm actuators. The seed gives
+# The 3-PRR paper's section 6: Sensor Technology BM532, 25.4 x 25.4 x 0.254 mm actuators. The paper gives
 # no density: BM532 is a PZT-5H (Navy type VI) ceramic, 7500 kg/m^3 (PZT-5H datasheets give
 # 7500-7800, e.g. Morgan/CTS PZT-5H 7500).
 BM532 = PiezoMaterial(d31=-270e-12, young=6.3e10, thickness=0.254e-3, density=7500.0)
-# Seed 002 Table 2: KYNAR PVDF film, 52 um total thickness; density 1780 kg/m^3 (Measurement
+# The LSM paper's Table 2: KYNAR PVDF film, 52 um total thickness; density 1780 kg/m^3 (Measurement
 # Specialties, Piezo Film Sensors Technical Manual, Table 1: 1.78 g/cm^3).
 PVDF = PiezoMaterial(d31=23e-12, young=2.0e9, thickness=52e-6, density=1780.0)
-# Seed 003 Table 3: MFC 06L18-044D, 0.3 mm thick, d31 = -2.1e2 pm/V, d33 = 4.6e2 pm/V. A P1
-# MFC is driven in d33 mode through interdigitated electrodes whose pitch the seed does not give,
+# The tube paper's Table 3: MFC 06L18-044D, 0.3 mm thick, d31 = -2.1e2 pm/V, d33 = 4.6e2 pm/V. A P1
+# MFC is driven in d33 mode through interdigitated electrodes whose pitch the paper does not give,
 # so the transverse-mode d31 with the full thickness as electrode gap is used: Lambda = d31 V/t.
-# The seed gives no modulus; 30.336 GPa is the fibre-direction E1 of Smart Material's MFC P1
+# The paper gives no modulus; 30.336 GPa is the fibre-direction E1 of Smart Material's MFC P1
 # datasheet, and its density 5440 kg/m^3 is that datasheet's too.
 MFC_P1 = PiezoMaterial(d31=-210e-12, young=30.336e9, thickness=0.3e-3, density=5440.0)
 
@@ -94,7 +94,7 @@ def strain_gauge_gain(
     half_depth: float,
     bridge: Literal["quarter", "half", "full"] = "quarter",
 ) -> float:
-    """K_s of seed 004 eq. 1, V = K_s w'' [V m].
+    """K_s of Mohamed 2005 eq. 1, V = K_s w'' [V m].
 
     Surface strain eps = half_depth w''; a Wheatstone bridge with n active gauges (quarter n = 1;
     bending half n = 2 and full n = 4, gauges on opposite faces in adjacent arms) gives
@@ -161,18 +161,18 @@ def patch_moment_per_volt(
 def patch_sensor_charge(patch: PiezoPatch, z: float, slope_x1, slope_x2):
     """Charge [C] of a patch sensor at distance z from the neutral axis (its mid-plane):
     Q = -z e31 b_p integral_{x1}^{x2} w'' dx = -z e31 b_p (w'(x2) - w'(x1))
-    (seed 002 eq. 1 with constant width; the slope difference also weights the actuator
-    in seed 000 eq. 3)."""
+    (the LSM paper's eq. 1 with constant width; the slope difference also weights the actuator
+    in the 3-PRR paper's eq. 3)."""
     return -z * patch.material.e31 * patch.width * (np.asarray(slope_x2) - np.asarray(slope_x1))
 
 
 def patch_sensor_voltage(patch: PiezoPatch, z: float, slope_x1, slope_x2):
-    """Open-circuit (voltage-follower) output V = Q / C_p (seed 002, "Modal Sensor Output Gains")."""
+    """Open-circuit (voltage-follower) output V = Q / C_p (the LSM paper, "Modal Sensor Output Gains")."""
     return patch_sensor_charge(patch, z, slope_x1, slope_x2) / patch.electrical_capacitance
 
 
 def pvdf_charge(x, b, curvature, z: float, e31: float):
-    """Seed 002 eq. 1: Q = -z e31 integral b(x) w''(x) dx, by Simpson's rule on the samples x.
+    """The LSM paper's eq. 1: Q = -z e31 integral b(x) w''(x) dx, by Simpson's rule on the samples x.
 
     ``b`` is the signed electrode width (negative where the film is flipped); ``curvature`` may
     carry leading axes (e.g. one row per mode), integrated along the last.
@@ -181,7 +181,7 @@ def pvdf_charge(x, b, curvature, z: float, e31: float):
 
 
 def modal_electrode_width(curvature_shape, max_width: float):
-    """Signed electrode width b(x) = max_width phi''(x) / max|phi''| of a modal sensor (seed 002,
+    """Signed electrode width b(x) = max_width phi''(x) / max|phi''| of a modal sensor (the LSM paper,
     eqs. 1-3 and Fig. 3): |b| peaks at ``max_width`` (full or half beam width); the sign is the
     film polarity, flipped where phi'' changes sign."""
     phi2 = np.asarray(curvature_shape, dtype=float)
@@ -190,5 +190,5 @@ def modal_electrode_width(curvature_shape, max_width: float):
 
 def follower_corner_hz(resistance: float, capacitance: float) -> float:
     """High-pass corner f_c = 1 / (2 pi R C) of a film of capacitance C into an input resistance R
-    (seed 002, "Modal Sensor Output Gains": ~5 Hz into 1 MOhm, ~0.15 Hz with the follower)."""
+    (the LSM paper, "Modal Sensor Output Gains": ~5 Hz into 1 MOhm, ~0.15 Hz with the follower)."""
     return 1.0 / (2.0 * math.pi * resistance * capacitance)

@@ -52,7 +52,7 @@ class JointSensor(Sensor):
 class EncoderConfig(SensorConfig):
     kind: Literal["encoder"] = "encoder"
     joint: str
-    resolution_deg: Positive = 0.072  # least count; seed 001: 5000 counts/rev
+    resolution_deg: Positive = 0.072  # least count; the hub-angle paper: 5000 counts/rev
 
 
 class Encoder(Sensor):
@@ -137,7 +137,7 @@ class StrainGaugeConfig(LinkSensorConfig):
 
 
 class StrainGauge(LinkSensor):
-    """V = K_s w''(x) (seed 004 eq. 1); K_s from the bridge by ``piezo.strain_gauge_gain`` with
+    """V = K_s w''(x) (Mohamed 2005 eq. 1); K_s from the bridge by ``piezo.strain_gauge_gain`` with
     the gauges on the section's surfaces (half depth)."""
 
     Config = StrainGaugeConfig
@@ -165,10 +165,10 @@ class PiezoSensorConfig(LinkSensorConfig, PiezoLayerConfig):
     """A piezo layer (``PiezoLayerConfig``) bonded to one face of the link, read by a voltage
     follower. ``face`` is the
     surface ("+y" or "-y", y the bending direction); ``z`` [m], the distance from the neutral
-    axis to the layer's mid-plane (seed 002 eq. 1), defaults to the section's half depth plus
+    axis to the layer's mid-plane (the LSM paper's eq. 1), defaults to the section's half depth plus
     half the layer thickness (bond line neglected). The layer's ``capacitance`` [F] and the
     follower's ``input_capacitance`` [F] add up to C; an ``input_resistance`` R [ohm] makes the
-    follower input a first-order high pass with corner 1 / (2 pi R C) (seed 002, "Modal Sensor
+    follower input a first-order high pass with corner 1 / (2 pi R C) (the LSM paper, "Modal Sensor
     Output Gains"), realised as the electrical chain's ``highpass_hz``, which may then not be
     given as well (the chain has one high-pass stage).
     """
@@ -191,7 +191,7 @@ class PiezoSensorConfig(LinkSensorConfig, PiezoLayerConfig):
 
 class PiezoSensor(LinkSensor):
     """An electrode of signed width b(x) over [x1, x2]: charge Q = -z e31 int b(x) w''(x) dx
-    (seed 002 eq. 1; for constant b it is -z e31 b (w'(x2) - w'(x1)), ``piezo.patch_sensor_charge``),
+    (the LSM paper's eq. 1; for constant b it is -z e31 b (w'(x2) - w'(x1)), ``piezo.patch_sensor_charge``),
     output V = Q / C (voltage follower). The integral uses the link's curvature at Gauss–Legendre
     points on panels of half an element, set up at bind; the chain's curvature is linear on each
     element, the flex link's between vertices, so on every panel. (The chain's slope is piecewise
@@ -244,7 +244,7 @@ def _face_width(link) -> float | None:
 
 
 class PztPatchConfig(PiezoSensorConfig):
-    """Rectangular patch over [``x1``, ``x2``] [m], ``width`` [m] across the face (seed 000
+    """Rectangular patch over [``x1``, ``x2``] [m], ``width`` [m] across the face (the 3-PRR paper
     section 6: BM532 sensors 6.35 x 6.35 x 0.254 mm), adding its mass and stiffness there."""
 
     kind: Literal["pzt_patch"] = "pzt_patch"
@@ -282,7 +282,7 @@ class PvdfModalConfig(PiezoSensorConfig):
     """Film over the whole link. ``width_profile = "modal"``: electrode width proportional to the
     curvature phi_i'' of analytic mode ``mode`` = i of the link (its scenario root and tip),
     film flipped where phi_i'' changes sign; ``"uniform"``: constant width. ``width_fraction``
-    is the largest |b| as a share of the face width (seed 002: 1.0 full, 0.5 half width)."""
+    is the largest |b| as a share of the face width (the LSM paper: 1.0 full, 0.5 half width)."""
 
     kind: Literal["pvdf_modal"] = "pvdf_modal"
     material: PiezoPreset | None = "PVDF"
@@ -306,7 +306,7 @@ class PvdfModalConfig(PiezoSensorConfig):
 
 
 class PvdfModal(PiezoSensor):
-    """Shaped PVDF modal sensor (seed 002 eqs. 1-3): with b proportional to phi_i'', the
+    """Shaped PVDF modal sensor (the LSM paper's eqs. 1-3): with b proportional to phi_i'', the
     secondary orthogonality int phi_i'' phi_j'' dx = 0 (i != j) makes V proportional to the
     modal coordinate q_i. The polarity is that of the mode with phi_i(L) > 0
     (``flexlink.analytic``)."""
@@ -331,14 +331,14 @@ class PvdfModal(PiezoSensor):
 
 
 # A miniature piezoelectric accelerometer's mass, 0.5 g (PCB Piezotronics 352C22 datasheet:
-# 0.5 gm): assumed where a scenario gives none (seed 004 names no type).
+# 0.5 gm): assumed where a scenario gives none (Mohamed 2005 names no type).
 ACCELEROMETER_MASS = 0.5e-3
 
 
 class AccelerometerConfig(LinkSensorConfig):
     """At ``x`` [m] (default: the tip), along ``axes`` of the link's local frame there ("y"
     transverse, "x" along the centre line; channels ``<name>.y``, ``<name>.x``), with gain
-    ``K_a`` [V per m/s^2] (seed 004 eq. 2)."""
+    ``K_a`` [V per m/s^2] (Mohamed 2005 eq. 2)."""
 
     kind: Literal["accelerometer"] = "accelerometer"
     x: NonNegative | None = None
@@ -362,7 +362,7 @@ class AccelerometerConfig(LinkSensorConfig):
 
 class Accelerometer(LinkSensor):
     """Acceleration of the material point at x in the link's local frame there, hub and
-    rigid-body motion included: transversally V = K_a (theta_tt (r + x) + w_tt) (seed 004
+    rigid-body motion included: transversally V = K_a (theta_tt (r + x) + w_tt) (Mohamed 2005
     eq. 2), axially the centripetal part too. MuJoCo's native accelerometers on the link's
     probe sites at x, weighted; a site frame that stays parallel to the root frame (flex
     vertices) is turned by the local slope w'(x). The z axes stay vertical, so gravity shows on
@@ -425,7 +425,7 @@ class TipPositionConfig(LinkSensorConfig):
 
 
 class TipPosition(LinkSensor):
-    """Optical tip sensor (seed 001 section II: an LED on the hub and a position-sensitive
+    """Optical tip sensor (the hub-angle paper's section II: an LED on the hub and a position-sensitive
     detector): V = gain w(L), the tip's deflection from the hub line (the root frame's x axis)."""
 
     Config = TipPositionConfig

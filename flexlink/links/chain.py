@@ -10,7 +10,7 @@ error against EI kappa^4 / mu is -(1/6 + (4c - 1) / 4) (kappa l)^2 + O(l^4), zer
 so the interior is fourth order and the error comes from the ends. An end whose bending
 moment vanishes (free, pinned, a point mass) keeps that order with a half piece (the first
 hinge l / 2 from the end, stiffness EI / l). An end clamped into a rigid body (a fixed clamp,
-a hub) does not: with a half piece its modes converge with second order (seed 004 at 20
+a hub) does not: with a half piece its modes converge with second order (Mohamed 2005 at 20
 elements: +0.06, +0.20, +0.33 %). Its *clamp closure* puts the first hinge at
 x_1 = gamma_n l with the stiffness of its cell [0, x_1 + l / 2], EI / ((gamma_n + 1/2) l), where
 gamma_n (``clamp_gamma``) makes the first mode of the n-element clamped-pinned chain equal the
