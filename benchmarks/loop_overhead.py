@@ -1,6 +1,6 @@
 """Cost of the experiment loop per sample instant, and its overhead over bare MuJoCo stepping.
 
-The seed-004 PD experiment (scenarios/seed004_single_link_pd_chain.toml: the beam on the hub of
+Mohamed 2005's PD experiment (scenarios/seed004_single_link_pd_chain.toml: the beam on the hub of
 a 50:1 drive with Coulomb friction, a 1 kHz collocated PD, encoder, tachometer, three strain
 gauges and a tip accelerometer), ``--duration`` simulated seconds, best of ``--repeat``,
 interleaved, in CPU time (robust to other load on the machine). The headline figure is Python's

@@ -1,7 +1,7 @@
 """``flexlink serve`` on loopback: the round trip per served instant, the largest lockstep rate
 that keeps up with the wall clock, and deadline misses and jitter paced to the wall clock.
 
-The seed-004 PD experiment with ``hub_pd`` replaced by the example clients
+Mohamed 2005's PD experiment with ``hub_pd`` replaced by the example clients
 (``examples/remote/pd_client.py`` and ``pd_client.c``, each in its own process), the server in
 this one. Per client:
 

@@ -1,10 +1,10 @@
-"""Seed 001 in the MuJoCo loop: hub PID alone against hub PID + each robust controller at the
+"""The hub-angle paper in the MuJoCo loop: hub PID alone against hub PID + each robust controller at the
 PZT (H-inf, loop shaping, mu; ``scenarios/controllers/seed001_*.npz`` from ``flexlink
 synthesize``), at the nominal 0.1 kg and perturbed 0.4 kg tip loads.
 
 For each run: the settling time of the tip deflection (the last instant |w_tip| exceeds 2 % of
 its peak, from the step at t = 0), its ratio PID / design, and the control effort as the RMS of
-the PZT command (amplifier input, V) with its ranking beside seed 001's Table 1.
+the PZT command (amplifier input, V) with its ranking beside the hub-angle paper's Table 1.
 
     python benchmarks/seed001_robust.py [--duration 10] [--step-deg 2]
 """

@@ -1,6 +1,6 @@
 """Throughput of ``flexlink sweep`` with 1 and 2 workers, and the sweep machinery's cost per run.
 
-The sweep: 1 s runs of scenarios/seed004_single_link_pd_chain.toml (the seed-004 rig under its
+The sweep: 1 s runs of scenarios/seed004_single_link_pd_chain.toml (Mohamed 2005's rig under its
 1 kHz hub PD, 45 deg step), the PD's K_p over ``--runs`` values (distinct runs, the same work),
 into a fresh table, on the process pool and on a Dask LocalCluster with 1 and 2 workers.
 

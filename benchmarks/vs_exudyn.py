@@ -1,9 +1,9 @@
-"""flexlink against Exudyn on the seed-004 beam (issue 9): accuracy and speed side by side.
+"""flexlink against Exudyn on Mohamed 2005's beam (issue 9): accuracy and speed side by side.
 
 The beam of scenarios/seed004_clamped_chain.toml (spring steel 0.5 m x 1 mm x 20 mm, clamped),
 released from the static deflection under a transverse tip force of 5 mm, free vibration for
 ``--duration`` simulated seconds. flexlink: the rigid-element chain (clamp closure, and uniform
-hinges for comparison) stepped by bare ``mj_step`` at its automatic timestep, and the seed-004
+hinges for comparison) stepped by bare ``mj_step`` at its automatic timestep, and Mohamed 2005's
 PD experiment (scenarios/seed004_single_link_pd_chain.toml with all its instruments) through
 ``Experiment.run``. Exudyn (the optional ``bench`` extra): 2D ANCF cable elements
 (``ObjectANCFCable2D``, cubic Hermite, EI and EA of the beam), generalised-alpha

@@ -1,7 +1,7 @@
-"""Tune the seed-004 hub PD through the dm_env environment with a black-box optimiser.
+"""Tune Mohamed 2005's hub PD through the dm_env environment with a black-box optimiser.
 
 The scenario's own PD is silenced (``active`` never reached) and the agent is the PD,
-u = K_p (r - theta) - K_v theta_dot (seed 004 eq. 3) on the motor torque, stepped at the
+u = K_p (r - theta) - K_v theta_dot (Mohamed 2005 eq. 3) on the motor torque, stepped at the
 controller's 1 kHz with the hub angle and rate as observations, for a 45 deg step. The cost of
 an episode is minus its return, with three reward terms: tracking error (r - theta)^2,
 tip vibration (tip acceleration)^2 and effort u^2. Their weights follow one rule: each is 1 /

@@ -1,4 +1,4 @@
-"""Actuator kinds against statics of the seed-004 beam and rigid-body dynamics of a hub."""
+"""Actuator kinds against statics of Mohamed 2005's beam and rigid-body dynamics of a hub."""
 
 import json
 import math
@@ -11,7 +11,7 @@ from conftest import experiment
 from flexlink import modal
 from flexlink.scenario import ScenarioError
 
-# Seed 004 section 2: spring-steel beam, 1 mm in the bending direction x 20 mm.
+# Mohamed 2005 section 2: spring-steel beam, 1 mm in the bending direction x 20 mm.
 L, T, W, E, RHO = 0.5, 1e-3, 0.02, 209e9, 7850.0
 EI = E * W * T**3 / 12
 MU = RHO * W * T
@@ -54,16 +54,16 @@ def patch_moment_per_volt(ep: float, tp: float, d31: float, bp: float) -> float:
     return -EI * 2 * ep * s1 / (EI + 2 * ep * s2) * d31 / tp
 
 
-# Seed 000 section 6: BM532, d31 = -270 pC/N, E = 63 GPa, 0.254 mm, 25.4 mm long, amplifier x30.
+# The 3-PRR paper's section 6: BM532, d31 = -270 pC/N, E = 63 GPa, 0.254 mm, 25.4 mm long, amplifier x30.
 BM532 = dict(ep=6.3e10, tp=0.254e-3, d31=-270e-12)
-# Seed 003 Table 3: MFC 06L18-044D, d31 = -210 pm/V, 0.3 mm, 103 mm long, +1500 / -500 V;
+# The tube paper's Table 3: MFC 06L18-044D, d31 = -210 pm/V, 0.3 mm, 103 mm long, +1500 / -500 V;
 # E = 30.336 GPa from the MFC P1 datasheet.
 MFC = dict(ep=30.336e9, tp=0.3e-3, d31=-210e-12)
 
 
 @pytest.mark.parametrize("scenario", ["seed004_clamped_chain", "seed004_clamped_flex"])
 @pytest.mark.parametrize("layer, constants, x1, x2, gain, limits, command, volts", [
-    ({"material": "BM532"}, BM532, 0.0, 0.0254, 30.0, None, 1.0, 30.0),  # seed 000 patch at the root
+    ({"material": "BM532"}, BM532, 0.0, 0.0254, 30.0, None, 1.0, 30.0),  # the 3-PRR paper's patch at the root
     ({"d31": -270e-12, "young": 6.3e10, "thickness": 0.254e-3}, BM532, 0.2, 0.2254, 30.0, None, -2.0, -60.0),
     # MFC behind an (assumed) x200 amplifier, saturating at its +1500 / -500 V
     ({"material": "MFC_P1"}, MFC, 0.1, 0.203, 200.0, [-500.0, 1500.0], 10.0, 1500.0),
@@ -131,8 +131,8 @@ def test_exciter_on_the_flex_rod_gives_the_lumped_rod_deflection(tmp_path):
 # ---- hub motor --------------------------------------------------------------------------------
 
 HUB_INERTIA = 0.01  # kg m^2
-GEAR, ROTOR = 50.0, 3.3e-6  # seed 004's 50:1 harmonic drive; a small servo's rotor (assumed)
-# A hub-mounted seed-004 beam made 10^4 times stiffer, so that over the run (50 ms) it turns as a
+GEAR, ROTOR = 50.0, 3.3e-6  # Mohamed 2005's 50:1 harmonic drive; a small servo's rotor (assumed)
+# A hub-mounted Mohamed 2005 beam made 10^4 times stiffer, so that over the run (50 ms) it turns as a
 # rigid body: its first mode is ~100x higher than the real beam's few Hz.
 RIGID_HUB = (f'links.beam.root={{ kind = "hub", inertia = {HUB_INERTIA} }}', "links.beam.material.young=209e13",
              "links.beam.elements=4")

@@ -1,5 +1,5 @@
 """Analytic Euler–Bernoulli modes against textbook values, limits, orthogonality and an
-independent finite-element model (seed 002 eq. 4-7 for the hub and payload)."""
+independent finite-element model (the LSM paper's eq. 4-7 for the hub and payload)."""
 
 import math
 
@@ -14,7 +14,7 @@ from flexlink.beam import Beam, Material, Rectangle
 # Unit beam L = 1, EI = 1, mu = 1: section 1 (bending) x 12, I = 12 / 12, A = 12, rho = 1/12.
 UNIT = Beam(1.0, Material(1.0, 1.0 / 12.0), Rectangle(1.0, 12.0))
 
-# Seed 002 Table 1: aluminium strip 0.736 m x 76 mm x 3.18 mm, bending through its thickness.
+# The LSM paper's Table 1: aluminium strip 0.736 m x 76 mm x 3.18 mm, bending through its thickness.
 SEED = Beam(0.736, Material(68.9e9, 2710.0, 0.33), Rectangle(3.18e-3, 0.076), plate=True)
 SEED_HUB = Hub(0.0253, 0.153)
 SEED_TIP = TipBody(4.398, 0.03, 0.324)
@@ -80,7 +80,7 @@ def test_heavy_tip_mass_limit():
 
 
 def test_hub_limits():
-    """Seed 002 eq. 5: I_h -> infinity clamps the root, I_h = a_h = 0 pins it; a locked hub is
+    """The LSM paper's eq. 5: I_h -> infinity clamps the root, I_h = a_h = 0 pins it; a locked hub is
     clamped. The shifts are first order in 1/I_h and I_h: a tenfold change scales them tenfold."""
     clamped_free = modes(UNIT, Clamped(), Free(), 3).beta_l
     pinned_free = modes(UNIT, Pinned(), Free(), 3).beta_l
@@ -163,13 +163,13 @@ def test_agrees_with_finite_elements(beam, root, tip):
 
 
 def test_seed_002_test_article():
-    """Seed 002 Table 1. Printed for comparison with its Table 3 (measured 2.02, 9.4, 34.8 Hz,
+    """The LSM paper's Table 1. Printed for comparison with its Table 3 (measured 2.02, 9.4, 34.8 Hz,
     free hub); asserted: locking the hub adds one constraint, so the locked frequencies interlace
     the free ones (rigid mode counted): f_k(locked) <= f_k(free, elastic) <= f_(k+1)(locked)."""
     free = modes(SEED, SEED_HUB, SEED_TIP, 4)
     locked = modes(SEED, Hub(0.0253, 0.153, locked=True), SEED_TIP, 4)
-    print(f"\nseed 002 free hub   [Hz]: {np.round(free.hz[:3], 3)}")
-    print(f"seed 002 locked hub [Hz]: {np.round(locked.hz[:3], 3)}")
+    print(f"\nthe LSM paper free hub   [Hz]: {np.round(free.hz[:3], 3)}")
+    print(f"the LSM paper locked hub [Hz]: {np.round(locked.hz[:3], 3)}")
     assert free.rigid_modes == 1 and locked.rigid_modes == 0
     assert np.all(locked.hz[:3] <= free.hz[:3]) and np.all(free.hz[:3] <= locked.hz[1:4])
 
@@ -189,7 +189,7 @@ SHAPE_CASES = [
 
 
 def inner(beam, root, tip, u, v, x):
-    """Kinetic-energy inner product (seed 002 eq. 6) of u = (f, f') and v = (g, g') sampled on x:
+    """Kinetic-energy inner product (the LSM paper's eq. 6) of u = (f, f') and v = (g, g') sampled on x:
     Simpson's rule for the beam plus the hub and payload terms."""
     (f, df), (g, dg) = u, v
     value = beam.mu * simpson(f * g, x=x)
@@ -214,7 +214,7 @@ def test_mass_orthonormal(beam, root, tip):
 def rigid_shapes(beam, root, tip):
     """Zero-frequency shapes (value, slope) as functions of x."""
     L = beam.length
-    if isinstance(root, Hub) and isinstance(tip, (Free, TipBody)):  # seed 002 eq. 7: rotation
+    if isinstance(root, Hub) and isinstance(tip, (Free, TipBody)):  # the LSM paper's eq. 7: rotation
         return [(lambda x: x + root.offset, np.ones_like)]
     shapes = {
         (Free, Free): [(np.ones_like, np.zeros_like), (lambda x: x - L / 2, np.ones_like)],
@@ -240,7 +240,7 @@ def test_elastic_modes_orthogonal_to_rigid_modes(beam, root, tip):
 
 
 def end_conditions(end, beam, omega):
-    """Seed 002 eq. (5) with w_tt = -omega^2 w, as lists of (coefficient, derivative order)."""
+    """The LSM paper's eq. (5) with w_tt = -omega^2 w, as lists of (coefficient, derivative order)."""
     EI, w2 = beam.EI, omega**2
     if isinstance(end, Hub) and end.locked:
         end = Clamped()
@@ -318,7 +318,7 @@ def test_project_recovers_modal_coordinates(beam, root, tip):
 
 
 def test_project_ignores_the_rigid_mode():
-    """Elastic coordinates of the hub rotation x + a_h are zero (seed 002 eq. 7)."""
+    """Elastic coordinates of the hub rotation x + a_h are zero (the LSM paper's eq. 7)."""
     m = modes(SEED, SEED_HUB, SEED_TIP, 3)
     x = np.linspace(0, SEED.length, 50)
     rotation = x + SEED_HUB.offset

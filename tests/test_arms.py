@@ -1,6 +1,6 @@
 """Arms: every arm in both discretizations against the analytic modes of the case its links
 declare, the 3-PRR's loop closures and inverse kinematics, the LSM's one-link configuration
-beside the paper's Table 3, and the seed-004 hub held by its gear friction."""
+beside the paper's Table 3, and Mohamed 2005's hub held by its gear friction."""
 
 import math
 
@@ -108,12 +108,12 @@ def test_prr_inverse_kinematics_closes_the_loops(prr, pose):
 
 
 def test_prr_link_modes_near_the_seed_frequencies(prr):
-    """Seed 000 section 6: 75 Hz and 235 Hz; our chosen link, in the assembled mechanism with
+    """The 3-PRR paper's section 6: 75 Hz and 235 Hz; our chosen link, in the assembled mechanism with
     the sliders held, within 10 %."""
     for link in PRR_LINKS:
         modes, bending = prr.bending_modes(link)
         f1, f2 = modes.hz[bending[:2]]
-        print(f"{link}: {f1:.2f} Hz, {f2:.2f} Hz (seed 000: 75, 235 Hz)")
+        print(f"{link}: {f1:.2f} Hz, {f2:.2f} Hz (the 3-PRR paper: 75, 235 Hz)")
         assert abs(f1 / 75.0 - 1) < 0.10 and abs(f2 / 235.0 - 1) < 0.10
 
 
@@ -162,7 +162,7 @@ def test_prr_pins_are_stiff_enough_not_to_change_the_link_modes(prr):
 
 
 def test_prr_circle_keeps_the_loops_closed_within_the_slider_limits():
-    """Seed 000: a 30 mm circle with the sliders at most 0.1 m/s and 50 m/s^2. The references
+    """The 3-PRR paper: a 30 mm circle with the sliders at most 0.1 m/s and 50 m/s^2. The references
     keep the limits, and over the start of the circle (the acceleration step included) the
     pins stay closed within 1 um."""
     exp = Experiment.from_file(SCENARIOS / f"{PRR}.toml")
@@ -180,7 +180,7 @@ def test_prr_circle_keeps_the_loops_closed_within_the_slider_limits():
 
 # ---- LSM ------------------------------------------------------------------------------------
 def test_lsm_one_link_configuration_matches_the_hub_beam_payload_solution():
-    """Shoulder locked (seed 002's one-link experiment): the outer link on the elbow with the
+    """Shoulder locked (the LSM paper's one-link experiment): the outer link on the elbow with the
     payload, against our analytic solution; Table 3 printed beside it."""
     r = build("seed002_lsm_one_link_pd_chain")
     table = mode_table(r, "outer", 3)
@@ -191,9 +191,9 @@ def test_lsm_one_link_configuration_matches_the_hub_beam_payload_solution():
     assert np.all(np.abs(table["error_pct"]) < TOLERANCE_PCT["chain"]), table
 
 
-# ---- seed 004: the hub held by the gear friction -------------------------------------------
+# ---- Mohamed 2005: the hub held by the gear friction -------------------------------------------
 def _free_vibration(*overrides: str):
-    """Seed 004 free scenario for 1 s: the hub angle and the torque the friction exerts on the
+    """Mohamed 2005 free scenario for 1 s: the hub angle and the torque the friction exerts on the
     hub at every sample, and the 4.5 cm gauge."""
     exp = Experiment.from_file(SCENARIOS / "seed004_single_link_free_chain.toml", list(overrides))
     m = exp.rig.model
@@ -205,7 +205,7 @@ def _free_vibration(*overrides: str):
 
 
 def test_seed004_hub_does_not_turn_in_free_vibration():
-    """Seed 004 section 2: the 50:1 drive's friction holds the hub while the beam vibrates; the
+    """Mohamed 2005 section 2: the 50:1 drive's friction holds the hub while the beam vibrates; the
     torque the beam puts on the hub stays below the Coulomb level, and with a friction below
     that torque the hub slips."""
     friction = load("seed004_single_link_free_chain").actuators["drive"].coulomb_friction
@@ -239,7 +239,7 @@ def test_bad_arm_input_is_one_line_naming_file_and_key(scenario, overrides, key)
 
 def test_seed004_rotary_arm_realises_the_requested_damping_with_its_drive_attached():
     """The dampers are designed for the rig as it runs (drive attached, friction holding the
-    hub): each requested ratio of seed 004 (0.005, 0.0036, 0.003) is realised within 5 % in a
+    hub): each requested ratio of Mohamed 2005 (0.005, 0.0036, 0.003) is realised within 5 % in a
     free decay of the model mode."""
     arm = Experiment.from_file(SCENARIOS / "seed004_single_link_free_chain.toml").rig
     modes, bending = arm.bending_modes("beam")

@@ -98,7 +98,7 @@ def _rms_error_pct(result, reference, key):
 
 
 def test_seed004_pd_signals_within_one_percent_rms_of_a_finer_uniform_chain():
-    """The seed-004 PD step at the default element count and automatic timestep against 32
+    """Mohamed 2005's PD step at the default element count and automatic timestep against 32
     uniform elements at dt = 2e-5 s (modes 1-3 within 0.1 %), over the step's first 0.3 s: hub
     angle and the three strain gauges within 1 % RMS (benchmarks/vs_exudyn.py: against 80
     elements at 5e-6 s over 4 s)."""

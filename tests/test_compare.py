@@ -91,7 +91,7 @@ def test_a_wrong_paper_value_fails_its_row_and_strict_exits_1(tmp_path):
 
 
 def test_a_row_without_tolerance_is_reported_and_neither_passes_nor_fails(tmp_path):
-    """Figures that follow from values the paper omits (seed 001's efforts) are set beside the
+    """Figures that follow from values the paper omits (the hub-angle paper's efforts) are set beside the
     paper's number, not gated: --strict does not fail on them."""
     row = f"""
 [[rows]]
@@ -159,7 +159,7 @@ def test_the_shipped_reproductions_load():
         loaded = reproduction_file.load(path)
         assert all(loaded.scenario_path(r).is_file() for r in loaded.reproduction.runs)
         assert not math.isnan(sum(r.paper for r in loaded.reproduction.rows if isinstance(r.paper, float)))
-    # issue 17: the stated results each have a row; seed 001's gated on their order and sign
+    # issue 17: the stated results each have a row; the hub-angle paper's gated on their order and sign
     rows = {p.stem: reproduction_file.load(p).reproduction.rows for p in (ROOT / "reproductions").glob("seed00?.toml")}
     gated = {name: sum(r.tolerance is not None or r.reason is None for r in rs) for name, rs in rows.items()}
     assert len(rows["seed004"]) >= 30 and len(rows["seed002"]) >= 14 and gated["seed001"] >= 6
@@ -317,7 +317,7 @@ def test_a_stated_input_the_scenario_does_not_hold_is_an_error(tmp_path):
 
 def test_sensitivity_reruns_an_assumed_input_at_its_low_and_high_factors(tmp_path):
     """The PD's first command is K_p times the step: with K_p an assumed input at x0.5 and x2,
-    the row's value moves to half and twice the nominal (the PD law, eq. 3 of seed 004)."""
+    the row's value moves to half and twice the nominal (the PD law, eq. 3 of Mohamed 2005)."""
     path = reproduction(tmp_path, PROVENANCE_ROW.replace("ROLE", "validation") + 'sensitivity = ["controllers.hub_pd.kp"]\n',
                         runs=PROVENANCE_RUN.replace("VALUE", repr(KP)).replace("PROVENANCE", "assumed")
                         .replace("CALIBRATED", ""))

@@ -30,7 +30,7 @@ def test_the_papers_designs_are_registered():
 
 
 def test_a_scenario_naming_hinf_gets_the_shipped_synthesized_controller(tmp_path):
-    """Seed 001's H-inf design at build time on the robust scenario's rig (its hub PID closed,
+    """The hub-angle paper's H-inf design at build time on the robust scenario's rig (its hub PID closed,
     the 0.4 kg tip load as the perturbed model) against the .npz that ``flexlink synthesize``
     wrote from the PID scenario: the same rig, so the same matrices to rounding."""
     path = named(tmp_path, "seed001_single_link_robust_chain", "controllers/seed001_hinf.npz", 'design = "hinf"')
@@ -45,7 +45,7 @@ COARSE = ["links.tube.elements=6", "links.tube.damping_ratios=[0.005, 0.005, 0.0
 
 
 def test_a_scenario_naming_arx_lqg_gets_the_controller_flexlink_identify_writes(tmp_path):
-    """Seed 003's ARX-LQG design at build time (a 2 s chirp on the controller's actuator, ARX(12,
+    """The tube paper's ARX-LQG design at build time (a 2 s chirp on the controller's actuator, ARX(12,
     12) to its input channel, LQG) against ``flexlink identify --design lqg`` on the same chirp
     of the identification scenario (a 6-element tube: the 30 s study is the reproduction)."""
     design = f'design = "arx_lqg"\nparameters = {{ excitation = {CHIRP}, duration = 2.0, na = 12, nb = 12 }}'

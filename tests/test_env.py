@@ -1,4 +1,4 @@
-"""``flexlink.env``: dm_env's own conformance tests on the seed-004 rig and the 3-PRR, specs
+"""``flexlink.env``: dm_env's own conformance tests on Mohamed 2005's rig and the 3-PRR, specs
 from the instruments, rewards from their terms, and stepping with the hub PD's own actions
 reproduces ``flexlink run``'s series."""
 
@@ -112,7 +112,7 @@ def test_stepping_with_the_pds_own_actions_reproduces_flexlink_run():
     e = env.make(PD, actions=["drive"], observations=["hub_angle", "hub_rate", "gauge_045", "gauge_320", "tip_accel.y"],
                  reward={"effort": 1.0}, rate=1000.0, duration=duration, overrides=NO_PD)
     c = e.experiment.controllers["hub_pd"].config
-    assert c.ki == 0.0  # a PD: u = K_p (r - theta) - K_v theta_dot (seed 004 eq. 3), as the PID computes it
+    assert c.ki == 0.0  # a PD: u = K_p (r - theta) - K_v theta_dot (Mohamed 2005 eq. 3), as the PID computes it
     ts, observed, actions = e.reset(), [], []
     while True:
         o = ts.observation

@@ -1,4 +1,4 @@
-"""Seed 003 ARX identification (eq. 1) and the designs on the identified model (eq. 2's PD, LQG),
+"""The tube paper's ARX identification (eq. 1) and the designs on the identified model (eq. 2's PD, LQG),
 against systems whose coefficients and poles are known, and one closed loop on the rig."""
 
 import math
@@ -186,7 +186,7 @@ def test_design_damps_the_modes_with_the_margins_and_predicts_the_attenuation():
 
 
 def test_lqg_designed_on_an_identified_model_damps_the_rig(tmp_path):
-    """The loop of seed 003 on a 6-element tube: ARX on a 1 s chirp on the collocated MFC 2
+    """The loop of the tube paper on a 6-element tube: ARX on a 1 s chirp on the collocated MFC 2
     pair, LQG designed on it, then MFC 1 at the identified mode 2 with the controller off for
     1 s and on for 1 s. At a resonance the steady amplitude goes as 1 / zeta, so the design
     predicts the ratio zeta_open / zeta_closed for mode 2; the rig must give at least half of

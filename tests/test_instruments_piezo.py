@@ -21,7 +21,7 @@ from flexlink.instruments.piezo import (
 )
 
 E_AL = 70e9
-T_B, B = 3.18e-3, 0.076  # seed 002 Table 1 beam section
+T_B, B = 3.18e-3, 0.076  # the LSM paper's Table 1 beam section
 EPS0 = 8.8541878128e-12
 
 
@@ -35,9 +35,9 @@ def curvature_per_volt(bm, patch, **kw):
 
 
 def test_presets_carry_the_seed_data():
-    assert (BM532.d31, BM532.young, BM532.thickness) == (-270e-12, 6.3e10, 0.254e-3)  # seed 000 s. 6
-    assert (PVDF.d31, PVDF.young, PVDF.thickness) == (23e-12, 2.0e9, 52e-6)  # seed 002 Table 2
-    assert (MFC_P1.d31, MFC_P1.thickness) == (-210e-12, 0.3e-3)  # seed 003 Table 3
+    assert (BM532.d31, BM532.young, BM532.thickness) == (-270e-12, 6.3e10, 0.254e-3)  # the 3-PRR paper s. 6
+    assert (PVDF.d31, PVDF.young, PVDF.thickness) == (23e-12, 2.0e9, 52e-6)  # the LSM paper's Table 2
+    assert (MFC_P1.d31, MFC_P1.thickness) == (-210e-12, 0.3e-3)  # the tube paper's Table 3
     assert PVDF.e31 == pytest.approx(23e-12 * 2.0e9, rel=1e-15)
 
 
@@ -201,7 +201,7 @@ def clamped_free_curvatures(length, n_modes, x):
 
 @pytest.mark.parametrize("i", [0, 1, 2, 3])
 def test_modal_pvdf_sensor_sees_only_its_mode(i):
-    """Seed 002 eqs. 1-3 on a clamped-free beam, electrode b = b_max phi_i'' / max|phi_i''|.
+    """The LSM paper's eqs. 1-3 on a clamped-free beam, electrode b = b_max phi_i'' / max|phi_i''|.
     With w'' = phi_j'': Q_ij = -z e31 b_max / max|phi_i''| * integral phi_i'' phi_j'' dx.
     Integrating by parts twice (phi = phi' = 0 at the root, phi'' = phi''' = 0 at the tip),
     integral phi_i'' phi_j'' = integral phi_i phi_j'''' = b_j^4 L delta_ij, and max|phi_i''| =
@@ -221,7 +221,7 @@ def test_modal_pvdf_sensor_sees_only_its_mode(i):
 
 
 def test_follower_corner_is_1_over_2pi_rc():
-    """Seed 002: sensor 1B (31 nF, Table 2) into a 1 MOhm instrument has a corner of
+    """The LSM paper: sensor 1B (31 nF, Table 2) into a 1 MOhm instrument has a corner of
     "approximately 5 Hz": 1/(2 pi 1e6 31e-9) = 5.13 Hz."""
     fc = follower_corner_hz(1e6, 31e-9)
     assert fc == pytest.approx(1 / (2 * math.pi * 1e6 * 31e-9), rel=1e-15)

@@ -38,7 +38,7 @@ class CallCounter(Controller):
 
 def rig_tables(slow_delay: bool = False, duration: float = 1.0) -> str:
     """A 1 kHz counter on a motor (native ctrl) at hinge 0 and a 10 kHz counter on a joint
-    force (qfrc_applied) at hinge 1 of a 4-element seed-004 chain, simulated at dt = 1e-4."""
+    force (qfrc_applied) at hinge 1 of a 4-element Mohamed 2005 chain, simulated at dt = 1e-4."""
     return f"""
 [simulation]
 dt = {DT}
@@ -284,7 +284,7 @@ reference = { kind = "step", amplitude = 0.2 }
 
 @pytest.mark.parametrize("integrator", ["mjINT_EULER", "mjINT_IMPLICIT", "mjINT_IMPLICITFAST"])
 def test_an_instant_step_is_finished_as_mj_step2_finishes_it(integrator):
-    """The seed-004 PD rig has an accelerometer, so the loop finishes a sample instant's step
+    """Mohamed 2005's PD rig has an accelerometer, so the loop finishes a sample instant's step
     without the acceleration-stage sensors: from a moving state, with new commands after the
     sample, the state that follows is mj_step2's bit for bit, for each integrator it is used
     with."""

@@ -16,7 +16,7 @@ from flexlink import analysis, lti
 from flexlink.loop import Experiment
 
 
-# a torque at the clamped seed-004 beam's first hinge and its tip deflection
+# a torque at the clamped Mohamed 2005 beam's first hinge and its tip deflection
 BENCH = """
 [actuators.torque]
 kind = "joint_force"

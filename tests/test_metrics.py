@@ -137,7 +137,7 @@ def test_peaks_are_matched_to_the_nearest_target_not_by_position():
 
 
 def test_amplitude_error_of_an_estimate_against_its_reference():
-    """Seed 002's maximum amplitude error, 100 max |y - y_ref| / max |y_ref|: an estimate at
+    """The LSM paper's maximum amplitude error, 100 max |y - y_ref| / max |y_ref|: an estimate at
     100 Hz of a 1 Hz sine recorded at 1 kHz. Scaled by 1.1: 10 %. Late by tau = 20 ms:
     |sin(w (t - tau)) - sin(w t)| = 2 |cos(w (t - tau / 2)) sin(w tau / 2)|, largest
     2 sin(w tau / 2) on the 100 Hz grid (at t = tau / 2 + k / 2 s): 12.56 %."""

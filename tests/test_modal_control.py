@@ -1,4 +1,4 @@
-"""IMSC design helpers (seed 000 eq. 3, 8-14) and the modal_coordinate sensor against analytic
+"""IMSC design helpers (the 3-PRR paper's eq. 3, 8-14) and the modal_coordinate sensor against analytic
 mode shapes, the link's own moment pairs and python-control's LQR."""
 
 import math
@@ -31,7 +31,7 @@ mode = 2
 
 @pytest.fixture(scope="module")
 def prr(tmp_path_factory):
-    """The seed 000 circle rig with link 3 in 40 elements (chain curvature error << 1 %), its
+    """The 3-PRR paper's circle rig with link 3 in 40 elements (chain curvature error << 1 %), its
     patches' mass and stiffness left out (``mass = false``): the bare beam whose analytic modes
     the modal filter and synthesizer use."""
     s = load("seed000_3prr_circle_chain")
@@ -82,7 +82,7 @@ def patch_gain(exp, name) -> float:
 
 
 def test_modal_filter_recovers_modal_coordinates(prr):
-    """Seed 000 eq. 9-11 (phi'' in Psi): three patch sensors, two modes, within 1 %; the
+    """The 3-PRR paper's eq. 9-11 (phi'' in Psi): three patch sensors, two modes, within 1 %; the
     modal_coordinate sensor gives the same coordinates (the truth the filter is measured against)."""
     modes = analytic_modes(prr.rig, LINK, 2)
     eta = np.array([2.0e-4, -6.0e-5])

@@ -54,8 +54,8 @@ def test_hermite_beam_converges_with_the_fourth_power():
 def test_assembly_reference_is_the_analytic_solution_in_classical_cases(name):
     """Free hub with payload, hub held by friction, hub with a drive's reflected inertia and a tip
     load, clamped: the hand-written assembly energies reproduce the analytic modes of the link
-    as built (the transfer-matrix solution where its transducers make it non-uniform: seed 002's
-    PVDF films, seed 004's tip accelerometer)."""
+    as built (the transfer-matrix solution where its transducers make it non-uniform: the LSM paper's
+    PVDF films, Mohamed 2005's tip accelerometer)."""
     r = build(name)
     (link,) = r.links
     np.testing.assert_allclose(assembly_modes(r, link)[:3], analytic_hz(r, link, 3), rtol=2e-6)

@@ -69,7 +69,7 @@ def samples(rate: float) -> int:
 
 
 def hub_scenario(folder: Path) -> Path:
-    """Seed 004's beam on a free hub (I_h = 0.01 kg m^2) under a PD step, fully instrumented."""
+    """Mohamed 2005's beam on a free hub (I_h = 0.01 kg m^2) under a PD step, fully instrumented."""
     data = tomllib.loads((SCENARIOS / "seed004_clamped_chain.toml").read_text())
     data["name"] = "hub_step"
     data["links"]["beam"]["root"] = {"kind": "hub", "inertia": 0.01}

@@ -34,7 +34,7 @@ def flexlink(monkeypatch, tmp_path):
 @pytest.mark.parametrize("overrides, integrator", [(["simulation.dt=2e-4"], "Euler"),
                                                    (["simulation.dt=1e-3", "simulation.integrator=RK4"], "RK4")])
 def test_divergence_exits_3_with_one_line_and_leaves_nothing(flexlink, tmp_path, overrides, integrator):
-    """Seed 004 PD above its stability limit (issue 10: gauge RMS 61 instead of 8.8, or 4e8). The
+    """Mohamed 2005 PD above its stability limit (issue 10: gauge RMS 61 instead of 8.8, or 4e8). The
     issue's 1e-4 s Euler is now the auto dt (the chain's higher modes are damped): 2x that."""
     args = [a for o in overrides for a in ("--set", o)]
     out = flexlink("run", PD, "--save", tmp_path / "out" / "run.rrd", *args)

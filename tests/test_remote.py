@@ -1,6 +1,6 @@
 """``flexlink serve`` (``flexlink.remote``): a controller outside the process.
 
-The seed-004 hub PD run by a client (Python, and the C example where a compiler exists) in
+Mohamed 2005's hub PD run by a client (Python, and the C example where a compiler exists) in
 place of ``hub_pd`` reproduces ``flexlink run``'s series and final state bit for bit in
 lockstep; every bad client ends the run with exit status 4, one line naming the fault, an error
 frame to the client and the outputs written up to that instant, marked incomplete. Servers bind
@@ -143,7 +143,7 @@ def test_the_python_client_raises_the_servers_error_frame():
 
 
 def test_two_replaced_controllers_on_one_actuator_take_the_command_once():
-    # seed 004 with strain feedback: hub_pd and strain_fb both drive the motor
+    # Mohamed 2005 with strain feedback: hub_pd and strain_fb both drive the motor
     scenario = scenario_mod.load(SCENARIOS / "seed004_single_link_strain_feedback_chain.toml")
     exp, standing = remote.experiment(scenario, ["hub_pd", "strain_fb"], None)
     server = remote.Server(exp, standing, timeout=WAIT)

@@ -13,7 +13,7 @@ from flexlink import analytic
 from flexlink.analysis import mode_table
 from flexlink.scenario import load
 
-E, RHO, T, B, L = 209e9, 7850.0, 0.001, 0.02, 0.5  # seed 004's strip (scenarios/seed004_clamped_*.toml)
+E, RHO, T, B, L = 209e9, 7850.0, 0.001, 0.02, 0.5  # Mohamed 2005's strip (scenarios/seed004_clamped_*.toml)
 EI, MU = E * B * T**3 / 12, RHO * B * T
 FAST = ("links.beam.damping_ratios=[]", "simulation.dt=1e-5")  # modes only: no damper design, no dt search
 
@@ -71,7 +71,7 @@ def model_hz(rig, link="beam", n=3) -> np.ndarray:
 def test_point_body_at_x_on_a_cantilever(discretization, inertia, tol):
     """A 50 g body (on the chain with a rotary inertia J = 5e-6 kg m^2, 1 cm radius of
     gyration; a point mass on the flex rod, whose vertices only translate) at x = 0.31 m of
-    seed 004's clamped strip: two spans with the jumps of shear and moment at x. The flex rod's frequencies are within its 2 %, the
+    Mohamed 2005's clamped strip: two spans with the jumps of shear and moment at x. The flex rod's frequencies are within its 2 %, the
     chain's within 0.5 %, and ``flexlink modes``' transfer-matrix reference within 1e-6."""
     x, m = 0.31, 0.05
     rig = build(f"seed004_clamped_{discretization}", f"links.beam.masses=[{{ x = {x}, mass = {m}, inertia = {inertia} }}]", *FAST)
@@ -108,7 +108,7 @@ def test_spring_hinged_equation_limits():
 @pytest.mark.parametrize("discretization, tol", [("chain", 0.5e-2), ("flex", 2e-2)])
 @pytest.mark.parametrize("kappa", [2.0, 20.0])
 def test_root_rotational_spring(discretization, tol, kappa):
-    """Seed 004's strip on a root spring k = kappa EI / L, modes 1-3 against the roots of the
+    """Mohamed 2005's strip on a root spring k = kappa EI / L, modes 1-3 against the roots of the
     spring-hinged cantilever's equation; the analytic reference (``analytic.Spring``) to 1e-8."""
     k = kappa * EI / L
     rig = build(f"seed004_clamped_{discretization}", f"links.beam.root_spring={{ stiffness = {k} }}", *FAST)
@@ -131,7 +131,7 @@ faces = "both"
 
 def test_bonded_patch_pair_adds_stiffness_and_mass(tmp_path):
     """A BM532 pair (E_p = 63 GPa, rho_p = 7500, t_p = 0.254 mm, full width) bonded over
-    [0.06, 0.16] m of seed 004's clamped strip: a stepped beam of three spans, the middle one
+    [0.06, 0.16] m of Mohamed 2005's clamped strip: a stepped beam of three spans, the middle one
     with EI + 2 E_p b t_p ((t + t_p)^2 / 4 + t_p^2 / 12) and mu + 2 rho_p b t_p. The chain
     within 0.5 % of it (the patch moves mode 1 by several %); ``mass = false`` gives the bare
     strip back."""
@@ -161,7 +161,7 @@ def test_segments_and_masses_keys_stepped_beam():
 
 
 def test_compliant_drive_two_inertia_limit():
-    """Seed 004's arm with a drive spring k_d = 10 N m/rad between the motor (reflected inertia
+    """Mohamed 2005's arm with a drive spring k_d = 10 N m/rad between the motor (reflected inertia
     J_m = N^2 J_r) and the hub, the gear's friction off and the beam made 1e4 x stiffer: the
     first elastic mode is the two-inertia one, omega^2 = k_d (1 / J_m + 1 / J_h), with J_h the hub,
     beam (mu int (r + x)^2 dx) about the axis; within 0.5 %."""

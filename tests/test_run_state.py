@@ -193,7 +193,7 @@ electrical = { noise_std = 1e-5, lowpass_hz = 200 }
 
 @pytest.fixture(scope="module")
 def pd_exp(tmp_path_factory):
-    """The seed-004 PD rig with noisy sensors on two clocks (1 kHz PD, 1 kHz record)."""
+    """Mohamed 2005's PD rig with noisy sensors on two clocks (1 kHz PD, 1 kHz record)."""
     tmp = tmp_path_factory.mktemp("pd")
     return experiment(tmp, "seed004_single_link_pd_chain", NOISY_PD, "links.beam.elements=8", "simulation.duration=0.25",
                       "simulation.seed=3", "simulation.record_rate=500", 'controllers.hub_pd.inputs=["angle", "hub_rate"]')

@@ -1,4 +1,4 @@
-"""Seed 002 (the LSM's outer link): beam or plate rigidity, Table 3 frequencies, the modal
+"""The LSM paper (the LSM's outer link): beam or plate rigidity, Table 3 frequencies, the modal
 films' transfer functions and the Kalman estimators of the one- and two-link experiments."""
 
 import math
@@ -107,7 +107,7 @@ def _peak(sys, output: int, hz: float) -> float:
 
 
 def test_modal_films_select_their_modes(films):
-    """Elbow torque to the films (seed 002 Figs. 6-7): with b ~ phi_i'' the secondary
+    """Elbow torque to the films (the LSM paper's Figs. 6-7): with b ~ phi_i'' the secondary
     orthogonality int EI phi_1'' phi_2'' dx = 0 (exact for rigid end bodies, which store no
     strain energy) leaves film 1B's second resonance more than 50 dB below its first (the paper
     measures about 30 dB: its Table 4 gains C_1B,2 / C_1B,1 = 36.3 / 264 are a manufactured
@@ -132,7 +132,7 @@ def _lqe_errors(result) -> np.ndarray:
 
 def test_lqe_tracks_the_modal_coordinates_in_the_one_link_experiment(one_link):
     """The `lqe` kind of the shipped scenario, a fourth-order LQE at 100 Hz on the two gauges
-    reading the PD's torque from the bus (seed 002, "One-Link Case"): the maximum error of each
+    reading the PD's torque from the bus (the LSM paper, "One-Link Case"): the maximum error of each
     estimated modal coordinate is <= 15 % of its peak (the paper: 10-15 %)."""
     _, result, _ = one_link
     errors = _lqe_errors(result)

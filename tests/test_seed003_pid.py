@@ -1,4 +1,4 @@
-"""Seed 003's discrete PID (eq. 2, Table 5) on the collocated MFC 2 pair: the pid kind is eq. 2,
+"""The tube paper's discrete PID (eq. 2, Table 5) on the collocated MFC 2 pair: the pid kind is eq. 2,
 and the scenario's assumed sensor conditioning leaves the sampled loop a 6 dB gain margin."""
 
 import control

@@ -11,17 +11,17 @@ from flexlink import modal
 from flexlink.loop import Experiment
 from flexlink.scenario import ScenarioError
 
-# Seed 004 section 2: spring-steel beam, 1 mm in the bending direction x 20 mm.
+# Mohamed 2005 section 2: spring-steel beam, 1 mm in the bending direction x 20 mm.
 L, T, W, E, RHO = 0.5, 1e-3, 0.02, 209e9, 7850.0
 EI = E * W * T**3 / 12
 MU = RHO * W * T
 C_HALF = T / 2
-# Seed 000 section 6: BM532, d31 = -270 pC/N, E = 63 GPa, 6.35 x 6.35 x 0.254 mm sensors.
+# The 3-PRR paper's section 6: BM532, d31 = -270 pC/N, E = 63 GPa, 6.35 x 6.35 x 0.254 mm sensors.
 BM532_D31, BM532_E, BM532_T, PATCH = -270e-12, 6.3e10, 0.254e-3, 6.35e-3
-# Seed 002 Table 2: PVDF film d31 = 23 pC/N, E_f = 2 GPa, 52 um; sensor 1B 31 nF; 1 MOhm input.
+# The LSM paper's Table 2: PVDF film d31 = 23 pC/N, E_f = 2 GPa, 52 um; sensor 1B 31 nF; 1 MOhm input.
 PVDF_D31, PVDF_E, PVDF_T, C_FILM, R_IN = 23e-12, 2.0e9, 52e-6, 31e-9, 1e6
 C_INPUT = 100e-12  # follower input capacitance (assumed)
-# Seed 003 Table 3: MFC d31 = -210 pm/V, 0.3 mm; E1 = 30.336 GPa (MFC P1 datasheet).
+# The tube paper's Table 3: MFC d31 = -210 pm/V, 0.3 mm; E1 = 30.336 GPa (MFC P1 datasheet).
 MFC_D31, MFC_E, MFC_T = -210e-12, 30.336e9, 0.3e-3
 # Clamped-free beta L (Blevins, Formulas for Natural Frequency and Mode Shape).
 CLAMPED_FREE_BETA_L = (1.875104, 4.694091, 7.854757)
@@ -160,8 +160,8 @@ def apply_static_tip_load(exp: Experiment, P: float) -> None:
 
 def test_static_tip_load(tmp_path):
     """Cantilever with tip load P: w'' = P (L - x) / EI, w' = P (L x - x^2 / 2) / EI,
-    w(L) = P L^3 / (3 EI). Strain gauges V = K_s w'' (seed 004 eq. 1) with a bridge of n active
-    gauges K_s = (n / 4) GF V_ex G c; patches and film V = -z e31 b (w'(x2) - w'(x1)) / C (seed 002
+    w(L) = P L^3 / (3 EI). Strain gauges V = K_s w'' (Mohamed 2005 eq. 1) with a bridge of n active
+    gauges K_s = (n / 4) GF V_ex G c; patches and film V = -z e31 b (w'(x2) - w'(x1)) / C (the LSM paper
     eq. 1 with constant b, e31 = d31 E, z = c + t / 2); the PSD reads w(L)."""
     P = 0.01
     exp = experiment(tmp_path / "static.toml", STATIC)
@@ -193,7 +193,7 @@ def test_static_tip_load(tmp_path):
 @pytest.mark.parametrize("discretization, tolerance", [("chain", 0.01), ("flex", 0.03)])
 def test_strain_gauges_under_a_static_tip_load(tmp_path, discretization, tolerance):
     """Tip force P from an exciter, static equilibrium K q = Q of the linearised link: each gauge
-    reads V = K_s P (L - x) / EI (seed 004 eq. 1), on both discretizations."""
+    reads V = K_s P (L - x) / EI (Mohamed 2005 eq. 1), on both discretizations."""
     P, K_s = 0.01, 3.0
     gauges = "".join(f"""
 [sensors.sg{k}]
@@ -246,8 +246,8 @@ def modal_experiment(tmp_path_factory):
 @pytest.mark.parametrize("i, fraction", [(1, 1.0), (2, 0.5)])
 def test_pvdf_modal_gain_and_spillover(modal_experiment, i, fraction):
     """Film b(x) = fraction W phi_i'' / max|phi_i''| on the beam deflected into mode j:
-    V = -z e31 int b phi_j'' dx / (C_film + C_in) (seed 002 eq. 1, V = Q / C), which vanishes for
-    j != i by the secondary orthogonality int phi_i'' phi_j'' dx = 0 (seed 002 eq. 3)."""
+    V = -z e31 int b phi_j'' dx / (C_film + C_in) (the LSM paper's eq. 1, V = Q / C), which vanishes for
+    j != i by the secondary orthogonality int phi_i'' phi_j'' dx = 0 (the LSM paper's eq. 3)."""
     exp = modal_experiment
     sensor = exp.sensors[f"mode{i}"]
     _, d2 = clamped_free(i)
@@ -266,7 +266,7 @@ def test_pvdf_modal_gain_and_spillover(modal_experiment, i, fraction):
 
 def test_pvdf_follower_corner(modal_experiment):
     """Film capacitance into the input resistance R: first-order high pass with corner
-    f_c = 1 / (2 pi R (C_film + C_in)) (seed 002, "Modal Sensor Output Gains"). Driven at f_c with
+    f_c = 1 / (2 pi R (C_film + C_in)) (the LSM paper, "Modal Sensor Output Gains"). Driven at f_c with
     a sinusoidal modal coordinate, |H| = (f / f_c') / sqrt(1 + (f / f_c')^2) gives the realised
     corner f_c' = f sqrt(1 / |H|^2 - 1)."""
     exp = modal_experiment
@@ -289,7 +289,7 @@ def test_pvdf_follower_corner(modal_experiment):
 
 
 # ---- accelerometer ------------------------------------------------------------------------
-HUB_INERTIA, HUB_OFFSET = 0.01, 0.075  # seed 004: hub radius r = 0.075 m
+HUB_INERTIA, HUB_OFFSET = 0.01, 0.075  # Mohamed 2005: hub radius r = 0.075 m
 HUB = f'{{ kind = "hub", inertia = {HUB_INERTIA}, offset = {HUB_OFFSET} }}'
 ACCELEROMETERS = """
 [sensors.tip]
@@ -311,7 +311,7 @@ HUB_TOTAL_INERTIA = HUB_INERTIA + MU * ((HUB_OFFSET + L) ** 3 - HUB_OFFSET**3) /
 def test_accelerometer_reads_hub_angular_acceleration(tmp_path, discretization):
     """Constant hub torque tau, all four in-plane modes of a 4-element link damped out: the link
     turns rigidly with theta_tt = tau / (I_h + mu ((r + L)^3 - r^3) / 3), and the accelerometer at
-    x reads K_a theta_tt (r + x) (seed 004 eq. 2 with w_tt = 0). The quasi-static bend under the
+    x reads K_a theta_tt (r + x) (Mohamed 2005 eq. 2 with w_tt = 0). The quasi-static bend under the
     inertial load tilts the sensor by w' ~ 4e-4 rad, which mixes in omega^2 (r + x) w', ~ 4e-5 of
     the reading after 1 s."""
     tau = 0.002
@@ -358,7 +358,7 @@ def test_accelerometer_reads_centripetal_acceleration(tmp_path):
 
 # ---- encoder and noise --------------------------------------------------------------------
 def test_encoder_floors_to_whole_counts(tmp_path):
-    """Seed 001: least count 0.072 deg (5000 counts/rev); an incremental count is the floor of
+    """The hub-angle paper: least count 0.072 deg (5000 counts/rev); an incremental count is the floor of
     theta / count, also below zero."""
     exp = experiment(tmp_path / "encoder.toml", beam(root=HUB, extra="""
 [sensors.enc]

@@ -10,7 +10,7 @@ from flexlink import shaping, signals
 
 
 def mode_step_response(tau, wn, zeta):
-    """Unit-step response of wn^2 / (s^2 + 2 zeta wn s + wn^2) (seed 004 eq. 6), 0 for tau < 0."""
+    """Unit-step response of wn^2 / (s^2 + 2 zeta wn s + wn^2) (Mohamed 2005 eq. 6), 0 for tau < 0."""
     tau = np.asarray(tau, float)
     wd = wn * math.sqrt(1 - zeta**2)
     y = 1 - np.exp(-zeta * wn * tau) / math.sqrt(1 - zeta**2) * np.sin(wd * tau + math.acos(zeta))
@@ -68,7 +68,7 @@ def test_a_convolved_shaper_cancels_every_mode():
 
 def test_rounding_to_the_sample_grid_merges_impulses_and_keeps_the_sum():
     shaper = shaping.multi_mode("zvdd", [3.3, 19.0, 48.0], [0.005, 0.0036, 0.003])
-    grid = shaper.rounded(1e-3)  # seed 004's 1 kHz
+    grid = shaper.rounded(1e-3)  # Mohamed 2005's 1 kHz
     assert np.allclose(grid.times * 1e3, np.round(grid.times * 1e3), atol=1e-9)
     assert np.all(np.diff(grid.times) > 0)
     # off the exact times a little vibration is left: each impulse moves by |d| <= 0.5 ms, so

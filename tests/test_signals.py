@@ -9,7 +9,7 @@ from flexlink.signals import Chirp, PointToPoint, SumOfSines, parse_signal
 
 
 def test_scenario_table_parses_to_the_tagged_model():
-    """A TOML inline table picks its model by ``kind`` (seed 003's 1 Hz - 1 kHz, 30 s sweep)."""
+    """A TOML inline table picks its model by ``kind`` (the tube paper's 1 Hz - 1 kHz, 30 s sweep)."""
     data = tomllib.loads('s = {kind = "chirp", f0_hz = 1, f1_hz = 1000, duration = 30}')["s"]
     sig = parse_signal(data)
     assert isinstance(sig, Chirp)

@@ -1,5 +1,5 @@
 """Strain and strain-rate feedback: the laws, their sum with the PD on one actuator, and the
-root-locus choice of the seed-004 gain."""
+root-locus choice of Mohamed 2005's gain."""
 
 import numpy as np
 import pytest

@@ -274,7 +274,7 @@ def test_a_spectral_metric_without_frequencies_rings_at_the_first_clamped_free_m
     """A sweep's spectral metric takes the target from the model's modes of the run (no
     ``frequencies_hz``). After the PD's hub step the beam rings on its friction-held hub, i.e.
     clamped-free: Euler-Bernoulli f1 = (1.8751^2 / 2 pi) sqrt(EI / mu) / L^2 = 3.33 Hz for the
-    seed 004 beam (L = 0.5 m, 1 x 20 mm steel, E = 209 GPa, rho = 7850)."""
+    Mohamed 2005 beam (L = 0.5 m, 1 x 20 mm steel, E = 209 GPa, rho = 7850)."""
     path = write(tmp_path, f'scenario = "{PD}"\nmetrics = [{{ kind = "spectral_peak", series = "sensors/tip_accel.y" }}]\n')
     (run,) = sweep.load(path).runs
     row = sweep.execute(run)

@@ -1,4 +1,4 @@
-"""Seed 001 robust synthesis: the uncertain modal model (eq. 8-21), mixed-sensitivity H-inf,
+"""The hub-angle paper's robust synthesis: the uncertain modal model (eq. 8-21), mixed-sensitivity H-inf,
 McFarlane-Glover loop shaping and mu by D-K iteration, against independent references."""
 
 import math

@@ -1,4 +1,4 @@
-/* The seed-004 collocated hub PD as a client of `flexlink serve` (docs/protocol.md).
+/* Mohamed 2005's collocated hub PD as a client of `flexlink serve` (docs/protocol.md).
  *
  * The law of scenarios/seed004_single_link_pd_chain.toml's hub_pd, computed as
  * flexlink/controllers/pid.py computes it (the same floating-point operations in the same
