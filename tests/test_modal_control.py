@@ -34,11 +34,16 @@ def prr(tmp_path_factory):
     """The seed 000 circle rig with link 3 in 40 elements (chain curvature error << 1 %), its
     patches' mass and stiffness left out (``mass = false``): the bare beam whose analytic modes
     the modal filter and synthesizer use."""
-    s = load("seed000_3prr_circle_chain")
-    bare = [f"{section}.{name}.mass=false" for section in ("sensors", "actuators")
-            for name, c in getattr(s, section).items() if getattr(c, "link", None) == LINK and hasattr(c, "layer")]
     return experiment(tmp_path_factory.mktemp("imsc"), "seed000_3prr_circle_chain", TRUTH,
-                      f"links.{LINK}.elements=40", *bare)
+                      *bare_link("seed000_3prr_circle_chain"))
+
+
+def bare_link(name) -> list[str]:
+    """Overrides of scenario ``name``: link 3 in 40 elements, its patches' mass and stiffness off."""
+    s = load(name)
+    return [f"links.{LINK}.elements=40"] + [
+        f"{section}.{n}.mass=false" for section in ("sensors", "actuators")
+        for n, c in getattr(s, section).items() if getattr(c, "link", None) == LINK and hasattr(c, "layer")]
 
 
 @pytest.fixture(scope="module")
@@ -200,3 +205,51 @@ def test_imsc_design_on_the_circle_rig(prr_imsc):
     c = prr_imsc.controllers["imsc3"]
     assert c.filter.shape == (2, 3) and c.synthesizer.shape == (3, 2)
     assert np.all(c.kd > 0) and np.all(c.kp == 0)  # law = "rate"
+
+
+def test_given_rate_gain_adds_the_damping_of_eq6_through_the_rig_transducers(tmp_path):
+    """``kd`` given (no LQR): mode 1 of link 3 (analytic omega, xi = 1 %), read by the rig's own
+    three patch sensors and driven by its three moment pairs (``bend``, ``mode_realisation``:
+    the bare 40-element chain), closed through the bound controller's ``step`` at 20 kHz with
+    the compensator at 5 kHz (omega / omega_c = 0.015, omega T / 2 = 0.012: their effect on the
+    damping < 1e-3 relative). Free decay: the damping ratio of eq. 6, xi + k_d / (2 omega), within
+    2 % (the filter reads the patch's mean curvature as phi'' at its centre)."""
+    kd = 40.0
+    exp = experiment(tmp_path, "seed000_3prr_circle_imsc_chain", "", *bare_link("seed000_3prr_circle_imsc_chain"),
+                     "controllers.imsc3.modes=1", "controllers.imsc3.compensator_hz=[5000.0]",
+                     "controllers.imsc3.rate=20000.0", f"controllers.imsc3.kd=[{kd}]")
+    c = exp.controllers["imsc3"]
+    assert c.beta is None and c.kd.tolist() == [kd] and c.kp.tolist() == [0.0]
+    modes = analytic_modes(exp.rig, LINK, 1)
+    w, xi, eta0 = float(modes.omega[0]), 0.01, 1.0e-4
+    volts = np.array([exp.sensors[n].measure(bend(exp, modes, [eta0])) for n in SENSORS]) / eta0
+    link, data = exp.rig.links[LINK], mujoco.MjData(exp.rig.model)
+    _, J = mode_realisation(exp, modes)
+    force = np.array([(J.T @ link.moment_pair_qfrc(data, a.config.x1, a.config.x2,
+                                                   a.config.gain * a.moment_per_volt)[link.dofs])[0]
+                      for a in (exp.actuators[n] for n in ACTUATORS)])
+    T = 1.0 / 20000.0
+    Ad, Bd, *_ = signal.cont2discrete((np.array([[0.0, 1.0], [-w**2, -2 * xi * w]]), np.array([[0.0], [1.0]]),
+                                       np.eye(2), np.zeros((2, 1))), T, method="zoh")
+    x, eta, peak_u = np.array([1.0e-6, 0.0]), [], 0.0  # sensors at 0.2 V: commands within their limit
+    for k in range(int(0.3 / T)):
+        u = c.step(k * T, volts * x[0])[:len(ACTUATORS)]
+        x = Ad @ x + Bd[:, 0] * (force @ u)
+        eta.append(x[0])
+        peak_u = max(peak_u, float(np.max(np.abs(u))))
+    assert peak_u < 0.5 * c.config.output_limit  # linear: no clipping
+    eta = np.array(eta)
+    peaks = signal.find_peaks(eta)[0]
+    peaks = peaks[peaks * T > 0.005]  # the compensator's own transient gone
+    sigma = -np.polyfit(peaks * T, np.log(eta[peaks]), 1)[0]
+    wd = 2 * math.pi / np.mean(np.diff(peaks * T))
+    assert sigma / math.hypot(sigma, wd) == pytest.approx(xi + kd / (2 * w), rel=0.02)
+
+
+def test_given_rate_gains_are_one_per_mode_and_exclude_the_lqr():
+    base = dict(rate=1000.0, link="link3", modes=2, compensator_hz=[375.0, 400.0])
+    assert modal.IMSCConfig(**base, kd=[3.0, 0.6]).kd == [3.0, 0.6]
+    for bad, match in [(dict(kd=[3.0]), "one rate gain per mode"), (dict(kd=[3.0, 0.6], beta=1e-4), "no LQR weight"),
+                       (dict(kd=[3.0, 0.6], law="lqr"), "law")]:
+        with pytest.raises(ValueError, match=match):
+            modal.IMSCConfig(**base, **bad)

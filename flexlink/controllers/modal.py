@@ -9,8 +9,10 @@ IMSC closes one loop per mode (eq. 5-6):
 * modal filter (eq. 9-11): eta = Phi_m V_s, Phi_m = (Psi^T Psi)^-1 Psi^T / K_s with
   Psi_ki = phi_i''(x_k) -- eq. 11 prints phi, but the sensors read curvature (eq. 2), so Psi
   holds the mode shapes' curvatures;
-* per-mode law f_i = -k_p^i eta_i - k_d^i eta_c,i, with the LQR gains of eq. 7-8 and eta_c,i
-  the mode's rate through the second-order compensator of eq. 14;
+* per-mode law f_i = -k_p^i eta_i - k_d^i eta_c,i, with the LQR gains of eq. 7-8 (or given
+  rate gains k_d^i) and eta_c,i the mode's rate through the second-order compensator of eq. 14;
+  f is the modal force per unit modal mass, so k_d^i [1/s] adds to 2 xi_i omega_i as in eq. 6
+  whatever the modes' normalisation;
 * modal synthesizer: the actuator commands u with B u = f, B_ik = K_a,k (phi_i'(x2_k) -
   phi_i'(x1_k)) the modal force per command volt of actuator k (eq. 3), u = B^+ f (least norm).
 """
@@ -189,7 +191,10 @@ class IMSCConfig(ControllerConfig):
     "rate" feeds back the compensated modal rate only (f_i = -k_d^i eta_c,i, the paper's
     experiment), "lqr" adds -k_p^i eta_i; without ``beta``, the weight with ``gain_margin_db`` on
     the sampled design model of the first ``design_modes`` modes, residual modes and spillover
-    included (``margin_beta``). ``compensator_hz`` (one per mode) and
+    included (``margin_beta``). ``kd`` (one per mode): the rate gains k_d^i of eq. 5-6 given
+    directly [1/s, per unit modal mass: eq. 6's eta'' + (2 xi omega + k_d) eta' + omega^2 eta,
+    an added damping ratio k_d / (2 omega) below omega_c], law "rate" only, no LQR weight: how
+    seed 000's printed gains 3.0 and 0.6 (section 6) are run. ``compensator_hz`` (one per mode) and
     ``compensator_damping``: omega_c and zeta_c of eq. 14 (omega_c above the mode, eq. 18, and
     below the Nyquist frequency). ``output_limit``: command saturation [V] (the D/A range)."""
 
@@ -200,15 +205,21 @@ class IMSCConfig(ControllerConfig):
     gain_margin_db: Annotated[float, Field(ge=0)] = 6.0
     design_modes: Annotated[int, Field(ge=1, le=20)] = 6
     law: Literal["rate", "lqr"] = "rate"
+    kd: list[Annotated[float, Field(ge=0)]] | None = None
     compensator_hz: list[Annotated[float, Field(gt=0)]]
     compensator_damping: Annotated[float, Field(gt=0)] = 0.7
     output_limit: Annotated[float, Field(gt=0)] | None = None
 
     @model_validator(mode="after")
-    def _one_compensator_per_mode(self):
+    def _per_mode(self):
         if len(self.compensator_hz) != self.modes:
             raise ValueError(f"compensator_hz: give one frequency per mode ({self.modes}), "
                              f"got {len(self.compensator_hz)}")
+        if self.kd is not None:
+            if len(self.kd) != self.modes:
+                raise ValueError(f"kd: give one rate gain per mode ({self.modes}), got {len(self.kd)}")
+            if self.beta is not None or self.law != "rate":
+                raise ValueError("kd: given rate gains take law \"rate\" and no LQR weight beta")
         return self
 
 
@@ -244,10 +255,13 @@ class IMSC(Controller):
         self.filter = modal_filter_matrix(plant.psi[:, :n], plant.K_s)
         self.synthesizer = modal_synthesizer(plant.B[:n])
         parts = [srf_compensator(2 * math.pi * hz, c.compensator_damping, c.rate) for hz in c.compensator_hz]
-        self.beta = c.beta if c.beta is not None else margin_beta(plant, c.rate, parts, c.law, c.gain_margin_db)
-        gains = [lqr_gains(w, z, self.beta) for w, z in zip(plant.omega[:n], plant.zeta[:n])]
-        self.kp = np.array([g[0] for g in gains]) if c.law == "lqr" else np.zeros(n)
-        self.kd = np.array([g[1] for g in gains])
+        if c.kd is not None:  # the gains as given: no LQR weight
+            self.beta, self.kp, self.kd = None, np.zeros(n), np.array(c.kd, dtype=float)
+        else:
+            self.beta = c.beta if c.beta is not None else margin_beta(plant, c.rate, parts, c.law, c.gain_margin_db)
+            gains = [lqr_gains(w, z, self.beta) for w, z in zip(plant.omega[:n], plant.zeta[:n])]
+            self.kp = np.array([g[0] for g in gains]) if c.law == "lqr" else np.zeros(n)
+            self.kd = np.array([g[1] for g in gains])
         # the compensators, one per mode, stacked: x_i+ = A_i x_i + B_i eta_i, eta_c,i = C_i x_i + D_i eta_i
         self.comp_A = np.array([p[0] for p in parts])
         self.comp_B = np.array([p[1][:, 0] for p in parts])
