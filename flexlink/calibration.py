@@ -29,7 +29,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import scipy.linalg
 import scipy.optimize
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from flexlink import scenario as scenario_mod
 from flexlink import validation
@@ -41,11 +41,7 @@ RCOND = 1e-10  # singular values of J below RCOND x the largest: no information 
 Positive = Annotated[float, Field(gt=0)]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class Measured(_Strict):
+class Measured(scenario_mod.Strict):
     """Natural frequencies [Hz] of one link's in-plane bending modes by mode number (1: the
     first elastic mode), with a relative standard uncertainty [%] (one for all or one each);
     optionally the modes' damping ratios with theirs."""
@@ -74,7 +70,7 @@ class Measured(_Strict):
         return np.broadcast_to(np.asarray(value, float), (len(self.modes),))
 
 
-class Free(_Strict):
+class Free(scenario_mod.Strict):
     """A free parameter: bounds and a scale (log: fitted in ln p, for positive quantities that
     span decades, e.g. a clamp's stiffness); ``initial`` defaults to the scenario's value, or
     the bounds' (geometric) mean where it has none or it lies outside."""
@@ -101,7 +97,7 @@ class Free(_Strict):
         return float(np.exp(theta) if self.scale == "log" else theta)
 
 
-class Target(_Strict):
+class Target(scenario_mod.Strict):
     """``fixed``: scenario keys set before the fit and kept (the model the data are fitted
     with, e.g. a tip body where the base has a free tip); ``free``: the fitted ones."""
 

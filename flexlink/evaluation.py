@@ -43,9 +43,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
+from pydantic import Discriminator, Field, Tag, model_validator
 
 from flexlink import files, metrics
+from flexlink.scenario import Strict
 from flexlink.metrics import Undefined
 
 if TYPE_CHECKING:
@@ -54,15 +55,11 @@ if TYPE_CHECKING:
 Item = TypeVar("Item")
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
 Window = tuple[float, float]
 
 
 # ---- metrics of one run -------------------------------------------------------------------
-class WindowMetric(_Strict):
+class WindowMetric(Strict):
     kind: Literal["window"]
     series: str
     stat: Literal[metrics.WINDOW_STATS] = "peak"
@@ -77,7 +74,7 @@ class WindowMetric(_Strict):
         return metrics.window_stat(t, y, self.stat, self.t0 if t0 is None else t0, self.t1 if t1 is None else t1)
 
 
-class SpectralMetric(_Strict):
+class SpectralMetric(Strict):
     kind: Literal["spectral_peak", "mode_amplitude"]
     series: str
     mode: Annotated[int, Field(ge=1)] = 1
@@ -114,7 +111,7 @@ class SpectralMetric(_Strict):
         return found[0] if self.kind == "spectral_peak" else found[1]
 
 
-class DominantPeakMetric(_Strict):
+class DominantPeakMetric(Strict):
     """The frequency [Hz] of peak ``index`` (1-based, ascending in frequency) among the ``peaks``
     highest peaks of the Welch PSD of ``series`` over [t0, t1], wherever they lie (Mohamed 2005's
     "dominated by the first three modes, 3.3, 19 and 48 Hz", Fig. 8): ``metrics.dominant_peaks``."""
@@ -144,7 +141,7 @@ class DominantPeakMetric(_Strict):
         return found if isinstance(found, Undefined) else found[self.index - 1]
 
 
-class AttenuationMetric(_Strict):
+class AttenuationMetric(Strict):
     kind: Literal["attenuation"]
     of: Annotated[Union[WindowMetric, SpectralMetric], Field(discriminator="kind")]
     before: Window
@@ -157,7 +154,7 @@ class AttenuationMetric(_Strict):
         return metrics.reduction_pct(self.of.evaluate(run, *self.after), self.of.evaluate(run, *self.before))
 
 
-class AmplitudeErrorMetric(_Strict):
+class AmplitudeErrorMetric(Strict):
     kind: Literal["amplitude_error"]
     series: str  # the estimate
     reference: str  # the true value, an independent series of the same run
@@ -203,7 +200,7 @@ def _window(w) -> str:
 
 
 # ---- metrics across runs ------------------------------------------------------------------
-class ReductionMetric(_Strict):
+class ReductionMetric(Strict):
     kind: Literal["reduction"]
     of: SingleRun
     baseline: str | None = None
@@ -212,7 +209,7 @@ class ReductionMetric(_Strict):
         return f"reduction({label(self.of)} vs {self.baseline or baseline})"
 
 
-class DifferenceMetric(_Strict):
+class DifferenceMetric(Strict):
     kind: Literal["difference"]
     of: _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
                  ReductionMetric)
@@ -223,7 +220,7 @@ class DifferenceMetric(_Strict):
         return f"{inner} minus {self.minus}"
 
 
-class RankingMetric(_Strict):
+class RankingMetric(Strict):
     """The order of ``runs`` by the metric ``of``, smallest first; the row's ``paper`` is the
     paper's order (run names, smallest first) and the row passes when the two are the same:
     unit-free, for a paper's "least effort", "faster", "best"."""
@@ -238,7 +235,7 @@ class RankingMetric(_Strict):
         return f"order of {', '.join(self.runs)} by {inner}"
 
 
-class TrendMetric(_Strict):
+class TrendMetric(Strict):
     """The change of the metric ``of`` from run ``runs[0]`` to run ``runs[1]`` (the second's
     value minus the first's); the row's ``paper`` is the sign the paper states, "rises" or
     "falls", and the row passes when the change has that sign."""

@@ -61,19 +61,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from flexlink import evaluation
 from flexlink.errors import ScenarioError, keyed
-from flexlink.scenario import read_toml
+from flexlink.scenario import Strict, read_toml
 from flexlink.validation import validation_problems
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class Tolerance(_Strict):
+class Tolerance(Strict):
     rel: Annotated[float, Field(ge=0)] | None = None
     abs: Annotated[float, Field(ge=0)] | None = None
     min: float | None = None
@@ -95,7 +91,7 @@ class Tolerance(_Strict):
         return all(checks)
 
 
-class Input(_Strict):
+class Input(Strict):
     """One input of a run and where it comes from (``provenance``): ``printed``, the paper's value
     as printed (``source``: where, and the unit read); ``calibrated``, fitted to measured data
     (``source``: which figure, by which command; ``calibrated_by``: the ids of this file's rows it
@@ -119,7 +115,7 @@ class Input(_Strict):
         return self
 
 
-class RunSpec(_Strict):
+class RunSpec(Strict):
     scenario: str
     set: list[str] = []
     duration: Annotated[float, Field(gt=0)] | None = None
@@ -128,7 +124,7 @@ class RunSpec(_Strict):
     inputs: list[Input] = []
 
 
-class Row(_Strict):
+class Row(Strict):
     """One stated result of the paper. ``role``: ``validation`` (a prediction: nothing in its
     runs was chosen using this number) or ``calibration`` (an input of its runs names the row's
     ``id`` in ``calibrated_by``). ``reason``: why a row has no tolerance (reported, not gated);
@@ -179,7 +175,7 @@ class Row(_Strict):
         return self
 
 
-class PaperNote(_Strict):
+class PaperNote(Strict):
     """A paper-internal inconsistency: ``where`` in the paper, the ``note``, and what the file
     does about it (``action``)."""
 
@@ -188,13 +184,13 @@ class PaperNote(_Strict):
     action: str
 
 
-class PlotSpec(_Strict):
+class PlotSpec(Strict):
     series: Annotated[list[str], Field(min_length=1)]
     runs: list[str] | None = None  # default: every run, in file order
     title: str | None = None
 
 
-class Reproduction(_Strict):
+class Reproduction(Strict):
     name: str
     description: str = ""
     baseline: str | None = None
