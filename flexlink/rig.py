@@ -160,9 +160,8 @@ def _still_air(rig: Rig) -> None:
     Mohamed 2005's hub (1e-6 kg, 1.34e-3 kg m^2) would be a box 45 m wide and the step diverges."""
     air, spec = rig.scenario.simulation.air, rig.spec
     spec.option.density, spec.option.viscosity = air.density, air.viscosity
-    dragged = {rig.links[name].root_body for name, link in rig.scenario.links.items() if link.drag_coefficient}
-    dragged |= {f"{name}_seg{j + 1}" for name, link in rig.scenario.links.items() if link.drag_coefficient
-                for j in range(rig.links[name].elements)}
+    dragged = {rig.links[name].piece_body(j) for name, link in rig.scenario.links.items() if link.drag_coefficient
+               for j in range(rig.links[name].elements + 1)}
     for body in spec.bodies[1:]:
         if body.name not in dragged:
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1e-9, 0, 0], mass=0.0, contype=0,

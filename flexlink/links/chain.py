@@ -158,6 +158,10 @@ class ChainLink(Link):
         rz = self.drag_coefficient * width * length / (4.0 * rx)
         return m * (ry**2 + rz**2) / 3.0, m * (rx**2 + rz**2) / 3.0
 
+    def piece_body(self, j: int) -> str:
+        """The body of rigid piece j (0: the root piece, n: the tip piece)."""
+        return self.root_body if j == 0 else f"{self.name}_seg{j}"
+
     def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
         n, x, L = self.elements, self.hinge_x, self.beam.length
         root = ET.Element("body", name=self.root_body, pos=fmt(pos), quat=fmt(quat))
@@ -165,7 +169,7 @@ class ChainLink(Link):
         self._inertial(root, 0.0, x[0])
         pieces, parent, start = [root], root, 0.0
         for j in range(n):
-            seg = ET.SubElement(parent, "body", name=f"{self.name}_seg{j + 1}", pos=fmt([x[j] - start, 0, 0]))
+            seg = ET.SubElement(parent, "body", name=self.piece_body(j + 1), pos=fmt([x[j] - start, 0, 0]))
             ET.SubElement(seg, "joint", name=f"{self.name}_hinge{j}", type="hinge", axis="0 0 1",
                           stiffness=f"{self.hinge_stiffness[j]:.12g}")
             self._inertial(seg, x[j], x[j + 1] if j < n - 1 else L)
@@ -207,7 +211,7 @@ class ChainLink(Link):
         return beta
 
     def attach_tip_body(self, root: ET.Element, mass: float, offset: float, inertia: float) -> None:
-        tip_seg = root.find(f".//body[@name='{self.name}_seg{self.elements}']")
+        tip_seg = root.find(f".//body[@name='{self.piece_body(self.elements)}']")
         body = ET.SubElement(tip_seg, "body", name=f"{self.name}_payload", pos=fmt([self.beam.length - self.hinge_x[-1], 0, 0]))
         icm = max(inertia - mass * offset**2, 1e-12)
         ET.SubElement(body, "inertial", pos=fmt([offset, 0, 0]), mass=f"{mass:.12g}", diaginertia=fmt([icm] * 3))
@@ -216,7 +220,7 @@ class ChainLink(Link):
         """One site on the rigid piece that carries x."""
         x = self.check_x(x)
         j = int(self._piece(x)[0])
-        body = spec.body(self.root_body if j == 0 else f"{self.name}_seg{j}")
+        body = spec.body(self.piece_body(j))
         site = f"{name}_0"
         body.add_site(name=site, pos=[float(x[0] - self._piece_start[j]), 0.0, 0.0])
         return [Probe(site, 1.0, True)]
@@ -227,7 +231,7 @@ class ChainLink(Link):
         self._hinge_dof = np.array([model.joint(f"{self.name}_hinge{j}").dofadr[0] for j in range(n)])
         self._dofs = np.concatenate([self.root_spring_dofs(model), self._hinge_dof])
         self._hinge_qpos = np.array([model.joint(f"{self.name}_hinge{j}").qposadr[0] for j in range(n)])
-        self._bodies = np.array([self.root_id] + [model.body(f"{self.name}_seg{j + 1}").id for j in range(n)])
+        self._bodies = np.array([model.body(self.piece_body(j)).id for j in range(n + 1)])
         # piece j spans [start_j, end_j]; its frame origin is at start_j
         self._piece_start = np.concatenate([[0.0], self.hinge_x])
 
