@@ -91,14 +91,18 @@ def in_option_words(message: str, words: dict[str, str], leading: dict[str, str]
 RUN_WORDS = {": duration: ": ": --duration: ", "lift the wall-time limit": "give --force",
              "save the recording to a file": "save the recording with --save"}
 SINKS = {"spawn": "--spawn"}
+# what flexlink.remote names, as the options of ``serve`` that set them
+SERVE_WORDS = {": replace: ": ": --replace: ", ": replace ": ": --replace ", ": clock ": ": --clock ",
+               ": observe ": ": --observe "}
 
 
-def _checked(path: Path, make):
-    """``make()``, with a bad scenario turned into a one-line error."""
+def _checked(path: Path, make, words: dict[str, str] | None = None):
+    """``make()``, with a bad scenario turned into a one-line error (in the command's
+    ``words``, ``in_option_words``)."""
     try:
         return make()
     except ScenarioError as exc:
-        fail(str(exc))
+        fail(in_option_words(str(exc), words or {}))
     except ValueError as exc:
         fail(f"{path}: {exc}")
 
@@ -798,13 +802,13 @@ def serve(path: ScenarioArg,
     from flexlink.runner import RunRecord
 
     scenario = _checked(path, lambda: scenario_mod.load(path, set_))
-    exp, standing = _checked(path, lambda: remote.experiment(scenario, replace or [], clock))
+    exp, standing = _checked(path, lambda: remote.experiment(scenario, replace or [], clock), SERVE_WORDS)
     duration = scenario.simulation.duration if duration is None else duration
     if not duration > 0:
         fail(f"--duration {duration:g}: must be > 0")
     try:
         server = _checked(path, lambda: remote.Server(exp, standing, observe=observe or [], host=host, port=port,
-                                                      realtime=realtime, timeout=timeout))
+                                                      realtime=realtime, timeout=timeout), SERVE_WORDS)
     except OSError as exc:
         fail(f"--host {host} --port {port}: cannot listen: {exc.strerror or exc}")
     print(f"serving {path} on {server.host}:{server.port} at {server.rate:g} Hz"

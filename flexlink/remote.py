@@ -68,7 +68,7 @@ def served_rate(scenario: Scenario, replace: Sequence[str], clock: str | None) -
     if clock is None:
         rates = {controllers[name].rate for name in replace if name in controllers}
         if len(rates) > 1:
-            raise keyed(source, "--replace", f"the replaced controllers run at {', '.join(f'{r:g}' for r in sorted(rates))} Hz: "
+            raise keyed(source, "replace", f"the replaced controllers run at {', '.join(f'{r:g}' for r in sorted(rates))} Hz: "
                                              "give the served clock with --clock")
         return rates.pop() if rates else scenario.simulation.record_rate
     if clock in controllers:
@@ -78,7 +78,7 @@ def served_rate(scenario: Scenario, replace: Sequence[str], clock: str | None) -
     except ValueError:
         rate = math.nan
     if not (math.isfinite(rate) and rate > 0):
-        raise keyed(source, f"--clock {clock}", f"a controller ({', '.join(controllers) or 'none'}) or a rate in Hz > 0")
+        raise keyed(source, f"clock {clock}", f"a controller ({', '.join(controllers) or 'none'}) or a rate in Hz > 0")
     return rate
 
 
@@ -89,7 +89,7 @@ def stand_ins(scenario: Scenario, replace: Sequence[str], rate: float) -> Scenar
     for name in replace:
         old = controllers.get(name)
         if old is None or old.kind == "remote":
-            raise keyed(source, f"--replace {name}", f"no controller {name!r} (controllers: {', '.join(scenario.controllers) or 'none'})")
+            raise keyed(source, f"replace {name}", f"no controller {name!r} (controllers: {', '.join(scenario.controllers) or 'none'})")
         inputs = list(old.inputs.values()) if isinstance(old.inputs, dict) else list(old.inputs)
         controllers[name] = RemoteConfig(rate=rate, inputs=inputs, outputs=list(old.outputs),
                                          reference=getattr(old, "reference", None))
@@ -113,7 +113,7 @@ def experiment(scenario: Scenario, replace: Sequence[str], clock: str | None):
         for name in names:
             prefix = f"{scenario.source}: controllers.{name}.rate: "
             if str(exc).startswith(prefix) and clock is not None:
-                raise keyed(scenario.source, f"--clock {clock}", str(exc)[len(prefix):]) from None
+                raise keyed(scenario.source, f"clock {clock}", str(exc)[len(prefix):]) from None
         raise
 
 
@@ -198,7 +198,7 @@ class Server:
         self.actuators = list(dict.fromkeys(a for c in stand for a in c.config.outputs))
         for port_name in observe:
             if port_name not in exp.slots or port_name in exp.channels:
-                raise keyed(source, f"--observe {port_name}", "not a controller's bus port (<controller>.<port>)")
+                raise keyed(source, f"observe {port_name}", "not a controller's bus port (<controller>.<port>)")
         self.names = list(exp.channels) + list(observe)
         self.keys = [exp.slot_keys[exp.slots[name]] for name in self.names]
         self.ranges = [tuple(map(float, exp.actuators[a].command_range())) for a in self.actuators]

@@ -160,13 +160,14 @@ def test_two_replaced_controllers_on_one_actuator_take_the_command_once():
 
 
 def test_a_served_clock_off_the_physics_steps_is_an_error_naming_clock():
+    """The library names its arguments (``clock``, ``replace``); the CLI maps them to its options."""
     # with dt = "auto" the timestep fits every clock, the served one too; a fixed one may not
     scenario = scenario_mod.load(PD, ["simulation.dt=0.000125"])
-    with pytest.raises(ScenarioError, match=r"--clock 333: 1/rate = .* whole multiple of the timestep"):
+    with pytest.raises(ScenarioError, match=r": clock 333: 1/rate = .* whole multiple of the timestep"):
         remote.experiment(scenario, ["hub_pd"], "333")
-    with pytest.raises(ScenarioError, match=r"--replace nothere: no controller 'nothere'"):
+    with pytest.raises(ScenarioError, match=r": replace nothere: no controller 'nothere'"):
         remote.experiment(scenario, ["nothere"], None)
-    with pytest.raises(ScenarioError, match=r"--clock fast: a controller \(hub_pd\) or a rate"):
+    with pytest.raises(ScenarioError, match=r": clock fast: a controller \(hub_pd\) or a rate"):
         remote.experiment(scenario, [], "fast")
 
 
