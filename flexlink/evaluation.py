@@ -12,6 +12,12 @@ The metric language of a reproduction's row and a sweep's kept metric (``metric`
   shows a), the amplitude at a mode;
 * ``attenuation``: 100 (1 - m_after / m_before) [%] of a ``window`` / ``mode_amplitude`` metric
   ``of`` between the windows ``before`` and ``after`` ([t0, t1]) of one run;
+* ``frf_gain``: the gain [unit of ``series`` per unit of ``input``] of the frequency response
+  from ``input`` to ``series`` (H1 = P_xy / P_xx, ``metrics.frf_h1``) at a target mode as for
+  ``spectral_peak``, or its resonance peak within +-5 % (``peak``), signed by in phase /
+  opposition (``signed``) or in dB (``db``): a sensor's gain, or the ratio of two sensors' modal
+  gains when ``input`` is a sensor too;
+* ``ratio``: the metric ``of`` over the metric ``over`` of one run (``db``: 20 log10 of it);
 * ``amplitude_error``: the LSM paper's maximum amplitude error [%] of an estimate ``series`` against
   a ``reference`` series of the same run (an estimator's output against a true value the rig
   measures independently, e.g. ``modal_coordinate`` sensors), 100 max |series - reference| /
@@ -74,8 +80,10 @@ class WindowMetric(Strict):
         return metrics.window_stat(t, y, self.stat, self.t0 if t0 is None else t0, self.t1 if t1 is None else t1)
 
 
-class SpectralMetric(Strict):
-    kind: Literal["spectral_peak", "mode_amplitude"]
+class _AtMode(Strict):
+    """A metric read at target ``mode`` (1-based) among ``frequencies_hz`` (default: the model's
+    in-plane bending modes of ``link``), over [t0, t1], spectra of ``segment`` s."""
+
     series: str
     mode: Annotated[int, Field(ge=1)] = 1
     frequencies_hz: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=1)] | None = None
@@ -90,15 +98,25 @@ class SpectralMetric(Strict):
             raise ValueError(f"mode {self.mode}: frequencies_hz has {len(self.frequencies_hz)} entries")
         return self
 
+    def _among(self) -> str:
+        return f"mode {self.mode} of {'model' if self.frequencies_hz is None else '/'.join(f'{f:g}' for f in self.frequencies_hz)} Hz"
+
+    def targets(self, run: RunData):
+        """The target frequencies [Hz], or ``Undefined``."""
+        return self.frequencies_hz or run.model_hz(self.link, self.mode)
+
+
+class SpectralMetric(_AtMode):
+    kind: Literal["spectral_peak", "mode_amplitude"]
+
     def label(self) -> str:
-        among = "model" if self.frequencies_hz is None else "/".join(f"{f:g}" for f in self.frequencies_hz)
-        return f"{self.kind}({self.series}, mode {self.mode} of {among} Hz{_span(self.t0, self.t1)})"
+        return f"{self.kind}({self.series}, {self._among()}{_span(self.t0, self.t1)})"
 
     def evaluate(self, run: RunData, t0=None, t1=None):
         t, y = metrics.window(*run.series(self.series), self.t0 if t0 is None else t0, self.t1 if t1 is None else t1)
         if len(t) < 8:
             return Undefined(f"{len(t)} samples in the window: too few for a spectrum")
-        targets = self.frequencies_hz or run.model_hz(self.link, self.mode)
+        targets = self.targets(run)
         if isinstance(targets, Undefined):
             return targets
         if self.kind == "spectral_peak":
@@ -141,6 +159,50 @@ class DominantPeakMetric(Strict):
         return found if isinstance(found, Undefined) else found[self.index - 1]
 
 
+class FrfGainMetric(_AtMode):
+    """The gain |H(f)| [unit of ``series`` per unit of ``input``] of the frequency response from
+    ``input`` to ``series`` (``metrics.frf_h1``: one segment of the whole window unless
+    ``segment`` is given) at target ``mode`` (``_AtMode``), or with ``peak`` at the largest gain
+    within +-5 % of it (a resonance read off a measured transfer function: the LSM paper's
+    Figs. 6-7). ``signed``: times the sign of Re H, + in phase, - in opposition (the sign of the
+    paper's Table 4, "in phase or in opposition of phase with the hub sensor"); ``db``:
+    20 log10 |H| [dB]. Between two sensors at a mode that dominates both, H = C_k,i / C_l,i, the
+    ratio of their modal gains (the LSM paper's eq. 12)."""
+
+    kind: Literal["frf_gain"]
+    input: str
+    peak: bool = False
+    signed: bool = False
+    db: bool = False
+
+    @model_validator(mode="after")
+    def _units(self):
+        if self.signed and self.db:
+            raise ValueError("signed: a gain in dB has no sign")
+        return self
+
+    def label(self) -> str:
+        how = "peak " if self.peak else ""
+        unit = " [dB]" if self.db else ""
+        return f"{how}|H|({self.input} -> {self.series}, {self._among()}{_span(self.t0, self.t1)}){unit}"
+
+    def evaluate(self, run: RunData):
+        (tx, x), (ty, y) = (metrics.window(*run.series(k), self.t0, self.t1) for k in (self.input, self.series))
+        if len(tx) != len(ty) or not np.allclose(tx, ty, atol=1e-9):
+            return Undefined(f"{self.input} and {self.series} are not sampled at the same instants")
+        if len(tx) < 8:
+            return Undefined(f"{len(tx)} samples in the window: too few for a spectrum")
+        targets = self.targets(run)
+        if isinstance(targets, Undefined):
+            return targets
+        h = metrics.frf_at(*metrics.frf_h1(tx, x, y, self.segment), targets[self.mode - 1], self.peak)
+        if isinstance(h, Undefined):
+            return h
+        if self.db:
+            return 20.0 * float(np.log10(abs(h))) if abs(h) > 0 else Undefined("the gain is 0")
+        return abs(h) * (float(np.sign(h.real)) if self.signed else 1.0)
+
+
 class AttenuationMetric(Strict):
     kind: Literal["attenuation"]
     of: Annotated[Union[WindowMetric, SpectralMetric], Field(discriminator="kind")]
@@ -168,6 +230,32 @@ class AmplitudeErrorMetric(Strict):
         return metrics.amplitude_error_pct(*run.series(self.series), *run.series(self.reference), self.t0, self.t1)
 
 
+_Term = Annotated[Union[WindowMetric, SpectralMetric, DominantPeakMetric, FrfGainMetric, AttenuationMetric,
+                        AmplitudeErrorMetric], Field(discriminator="kind")]
+
+
+class RatioMetric(Strict):
+    """The metric ``of`` over the metric ``over``, both of one run; ``db``: 20 log10 |of / over|
+    [dB], for amplitudes (a gain "30 dB lower at mode 2 than at mode 1")."""
+
+    kind: Literal["ratio"]
+    of: _Term
+    over: _Term
+    db: bool = False
+
+    def label(self) -> str:
+        return f"{'dB of ' if self.db else ''}{self.of.label()} / {self.over.label()}"
+
+    def evaluate(self, run: RunData):
+        a, b = self.of.evaluate(run), self.over.evaluate(run)
+        for v in (a, b):
+            if isinstance(v, Undefined):
+                return v
+        if b == 0.0 or (self.db and a == 0.0):
+            return Undefined("a ratio with a zero term")
+        return 20.0 * float(np.log10(abs(a / b))) if self.db else float(a / b)
+
+
 def _tag(value) -> str | None:
     """The union member a metric table validates as: its ``kind``; a string names a metric."""
     if isinstance(value, str):
@@ -184,7 +272,10 @@ def _metrics(*classes) -> object:
     return Annotated[Union[tuple(members)], Discriminator(_tag)]
 
 
-SingleRun = _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric)
+#: the metric tables on one run (with ``RatioMetric``, which combines two of them)
+ONE_RUN = (WindowMetric, SpectralMetric, DominantPeakMetric, FrfGainMetric, AttenuationMetric, AmplitudeErrorMetric,
+           RatioMetric)
+SingleRun = _metrics(*ONE_RUN)
 
 
 def label(spec) -> str:
@@ -211,8 +302,7 @@ class ReductionMetric(Strict):
 
 class DifferenceMetric(Strict):
     kind: Literal["difference"]
-    of: _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
-                 ReductionMetric)
+    of: _metrics(*ONE_RUN, ReductionMetric)
     minus: str
 
     def label(self, baseline: str | None = None) -> str:
@@ -226,8 +316,7 @@ class RankingMetric(Strict):
     unit-free, for a paper's "least effort", "faster", "best"."""
 
     kind: Literal["ranking"]
-    of: _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
-                 ReductionMetric)
+    of: _metrics(*ONE_RUN, ReductionMetric)
     runs: Annotated[list[str], Field(min_length=2)]
 
     def label(self, baseline: str | None = None) -> str:
@@ -241,8 +330,7 @@ class TrendMetric(Strict):
     "falls", and the row passes when the change has that sign."""
 
     kind: Literal["trend"]
-    of: _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
-                 ReductionMetric)
+    of: _metrics(*ONE_RUN, ReductionMetric)
     runs: Annotated[list[str], Field(min_length=2, max_length=2)]
 
     def label(self, baseline: str | None = None) -> str:
@@ -250,8 +338,7 @@ class TrendMetric(Strict):
         return f"change of {inner} from {self.runs[0]} to {self.runs[1]}"
 
 
-RowMetric = _metrics(WindowMetric, SpectralMetric, DominantPeakMetric, AttenuationMetric, AmplitudeErrorMetric,
-                     ReductionMetric, DifferenceMetric, RankingMetric, TrendMetric)
+RowMetric = _metrics(*ONE_RUN, ReductionMetric, DifferenceMetric, RankingMetric, TrendMetric)
 ORDERED = (RankingMetric, TrendMetric)  # rows gated on an order or a sign, not a tolerance
 TRENDS = {"rises": 1.0, "falls": -1.0}
 
@@ -290,22 +377,27 @@ class RunData:
 
 def leaves(m):
     """The metric tables on series (window, spectral, amplitude error) inside a row's metric."""
-    if isinstance(m, (WindowMetric, SpectralMetric, DominantPeakMetric, AmplitudeErrorMetric)):
+    if isinstance(m, (WindowMetric, SpectralMetric, DominantPeakMetric, AmplitudeErrorMetric, FrfGainMetric)):
         yield m
+    elif isinstance(m, RatioMetric):
+        yield from leaves(m.of)
+        yield from leaves(m.over)
     elif isinstance(m, (AttenuationMetric, ReductionMetric, DifferenceMetric, *ORDERED)):
         yield from leaves(m.of)
 
 
 def keys(leaf) -> list[str]:
     """The series a leaf metric reads."""
-    return [leaf.series, leaf.reference] if isinstance(leaf, AmplitudeErrorMetric) else [leaf.series]
+    if isinstance(leaf, AmplitudeErrorMetric):
+        return [leaf.series, leaf.reference]
+    return [leaf.input, leaf.series] if isinstance(leaf, FrfGainMetric) else [leaf.series]
 
 
 def modes_needed(specs) -> int:
     """How many model modes of each link the metrics ``specs`` read (the highest ``mode`` of a
     spectral metric without ``frequencies_hz``; 0: none, no modal analysis)."""
     return max([leaf.mode for spec in specs for leaf in leaves(spec)
-                if isinstance(leaf, SpectralMetric) and leaf.frequencies_hz is None] + [0])
+                if isinstance(leaf, _AtMode) and leaf.frequencies_hz is None] + [0])
 
 
 # ---- running ------------------------------------------------------------------------------

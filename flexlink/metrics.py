@@ -20,8 +20,9 @@ an overshoot when the response never reached the target, a non-finite number.
 Building blocks of the metric tables of reproductions and sweeps (``flexlink.evaluation``):
 windowed statistics over [t0, t1] (``window_stat``), the reduction of a metric against a baseline and the attenuation
 between two windows (``reduction_pct``), the maximum amplitude error of an estimate against a
-reference series (``amplitude_error_pct``), Welch's PSD (``welch_psd``) and the spectral peak
-nearest each given frequency (``nearest_peaks``).
+reference series (``amplitude_error_pct``), Welch's PSD (``welch_psd``), the spectral peak
+nearest each given frequency (``nearest_peaks``), and a frequency response between two series
+(``frf_h1``) at a frequency or its resonance (``frf_at``).
 """
 
 from __future__ import annotations
@@ -360,6 +361,46 @@ def dominant_peaks(f: np.ndarray, a: np.ndarray, k: int, prominence: float = PEA
         return Undefined(f"the spectrum has {len(p)} peaks standing {prominence:g}x above their surroundings, not {k}")
     p = np.sort(p[np.argsort(a[p])[::-1][:k]])
     return (f[0] + _refined_bins(a, p) * (f[1] - f[0])).tolist()
+
+
+#: the band either side of a target frequency [relative] in which a resonance peak is sought
+#: (the reproductions' one frequency tolerance)
+RESONANCE_BAND = 0.05
+
+
+def frf_h1(t, x, y, segment: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The H1 estimate of the frequency response from x to y sampled at the instants t,
+    H(f) = P_xy(f) / P_xx(f) (f [Hz], complex; ``scipy.signal.csd`` / ``welch``), zero-padded
+    to 4x the segment. ``segment`` None: one rectangular segment, the whole record, undetrended,
+    which is the DFT ratio Y/X itself, exact when the response has died out within the record
+    (a finished transient: a sweep and its ring-down); otherwise Hann segments of ``segment``
+    seconds, half-overlapping, each linearly detrended (Welch averaging, for a steady random
+    excitation)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    fs = 1.0 / (t[1] - t[0])
+    if segment is None:
+        opts = dict(window="boxcar", nperseg=len(x), detrend=False)
+    else:
+        opts = dict(window="hann", nperseg=min(len(x), max(8, int(round(segment * fs)))), detrend="linear")
+    nfft = 4 * opts["nperseg"]
+    f, pxy = scipy.signal.csd(x, y, fs=fs, nfft=nfft, **opts)
+    _, pxx = scipy.signal.welch(x, fs=fs, nfft=nfft, **opts)
+    return f, np.divide(pxy, pxx, out=np.full_like(pxy, np.nan), where=pxx > 0)
+
+
+def frf_at(f: np.ndarray, h: np.ndarray, target: float, peak: bool = False) -> complex | Undefined:
+    """The frequency response h(f) at ``target`` [Hz] (interpolated linearly between bins), or
+    with ``peak`` its value where |h| is largest within +-``RESONANCE_BAND`` of it (the resonance
+    as read off a plot)."""
+    if not f[0] <= target <= f[-1]:
+        return Undefined(f"{target:g} Hz is outside the estimate's {f[0]:g}-{f[-1]:g} Hz")
+    if not peak:
+        return complex(np.interp(target, f, h.real) + 1j * np.interp(target, f, h.imag))
+    inside = np.flatnonzero((f >= target * (1 - RESONANCE_BAND)) & (f <= target * (1 + RESONANCE_BAND))
+                            & np.isfinite(h))
+    if len(inside) == 0:
+        return Undefined(f"no frequency bin within {100 * RESONANCE_BAND:g} % of {target:g} Hz")
+    return complex(h[inside[np.argmax(np.abs(h[inside]))]])
 
 
 # ---- simulated vs paper ---------------------------------------------------------------------

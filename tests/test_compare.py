@@ -330,3 +330,57 @@ def test_sensitivity_reruns_an_assumed_input_at_its_low_and_high_factors(tmp_pat
     assert s["at_low"] == pytest.approx(0.5 * KP * STEP, rel=1e-12) and s["at_high"] == pytest.approx(2 * KP * STEP, rel=1e-12)
     text = invoke("compare", path, "--sensitivity").stdout
     assert "sensitivity: first_command: controllers.hub_pd.kp x0.5 -> " in text
+
+
+def modal_run() -> evaluation.RunData:
+    """Two modes, f = 2 and 9 Hz, zeta = 1 %, driven by a force u (a 0.5-30 Hz log sweep over
+    20 s and its 80 s ring-down, 1 kHz): q_i'' + 2 zeta w_i q_i' + w_i^2 q_i = u, solved exactly
+    by ``scipy.signal.lsim``; two sensors a = 3 q1 + 0.5 q2 and b = -q1 + 2 q2."""
+    import scipy.signal
+    from flexlink.loop import Result, Series
+
+    t = np.arange(0, 100, 1e-3)
+    u = np.where(t <= 20, scipy.signal.chirp(t, 0.5, 20, 30, method="logarithmic"), 0.0)
+    q = [scipy.signal.lsim(([1.0], [1.0, 2 * ZETA * w, w * w]), u, t)[1] for w in OMEGA]
+    series = {"actuators/u": u, "sensors/a": 3 * q[0] + 0.5 * q[1], "sensors/b": -q[0] + 2 * q[1]}
+    result = Result({k: Series(t, v) for k, v in series.items()}, 100.0, np.zeros(1), np.zeros(1))
+    return evaluation.RunData("r", RunRecord("x", [], "ok", result=result,
+                                             modes={"beam": LinkModes(list(OMEGA / (2 * np.pi)), [2.0, 9.0])}))
+
+
+ZETA, OMEGA = 0.01, 2 * np.pi * np.array([2.0, 9.0])
+
+
+def modal_frf(w, c):
+    """The closed-form response of sum_i c_i q_i to u at w [rad/s]."""
+    return sum(ci / (wi * wi - w * w + 2j * ZETA * wi * w) for ci, wi in zip(c, OMEGA))
+
+
+def test_frf_gain_and_ratio_against_a_two_mode_transfer_function():
+    run = modal_run()
+    value = lambda m: compare._single(run, evaluation.FrfGainMetric.model_validate(m) if m["kind"] == "frf_gain"  # noqa: E731
+                                      else evaluation.RatioMetric.model_validate(m), "s.toml", "metric")
+    gain = {"kind": "frf_gain", "input": "actuators/u", "series": "sensors/a", "link": "beam"}
+    # at a given frequency, off resonance: |H(j 2 pi 5)| of the closed form, within 0.5 %
+    at5 = value({**gain, "frequencies_hz": [5.0]})
+    assert at5 == pytest.approx(abs(modal_frf(2 * np.pi * 5, [3, 0.5])), rel=5e-3)
+    # at mode 1's resonance (peak): the closed form's largest |H| near 2 Hz, within 0.5 %
+    w = np.linspace(0.95, 1.05, 20001) * OMEGA[0]
+    peak1 = value({**gain, "mode": 1, "peak": True})
+    assert peak1 == pytest.approx(np.abs(modal_frf(w, [3, 0.5])).max(), rel=5e-3)
+    # b's gain at mode 2 against at mode 1, in dB: the closed form's, within 0.1 dB
+    db = value({"kind": "ratio", "db": True, "of": {**gain, "series": "sensors/b", "mode": 2, "peak": True},
+                "over": {**gain, "series": "sensors/b", "mode": 1, "peak": True}})
+    w2 = np.linspace(0.95, 1.05, 20001) * OMEGA[1]
+    exact = 20 * np.log10(np.abs(modal_frf(w2, [-1, 2])).max() / np.abs(modal_frf(w, [-1, 2])).max())
+    assert db == pytest.approx(exact, abs=0.1)
+    # between two sensors at a mode: H_b->a = (sum c_a G) / (sum c_b G), signed by Re (in phase
+    # or in opposition); near mode 1 it is about c_a1 / c_b1 = -3, near mode 2 c_a2 / c_b2 = 0.25
+    between = {"kind": "frf_gain", "input": "sensors/b", "series": "sensors/a", "link": "beam", "signed": True}
+    for mode, c in ((1, -3.0), (2, 0.25)):
+        h = modal_frf(OMEGA[mode - 1], [3, 0.5]) / modal_frf(OMEGA[mode - 1], [-1, 2])
+        assert value({**between, "mode": mode}) == pytest.approx(abs(h) * np.sign(h.real), rel=5e-3)
+        assert value({**between, "mode": mode}) == pytest.approx(c, rel=0.1)
+    # a gain in dB with a sign is refused
+    with pytest.raises(ValueError, match="no sign"):
+        evaluation.FrfGainMetric.model_validate({**between, "db": True})
