@@ -165,7 +165,8 @@ class FrfGainMetric(_AtMode):
     ``segment`` is given) at target ``mode`` (``_AtMode``), or with ``peak`` at the largest gain
     within +-5 % of it (a resonance read off a measured transfer function: the LSM paper's
     Figs. 6-7). ``signed``: times the sign of Re H, + in phase, - in opposition (the sign of the
-    paper's Table 4, "in phase or in opposition of phase with the hub sensor"); ``db``:
+    paper's Table 4, "in phase or in opposition of phase with the hub sensor"), undefined when
+    the phase is within 30 deg of quadrature, which is neither; ``db``:
     20 log10 |H| [dB]. Between two sensors at a mode that dominates both, H = C_k,i / C_l,i, the
     ratio of their modal gains (the LSM paper's eq. 12)."""
 
@@ -200,6 +201,9 @@ class FrfGainMetric(_AtMode):
             return h
         if self.db:
             return 20.0 * float(np.log10(abs(h))) if abs(h) > 0 else Undefined("the gain is 0")
+        if self.signed and abs(h.real) < 0.5 * abs(h):
+            return Undefined(f"the phase is {np.degrees(np.angle(h)):.0f} deg: neither in phase nor in opposition "
+                             f"(|H| = {abs(h):.4g})")
         return abs(h) * (float(np.sign(h.real)) if self.signed else 1.0)
 
 

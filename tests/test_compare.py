@@ -381,6 +381,9 @@ def test_frf_gain_and_ratio_against_a_two_mode_transfer_function():
         h = modal_frf(OMEGA[mode - 1], [3, 0.5]) / modal_frf(OMEGA[mode - 1], [-1, 2])
         assert value({**between, "mode": mode}) == pytest.approx(abs(h) * np.sign(h.real), rel=5e-3)
         assert value({**between, "mode": mode}) == pytest.approx(c, rel=0.1)
+    # at its resonance a mode's response lags the force by 90 deg: neither in phase nor in opposition
+    quadrature = value({**gain, "mode": 1, "signed": True})
+    assert isinstance(quadrature, metrics.Undefined) and "-90 deg" in quadrature.reason
     # a gain in dB with a sign is refused
     with pytest.raises(ValueError, match="no sign"):
         evaluation.FrfGainMetric.model_validate({**between, "db": True})
