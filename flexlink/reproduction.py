@@ -34,7 +34,8 @@ the runs and evaluates every row; ``flexlink.sweep`` can take a run as its scena
 
 Metrics of a row (``metric``): the metric language of ``flexlink.evaluation`` (a name of
 ``flexlink.metrics.evaluate``, or a ``window``, ``spectral_peak``, ``mode_amplitude``,
-``attenuation``, ``amplitude_error``, ``reduction`` or ``difference`` table).
+``dominant_peak``, ``frf_gain``, ``ratio``, ``attenuation``, ``amplitude_error``, ``reduction``,
+``difference``, ``ranking`` or ``trend`` table).
 
 Tolerances (``tolerance``, every bound given must hold): ``rel`` (|sim - paper| <= rel |paper|),
 ``abs`` (|sim - paper| <= abs), ``min`` (sim >= min), ``max`` (sim <= max). A ``ranking`` row
