@@ -24,9 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.optimize import brentq, minimize_scalar
-
 from flexlink.beam import Beam
 
 
@@ -212,6 +209,8 @@ def _roots(f, grid: np.ndarray, values: np.ndarray) -> list[float]:
     a near-double root pair: the signed extremum between the neighbours is located, and if f
     changes sign there it splits the pair into two brackets.
     """
+    from scipy.optimize import brentq, minimize_scalar
+
     positive = values >= 0.0
     brackets = [(grid[k], grid[k + 1]) for k in np.flatnonzero(positive[:-1] != positive[1:])]
     mag = np.abs(values)
@@ -389,6 +388,8 @@ class Modes:
         ends_off = abs(x[0]) > _X_TOL * L or abs(x[-1] - L) > _X_TOL * L
         if ends_off or np.any(np.diff(x) <= 0.0):
             raise ValueError(f"x must be strictly ascending from 0 to L = {L}")
+        from scipy.interpolate import CubicSpline
+
         spline = CubicSpline(x, w)
         nodes = self._nodes * L
         beam_part = self.beam.mu * L * (self.phi(nodes) @ (self._weights * spline(nodes)))
@@ -485,6 +486,8 @@ def stepped_hz(beam: Beam, root: End, tip: End, n: int) -> np.ndarray:
     method: sign changes of ``stepped_characteristic`` on a grid of omega, each refined by
     brentq. The grid runs in the bare beam's beta L (steps of _HZ_STEP) up to (n + 3) pi, stretched by
     (max mu / min EI)^(1/4) in the bare beam's units, past the n-th root."""
+    from scipy.optimize import brentq
+
     _validate(beam, root, tip, n)
     c = math.sqrt(beam.EI / beam.mu) / beam.length**2  # omega = c (beta L)^2 on the bare beam
     pieces = beam.pieces()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -17,7 +18,6 @@ from rich.console import Console
 from rich.table import Table
 
 from flexlink import files
-from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError
 from flexlink.runner import Watcher
 from typer._click import ClickException  # typer vendors click
@@ -258,7 +258,6 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
                  duration: float | None):
     """The checked outputs of ``run`` and ``serve`` (one sink; folders created), written
     atomically when the block succeeds (``atomic_output``)."""
-    from flexlink import recording
     from flexlink.runner import Watchers
 
     sinks = [flag for flag, given in (("--save", save), ("--spawn", spawn), ("--connect", connect)) if given]
@@ -285,6 +284,8 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
             with ExitStack() as inner:
                 recorder = None
                 if sinks:
+                    from flexlink import recording  # rerun loads only for a run that records
+
                     inner.enter_context(_failing_on(recording.RecordingError, RUN_WORDS, SINKS))
                     recorder = inner.enter_context(recording.record(exp, save=rrd_tmp, spawn=spawn, connect=connect,
                                                                     lost=lost))
@@ -346,6 +347,8 @@ def _scenario_folder(folder: Path | None) -> Path:
 @app.command("list")
 def list_(folder: Annotated[Optional[Path], typer.Option("--dir", help="Folder of scenario files.")] = None) -> None:
     """The scenarios in a folder with their one-line descriptions, as paths that run from here."""
+    from flexlink import scenario as scenario_mod
+
     folder = _scenario_folder(folder)
     paths = sorted(folder.glob("*.toml"))
     names = [_runnable(f) for f in paths]
@@ -798,6 +801,7 @@ def serve(path: ScenarioArg,
     written up to then and marked incomplete. Exit status: 0 done, 2 bad input, 3 the simulation
     diverged, 4 the client failed (a bad frame, a value out of range, silence, a disconnect)."""
     from flexlink import metrics, remote
+    from flexlink import scenario as scenario_mod
     from flexlink.divergence import DivergenceError
     from flexlink.runner import RunRecord
 
@@ -876,6 +880,9 @@ def _interrupted(signum, frame) -> None:
 
 
 def main() -> None:
+    # the command line never renders through MuJoCo's OpenGL (rerun draws): skip loading GLFW
+    # when mujoco is imported (0.1 s of every start-up); a user's MUJOCO_GL is kept
+    os.environ.setdefault("MUJOCO_GL", "disable")
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, _interrupted)
     app()

@@ -30,10 +30,13 @@ command.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING
 
-import control
 import mujoco
 import numpy as np
+
+if TYPE_CHECKING:
+    import control
 
 Reader = Callable[[mujoco.MjData], np.ndarray]
 STEP = 1e-6  # central-difference step in states (rad, m, rad/s, m/s) and commands
@@ -181,6 +184,8 @@ def modes(poles, dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
 def output_filter(chain) -> control.TransferFunction:
     """The LTI part of an electrical chain: gain x s / (s + w_h) x w_l / (s + w_l) (the
     analogue prototypes of ``electrical._FirstOrder``)."""
+    import control  # python-control loads with the first LTI model, not with the rig
+
     tf = control.tf([chain.gain], [1.0])
     if chain.highpass_hz is not None:
         wh = 2 * np.pi * chain.highpass_hz
@@ -206,6 +211,8 @@ def linearize(experiment, inputs: Sequence[str], outputs: Sequence[str], state=N
     with labelled inputs, outputs and states; the electrical chains' gain and filters in series
     (see the module docstring for what is left out). Open loop: the experiment's controllers
     are not part of it (close loops on the result with python-control)."""
+    import control
+
     if not inputs or not outputs:
         raise LinearizationError("give at least one input and one output")
     readers = []
@@ -237,6 +244,8 @@ def reduce(sys: control.StateSpace, order: int) -> control.StateSpace:
     ratios); labels of inputs and outputs are kept. The Hankel singular values depend on the
     outputs' units (rad, m, V): scale channels comparably before reducing a mixed set; and
     truncation keeps the fit at high frequency, not the DC gain."""
+    import control
+
     poles = sys.poles()
     marginal = int(np.sum(poles.real > -MARGINAL * np.maximum(np.abs(poles), 1.0)))
     if not marginal <= order <= sys.nstates:
@@ -252,6 +261,8 @@ def reduce(sys: control.StateSpace, order: int) -> control.StateSpace:
 def discretize(sys: control.StateSpace, rate: float) -> control.StateSpace:
     """Zero-order-hold equivalent at ``rate`` [Hz]: exact for commands held between samples,
     as the loop holds them."""
+    import control
+
     if not rate > 0:
         raise LinearizationError(f"rate must be > 0, got {rate}")
     return control.sample_system(sys, 1.0 / rate, method="zoh")

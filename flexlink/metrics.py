@@ -30,7 +30,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal
 
 from flexlink.instruments.sensors import LinkSensorConfig
 from flexlink.link_modes import analytic_modes
@@ -119,6 +118,8 @@ def peak(y: np.ndarray) -> float:
 def amplitude_spectrum(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Single-sided amplitude spectrum (f [Hz], A) of the linearly detrended, Hann-windowed
     signal, scaled so that a sine of amplitude a on a frequency bin shows A = a."""
+    import scipy.signal
+
     y = np.asarray(y, float)
     window = np.hanning(len(y))
     spectrum = np.fft.rfft(scipy.signal.detrend(y) * window)
@@ -128,6 +129,8 @@ def amplitude_spectrum(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.nda
 def spectral_peaks(f: np.ndarray, a: np.ndarray, n: int = N_PEAKS) -> list[float]:
     """Frequencies of the n largest local maxima of the spectrum above ``PEAK_FLOOR`` of the
     largest, ascending; each refined between bins by a parabola through the log amplitudes."""
+    import scipy.signal
+
     if len(a) < 3 or a.max() <= 0.0:
         return []
     k, _ = scipy.signal.find_peaks(a, height=PEAK_FLOOR * a.max())
@@ -299,6 +302,8 @@ def welch_psd(t, y, segment: float | None = None) -> tuple[np.ndarray, np.ndarra
     """Welch's power spectral density (f [Hz], P [unit^2/Hz], scipy.signal.welch): Hann
     segments of ``segment`` seconds (default: half the record, so three half-overlapping
     segments), each linearly detrended."""
+    import scipy.signal
+
     y = np.asarray(y, float)
     fs = 1.0 / (t[1] - t[0])
     nperseg = len(y) // 2 if segment is None else int(round(segment * fs))
@@ -329,6 +334,8 @@ def nearest_peaks(f: np.ndarray, a: np.ndarray, targets, prominence: float = PEA
     log values, as in ``spectral_peaks``. Matching by the nearest frequency, not by position, so
     a missing or extra peak does not shift the others; and by prominence, not height, so a
     resonance wins over the slope of a stronger neighbour's skirt."""
+    import scipy.signal
+
     targets = np.asarray(targets, float)
     order = np.argsort(targets)
     edges = _bands(targets[order])
@@ -352,6 +359,8 @@ def dominant_peaks(f: np.ndarray, a: np.ndarray, k: int, prominence: float = PEA
     (a paper's "dominated by the first three modes, 3.3, 19 and 48 Hz" read off its PSD): local
     maxima standing ``prominence`` times above the higher of their bases (as ``nearest_peaks``),
     ranked by height, refined between bins by a parabola through the log values."""
+    import scipy.signal
+
     a = np.asarray(a, float)
     if len(a) < 3 or not np.any(a > 0):
         return Undefined("an empty spectrum")

@@ -17,8 +17,6 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-import scipy.linalg
-from scipy.signal import find_peaks
 
 from flexlink import lti
 
@@ -92,6 +90,8 @@ def model_modes(lin: Linearisation) -> ModelModes:
     """With constraints G, the problem is solved on the null space N of G (q = N z) and the
     shapes mapped back, phi = N phi_z: M-orthonormal, G phi = 0. A soft constraint's stiffness
     and damping act only along G's rows, N^T K N = N^T K_free N, so they drop out."""
+    import scipy.linalg
+
     N = np.eye(len(lin.dofs)) if lin.G is None else scipy.linalg.null_space(lin.G)
     w2, z = scipy.linalg.eigh(N.T @ lin.K @ N, N.T @ lin.M @ N)
     omega = np.sqrt(np.clip(w2, 0.0, None))
@@ -127,6 +127,8 @@ def free_decay(model: mujoco.MjModel, dofs: np.ndarray, shape: np.ndarray, ampli
     coordinate eta = p^T M (q - q0) / (p^T M p), sampled every ``sample_dt`` (default: every
     step): frequency from the mean period between peaks, damping ratio from the slope of the
     log peak amplitude (logarithmic decrement)."""
+    from scipy.signal import find_peaks
+
     data = mujoco.MjData(model)
     qadr = _qpos_addresses(model, dofs)
     data.qpos[:] = model.qpos0

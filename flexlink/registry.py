@@ -20,7 +20,7 @@ class Registry:
         self.what = what
         self.group = group
         self._kinds: dict[str, type] = {}
-        self._loaded = False
+        self._points: dict | None = None  # entry points by kind name
 
     def register(self, kind: str):
         """Decorator: register a class (or a design function) under ``kind`` and set its ``kind``."""
@@ -34,25 +34,26 @@ class Registry:
 
         return decorate
 
-    def _load_plugins(self) -> None:
-        if not self._loaded:
-            self._loaded = True
-            for ep in entry_points(group=self.group):
-                if ep.name not in self._kinds:
-                    cls = ep.load()
-                    cls.kind = ep.name
-                    self._kinds[ep.name] = cls
+    def _entry_points(self) -> dict:
+        """The group's entry points by kind name (read once; none is loaded)."""
+        if self._points is None:
+            self._points = {ep.name: ep for ep in entry_points(group=self.group)}
+        return self._points
 
     def kinds(self) -> list[str]:
-        self._load_plugins()
-        return sorted(self._kinds)
+        return sorted(set(self._kinds) | set(self._entry_points()))
 
     def get(self, kind: str) -> type:
-        self._load_plugins()
-        try:
-            return self._kinds[kind]
-        except KeyError:
-            raise KeyError(f"unknown {self.what} kind {kind!r} (known: {', '.join(self.kinds())})") from None
+        """The class of ``kind``: a registered one, else its entry point's, loaded on first use
+        (a scenario imports only the modules of the kinds it names)."""
+        if kind not in self._kinds:
+            point = self._entry_points().get(kind)
+            if point is None:
+                raise KeyError(f"unknown {self.what} kind {kind!r} (known: {', '.join(self.kinds())})")
+            cls = point.load()
+            cls.kind = kind
+            self._kinds[kind] = cls
+        return self._kinds[kind]
 
 
 ARMS = Registry("arm", "flexlink.arms")

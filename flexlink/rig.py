@@ -26,7 +26,6 @@ from fractions import Fraction
 
 import mujoco
 import numpy as np
-import scipy.linalg
 
 from flexlink import modal
 from flexlink.arms import Arm
@@ -274,6 +273,8 @@ def stability_limit(M: np.ndarray, K: np.ndarray, C: np.ndarray, D: np.ndarray) 
     zeta_e (tests/test_timestep_damping.py): implicit damping raises it, explicit damping (the
     tendons) lowers it, and damping that couples the modes (a chain's top-mode hinge damper)
     moves it where no modal formula says."""
+    import scipy.linalg
+
     # on the oscillating modes (omega^2 > 0) only: a rigid mode (a free hub) has nothing to
     # lose, and a direction the linearisation finds statically unstable (the 3-PRR's soft pins
     # seen without their constraint) no step size mends

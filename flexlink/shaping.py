@@ -24,8 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal
-from scipy.special import comb
 
 #: shaper name -> number of derivatives of the residual vibration set to zero, plus one
 ORDERS = {"zv": 1, "zvd": 2, "zvdd": 3}
@@ -73,6 +71,8 @@ def _merged(amplitudes: np.ndarray, times: np.ndarray) -> Shaper:
 def single_mode(kind: str, frequency_hz: float, zeta: float = 0.0) -> Shaper:
     """ZV, ZVD or ZVDD shaper (Mohamed 2005 eq. 10, 12, 13) for one mode of natural frequency
     ``frequency_hz`` and damping ratio ``zeta``."""
+    from scipy.special import comb
+
     if kind not in ORDERS:
         raise ValueError(f"unknown shaper {kind!r} (one of {', '.join(ORDERS)})")
     if not frequency_hz > 0 or not 0.0 <= zeta < 1.0:
@@ -94,6 +94,8 @@ def multi_mode(kind: str, frequencies_hz, damping) -> Shaper:
 
 def butterworth(order: int, cutoff_hz: float, rate: float) -> np.ndarray:
     """Second-order sections of the discrete n-th order Butterworth low-pass at ``rate`` [Hz]."""
+    import scipy.signal
+
     if not 0.0 < cutoff_hz < 0.5 * rate:
         raise ValueError(f"cutoff {cutoff_hz:g} Hz must lie between 0 and the Nyquist frequency {0.5 * rate:g} Hz")
     return scipy.signal.butter(order, cutoff_hz, btype="low", fs=rate, output="sos")
@@ -120,6 +122,8 @@ class StepResponse:
         return self.y.item(k)
 
     def _extend(self, need: int) -> None:
+        import scipy.signal
+
         if need > len(self.y):
             more = max(need, 2 * len(self.y), 1024) - len(self.y)
             y, self.state = scipy.signal.sosfilt(self.sos, np.ones(more), zi=self.state)

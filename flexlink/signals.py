@@ -15,7 +15,6 @@ from functools import cached_property
 from typing import Annotated, ClassVar, Literal, Union
 
 import numpy as np
-import scipy.signal
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
 
 from flexlink import shaping
@@ -159,6 +158,8 @@ class Chirp(_Signal):
         return self
 
     def _evaluate(self, t):
+        import scipy.signal
+
         tau = t - self.t0
         inside = (tau >= 0.0) & (tau <= self.duration)
         # phi = -90 deg turns scipy's cos(theta) into sin(theta): the sweep starts from zero.

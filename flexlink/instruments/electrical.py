@@ -13,7 +13,6 @@ from collections.abc import Callable, Iterator
 from typing import Annotated, Literal
 
 import numpy as np
-import scipy.linalg
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 NOISE_BLOCK = 1024  # noise samples drawn at a time for a scalar channel
@@ -271,6 +270,8 @@ class RealisedAmplifier:
 
     def _map(self, h: float) -> tuple:
         """(Phi, Gamma, mean state row, mean input gain) of an interval h."""
+        import scipy.linalg
+
         key = round(h, 15)
         if key not in self._maps:
             n = len(self.A)

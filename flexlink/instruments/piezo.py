@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy.integrate import simpson
 
 from flexlink.beam import Beam
 
@@ -177,6 +176,8 @@ def pvdf_charge(x, b, curvature, z: float, e31: float):
     ``b`` is the signed electrode width (negative where the film is flipped); ``curvature`` may
     carry leading axes (e.g. one row per mode), integrated along the last.
     """
+    from scipy.integrate import simpson
+
     return -z * e31 * simpson(np.asarray(b) * np.asarray(curvature), x=np.asarray(x), axis=-1)
 
 

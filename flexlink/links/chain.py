@@ -33,7 +33,6 @@ from functools import cache
 
 import mujoco
 import numpy as np
-import scipy.optimize
 
 from flexlink.links.base import Link, Probe, fmt
 
@@ -46,6 +45,8 @@ def _clamped_pinned_mode1(n: int, gamma: float) -> float:
     rotary inertia), K = diag(k), and the pin w(1) = c . q = 0 leaves q = N r, N = [I; v].
     Mode 1 by inverse iteration on r (the next mode is (omega_2 / omega_1)^2 ~ 10x weaker per
     step), K_r^-1 = (D + k_n v v^T)^-1 by Sherman-Morrison: matrix-vector products only."""
+    import scipy.optimize
+
     l = 1.0 / (n - 0.5 + gamma)
     x = gamma * l + l * np.arange(n)
     k = 1.0 / np.diff(np.concatenate([[0.0], x[:-1] + l / 2, [1.0]]))
@@ -75,6 +76,8 @@ def _clamped_pinned_mode1(n: int, gamma: float) -> float:
 @cache
 def clamp_gamma(n: int) -> float:
     """The clamp closure's first-hinge position, in hinge spacings from the clamp."""
+    import scipy.optimize
+
     return scipy.optimize.brentq(lambda g: _clamped_pinned_mode1(n, g) - 1.0, 0.2, 0.6, xtol=1e-12)
 
 

@@ -1,0 +1,83 @@
+"""What a user waits for before flexlink does anything: wall time of fresh processes.
+
+Each case is run ``--repeat`` times as a new process (the median wall time is reported), cases
+interleaved so that load on the machine hits them alike; the ratio to ``python -c "import
+mujoco"`` in the same run is the figure to compare across machines (issue 19 goal 2: on a quiet
+machine ``--version`` and a one-line bad-input error <= 0.3 s, the 1 s seed-004 PD run <= 1.5 s).
+
+* ``import mujoco``: the floor every run pays.
+* ``flexlink --version``.
+* a missing scenario file, and a scenario with an unknown key (each a one-line error, exit 2).
+* ``flexlink run scenarios/seed004_single_link_pd_chain.toml --duration 1 --metrics <tmp>``:
+  the seed-004 hub PD experiment, 1 s, everything included (start-up, build, run, metrics).
+
+    python benchmarks/startup.py [--repeat 5] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "scenarios" / "seed004_single_link_pd_chain.toml"
+# the console script a user runs, beside this interpreter (else the module)
+_SCRIPT = Path(sys.executable).parent / "flexlink"
+FLEXLINK = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "flexlink.cli"]
+
+
+def cases(folder: Path) -> dict[str, tuple[list[str], int]]:
+    """Name -> (command, expected exit status)."""
+    bad = folder / "bad_key.toml"
+    bad.write_text(SCENARIO.read_text().replace("[simulation]\n", "[simulation]\nduraton = 1.0\n", 1))
+    return {
+        "import mujoco": ([sys.executable, "-c", "import mujoco"], 0),
+        "flexlink --version": ([*FLEXLINK, "--version"], 0),
+        "run: missing file": ([*FLEXLINK, "run", str(folder / "nonexistent.toml")], 2),
+        "run: unknown key": ([*FLEXLINK, "run", str(bad)], 2),
+        "run seed-004 PD, 1 s": ([*FLEXLINK, "run", str(SCENARIO), "--duration", "1",
+                                  "--metrics", str(folder / "m.json")], 0),
+    }
+
+
+def wall(command: list[str], expected: int) -> float:
+    start = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT)
+    elapsed = time.perf_counter() - start
+    if done.returncode != expected:
+        raise SystemExit(f"{' '.join(command)}: exit {done.returncode}, expected {expected}\n{done.stderr}")
+    return elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5, help="Fresh processes per case (median).")
+    parser.add_argument("--json", action="store_true", help="Print JSON.")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        todo = cases(Path(tmp))
+        times: dict[str, list[float]] = {name: [] for name in todo}
+        for name, (command, expected) in todo.items():  # warm the file cache, untimed
+            wall(command, expected)
+        for _ in range(args.repeat):
+            for name, (command, expected) in todo.items():
+                times[name].append(wall(command, expected))
+    median = {name: statistics.median(t) for name, t in times.items()}
+    floor = median["import mujoco"]
+    if args.json:
+        print(json.dumps({"repeat": args.repeat, "median_s": median,
+                          "ratio_to_import_mujoco": {k: v / floor for k, v in median.items()}}))
+        return
+    print(f"{'case':24s} {'median s':>9s} {'min s':>7s} {'/ import mujoco':>16s}   ({args.repeat} fresh processes)")
+    for name, t in times.items():
+        print(f"{name:24s} {median[name]:9.3f} {min(t):7.3f} {median[name] / floor:16.2f}")
+
+
+if __name__ == "__main__":
+    main()
