@@ -324,9 +324,10 @@ class Task:
     save: Path | None = None
 
 
-def run(task: Task) -> RunData:
+def run(task: Task, rigs: dict | None = None) -> RunData:
     """Run one task (``runner.run_one``, never raising for a bad scenario: the record says):
-    the worker of ``compare`` and ``sweep``."""
+    the worker of ``compare`` and ``sweep``; ``rigs``: the worker's built rigs, to reuse
+    (``run_one``)."""
     from flexlink.runner import run_one
 
     watch = None
@@ -339,7 +340,7 @@ def run(task: Task) -> RunData:
                 yield recorder
 
     return RunData(task.name, run_one(task.path, task.overrides, task.duration, task.seed, watch=watch,
-                                      modes=task.modes))
+                                      modes=task.modes, rigs=rigs))
 
 
 @dataclass(frozen=True)

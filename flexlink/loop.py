@@ -31,7 +31,7 @@ import numpy as np
 
 from flexlink import divergence
 from flexlink import scenario as scenario_mod
-from flexlink.assembly import assemble
+from flexlink.assembly import assemble, same_rig
 from flexlink.bus import ClockLog, Layout, Result, Series, Wires
 from flexlink.instruments import readout
 from flexlink.runners import Commands, runner
@@ -49,11 +49,16 @@ class Experiment:
     """A rig with its instruments and controllers wired to one signal bus, ready to run: the
     facade over the assembly (``flexlink.assembly``), the bus layout (``flexlink.bus``), the
     schedule (``flexlink.schedule``), the stepping (``flexlink.stepping``), the readout
-    (``flexlink.instruments.readout``) and the runners (``flexlink.runners``)."""
+    (``flexlink.instruments.readout``) and the runners (``flexlink.runners``).
 
-    def __init__(self, scenario: Scenario):
+    ``reuse``: an experiment whose rig and instruments this one takes where its scenario
+    differs only in controllers and seed (``assembly.same_rig``; ``reused`` says whether it
+    did), making only its controllers; that experiment must not run again."""
+
+    def __init__(self, scenario: Scenario, reuse: Experiment | None = None):
         self._scenario = scenario
-        self._parts = parts = assemble(scenario)
+        self.reused = reuse is not None and same_rig(reuse.scenario, scenario)
+        self._parts = parts = assemble(scenario, reuse._parts if self.reused else None)
         self._dt, self._data = parts.rig.model.opt.timestep, parts.rig.data
         channels = {name: sensor.channel_names() for name, sensor in parts.sensors.items()}
         wires = {name: Wires(c.inputs, c.config.outputs, c.output_names()) for name, c in parts.controllers.items()}

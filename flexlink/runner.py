@@ -109,26 +109,36 @@ class Watchers(Watcher):
 def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | None = None,
             seed: int | None = None, *,
             watch: Callable[[Experiment], AbstractContextManager[Watcher | None]] | None = None,
-            wall_limit_s: float | None = None, modes: int = 0) -> RunRecord:
+            wall_limit_s: float | None = None, modes: int = 0, rigs: dict | None = None) -> RunRecord:
     """Build and run the scenario at ``path`` with ``--set`` style ``overrides`` for
     ``duration`` [s] (default: the scenario's) with ``seed`` (default: ``simulation.seed``).
     ``watch(experiment)`` may open a context that yields a ``Watcher`` for the run. A duration
     that takes no step, or an estimated wall time beyond ``wall_limit_s`` (``flexlink.budget``;
     None: no limit), is "invalid"; a run that diverges is "diverged" (``flexlink.divergence``).
     With ``modes`` > 0 the record holds each link's bending frequencies (``LinkModes``: the first
-    ``modes`` of the model, at least the link's own ``modes``; 0: no modal analysis)."""
-    from flexlink import budget, metrics  # the run's layers load with the first run, not with the CLI
-    from flexlink.divergence import DivergenceError
-    from flexlink.loop import Experiment
+    ``modes`` of the model, at least the link's own ``modes``; 0: no modal analysis).
+    ``rigs`` (a sweep worker's, by scenario file): the experiment last built from ``path`` is
+    taken over where this run differs from it only in controllers and seed (``Experiment``'s
+    ``reuse``: bit for bit a fresh build's run), and this run's experiment kept there."""
+    from flexlink import scenario as scenario_mod
 
     start = time.perf_counter()
     record = RunRecord(source=str(path), overrides=list(overrides), status="ok")
     try:
-        exp = Experiment.from_file(path, list(overrides))
+        scenario = scenario_mod.load(path, list(overrides))
+        # the run's layers load once the scenario is valid: a bad file fails fast
+        from flexlink.loop import Experiment
+
+        exp = Experiment(scenario, reuse=None if rigs is None else rigs.pop(str(path), None))
+        if rigs is not None:
+            rigs[str(path)] = exp
     except ScenarioError as exc:
         return _ended(record, str(exc), start)
     except (ValueError, ArithmeticError) as exc:
         return _ended(record, _model_error(path, exc), start)
+    from flexlink import budget, metrics
+    from flexlink.divergence import DivergenceError
+
     sim = exp.scenario.simulation
     record.scenario, record.paper = exp.scenario.name, exp.scenario.paper
     record.duration = sim.duration if duration is None else duration

@@ -30,7 +30,8 @@ seed. A kept metric is a name of ``flexlink.metrics`` or a single-run metric tab
 t1 = 4 }``), its column named by its label.
 
 Each run is ``flexlink.evaluation.run`` (``runner.run_one(scenario, overrides, duration, seed)``)
-on a worker (``evaluation.in_processes``, or Dask); its row holds the run's index, a ``run_id``,
+on a worker (``evaluation.in_processes``, or Dask; a worker's point that changes only controllers
+or the seed from its previous one runs on the rig already built, ``execute``); its row holds the run's index, a ``run_id``,
 the variant, the parameters, the kept metrics, status, error text, wall time, git commit and code version. The ``run_id`` is a SHA-256 of the scenario
 file's text, the overrides, duration, seed, the kept metrics and the code version (a hash of the
 package's sources and the arms' models), so rerunning a sweep into the same table runs only the
@@ -49,7 +50,7 @@ import subprocess
 import tomllib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, partial
 from pathlib import Path
 from typing import Annotated, Any, Union
 
@@ -391,12 +392,17 @@ def _case(source: Path, spec: SweepSpec, reproduction, variant: Variant, key: st
 
 
 # ---- running one point (on a worker) -----------------------------------------------------------
-def execute(run: Run) -> dict:
-    """Run one point (``evaluation.run``) and return its row; never raises (a failure is a row)."""
+_RIGS: dict = {}  # a worker's last built experiment by scenario file (``runner.run_one``'s rigs)
+
+
+def execute(run: Run, reuse: bool = True) -> dict:
+    """Run one point (``evaluation.run``) and return its row; never raises (a failure is a row).
+    With ``reuse``, a point that differs from the worker's previous one of its scenario file
+    only in controllers and seed runs on the rig already built (bit for bit a fresh build's row)."""
     metrics: dict[str, Any] = dict.fromkeys(run.metric_names)
     try:
         data = evaluation.run(evaluation.Task(run.variant, run.path, run.overrides, run.duration, run.seed,
-                                              evaluation.modes_needed(run.metrics)))
+                                              evaluation.modes_needed(run.metrics)), _RIGS if reuse else None)
         record = data.record
         status, error, wall = record.status, record.error, record.wall_s
         if status == "ok":  # a metric the run has no value for (or does not compute) is null
@@ -421,22 +427,22 @@ def row(run: Run, metrics: dict, status: str, error: str | None, wall_s: float) 
 
 
 # ---- backends: run points, yield rows as they finish ----------------------------------------------
-def local_pool(workers: int) -> Callable[[list[Run]], Iterator[dict]]:
+def local_pool(workers: int, reuse: bool = True) -> Callable[[list[Run]], Iterator[dict]]:
     """A process pool of ``workers`` processes (``evaluation.in_processes``); a point whose
-    worker died is an error row."""
+    worker died is an error row. ``reuse``: rigs reused across a worker's points (``execute``)."""
 
     def backend(runs: list[Run]) -> Iterator[dict]:
-        for run, done in evaluation.in_processes(execute, runs, workers):
+        for run, done in evaluation.in_processes(partial(execute, reuse=reuse), runs, workers):
             if isinstance(done, evaluation.WorkerDied):
                 done = row(run, dict.fromkeys(run.metric_names), "error", done.reason, float("nan"))
             yield done
     return backend
 
 
-def dask_cluster(address: str, workers: int) -> Callable[[list[Run]], Iterator[dict]]:
+def dask_cluster(address: str, workers: int, reuse: bool = True) -> Callable[[list[Run]], Iterator[dict]]:
     """dask.distributed: a ``LocalCluster`` of ``workers`` single-threaded processes for
     ``address == "local"``, else the scheduler at ``address`` (its workers need flexlink
-    installed and the scenario files at the same absolute paths)."""
+    installed and the scenario files at the same absolute paths); ``reuse`` as ``local_pool``'s."""
 
     def backend(runs: list[Run]) -> Iterator[dict]:
         from dask.distributed import Client, LocalCluster, as_completed
@@ -449,7 +455,7 @@ def dask_cluster(address: str, workers: int) -> Callable[[list[Run]], Iterator[d
         try:
             with Client(cluster) as client:
                 client.run(evaluation.warm)
-                futures = client.map(execute, runs, pure=False)
+                futures = client.map(execute, runs, pure=False, reuse=reuse)
                 for future in as_completed(futures):
                     yield future.result()
         finally:

@@ -16,7 +16,7 @@ import pytest
 from conftest import SCENARIOS
 from typer.testing import CliRunner
 
-from flexlink import cli, sweep
+from flexlink import cli, runner, sweep
 from flexlink.scenario import apply_overrides
 
 PD = SCENARIOS / "seed004_single_link_pd_chain.toml"
@@ -335,3 +335,30 @@ def test_shipped_sweeps_load(tmp_path):
     for path in sorted((SCENARIOS.parent / "sweeps").glob("*.toml")):
         assert sweep.load(path).runs, path
         assert tomllib.loads(path.read_text())["metrics"]
+
+
+def test_a_point_that_changes_only_controllers_or_the_seed_reuses_the_rig_bit_for_bit(tmp_path):
+    """A worker keeps the rig it built: a point whose overrides touch only controllers or the
+    seed runs on it (the experiment reset, its controllers made anew) and gives the row of a
+    fresh build to the last bit; a point that changes a link builds its own rig."""
+    s = sweep.load(write(tmp_path, f"""
+scenario = "{PD}"
+duration = 0.05
+metrics = ["vibration.tip_accel.y.rms", "effort.drive.peak", "vibration.tip_accel.y.peaks_hz"]
+[parameters]
+"links.beam.elements" = [10, 12]
+"controllers.hub_pd.kp" = [1.5, 2.0]
+"simulation.seed" = [0, 1]
+"""))
+    fresh = [sweep.execute(r, reuse=False) for r in s.runs]
+    reused = [sweep.execute(r) for r in s.runs]
+    assert all(r["status"] == "ok" for r in fresh)
+    assert without_wall(reused) == without_wall(fresh)
+    rigs: dict = {}
+    took = []
+    for r in s.runs:
+        runner.run_one(r.path, r.overrides, r.duration, r.seed, rigs=rigs)
+        took.append(rigs[r.path].reused)
+    elements = [r.params["links.beam.elements"] for r in s.runs]
+    # the first point of each element count builds; the others take its rig
+    assert took == [i > 0 and elements[i] == elements[i - 1] for i in range(len(s.runs))]
