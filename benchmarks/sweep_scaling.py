@@ -10,8 +10,12 @@ into a fresh table, on the process pool and on a Dask LocalCluster with 1 and 2 
 * Overhead per run: the steady time per row of one worker against the mean ``wall_s`` of the
   same rows (``run_one`` timed inside the worker): dispatch, pickling, the table rewritten
   after each row and the progress callback; and against ``run_one`` called in this process.
+* Rig reuse: the same sweep (it changes only a controller gain) on one worker of the process
+  pool with every row building its rig (``local_pool(1, reuse=False)``, as before issue 19)
+  and with the worker's rig reused (``sweep.execute``), ``--repeat`` times interleaved, best
+  steady rows per second of each; ``--reuse-only`` stops there.
 
-    python benchmarks/sweep_scaling.py [--runs 8] [--duration 1.0]
+    python benchmarks/sweep_scaling.py [--runs 8] [--duration 1.0] [--repeat 2] [--reuse-only]
 """
 
 from __future__ import annotations
@@ -62,11 +66,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=8)
     parser.add_argument("--duration", type=float, default=1.0)
+    parser.add_argument("--repeat", type=int, default=2, help="Interleaved repetitions of the rig-reuse comparison.")
+    parser.add_argument("--reuse-only", action="store_true", help="Only the rig-reuse comparison.")
     args = parser.parse_args()
     n = args.runs
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         s = sweep_file(folder, n, args.duration)
+        best: dict[bool, float] = {False: 0.0, True: 0.0}
+        for _ in range(args.repeat):
+            for reuse in (False, True):
+                _, t, _ = timed(s, sweep.local_pool(1, reuse=reuse), folder / "r.parquet")
+                best[reuse] = max(best[reuse], (n - 1) / (t[-1] - t[0]))
+        print(f"rig reuse, 1 worker, {n} rows of a controller-gain sweep ({args.duration:g} s runs): steady "
+              f"{best[False]:.3f} rows/s building every rig, {best[True]:.3f} rows/s reusing it "
+              f"(x{best[True] / best[False]:.2f}; best of {args.repeat} interleaved)")
+        if args.reuse_only:
+            return
         run_one(s.runs[0].path, s.runs[0].overrides, s.runs[0].duration)  # warm-up
         start = time.perf_counter()
         for r in s.runs:

@@ -63,18 +63,28 @@ def test_assembly_reference_is_the_analytic_solution_in_classical_cases(name):
 
 def test_lsm_two_link_shoulder_decouples_at_a_right_angle_elbow():
     """At a 90 deg elbow the shoulder moves the elbow along the outer link, which bending cannot
-    load to first order: the assembly's modes are the elbow-on-a-fixed-axis (one-link) ones. At
-    45 deg the shoulder takes part and mode 1 rises; the model follows the reference there too."""
+    load to first order: the assembly's modes are the elbow-on-a-fixed-axis (one-link) ones."""
     right = build("seed002_lsm_two_link_pd_chain")
     one_link = build("seed002_lsm_one_link_pd_chain")
     np.testing.assert_allclose(assembly_modes(right, "outer")[:3], analytic_hz(one_link, "outer", 3), rtol=2e-6)
-    oblique = build("seed002_lsm_two_link_pd_chain", "arm.elbow_deg=45")
-    reference = assembly_modes(oblique, "outer")[:3]
-    assert reference[0] > 1.01 * analytic_hz(one_link, "outer", 1)[0]
-    table = mode_table(oblique, "outer", 3)
-    assert table["reference_hz"] == pytest.approx(reference.tolist(), rel=1e-12)
-    assert np.all(np.abs(table["error_pct"]) < 0.5), table["error_pct"]
-    assert table["analytic_hz"] is None and table["analytic_case"].startswith("none")
+
+
+def test_lsm_two_link_modes_where_the_shoulder_takes_part():
+    """At 45 deg and with the links in line (0 deg) the shoulder moves the elbow across the outer
+    link (by L_1 theta_s cos(elbow angle)): the free shoulder takes part and mode 1 rises above
+    the one-link one, the more the straighter the arm; the model follows the FE reference of the
+    assembly (no analytic case) within the chain's 0.5 % there too."""
+    one_link = analytic_hz(build("seed002_lsm_one_link_pd_chain"), "outer", 1)[0]
+    first = []
+    for elbow_deg in (45, 0):
+        rig = build("seed002_lsm_two_link_pd_chain", f"arm.elbow_deg={elbow_deg}")
+        reference = assembly_modes(rig, "outer")[:3]
+        table = mode_table(rig, "outer", 3)
+        assert table["reference_hz"] == pytest.approx(reference.tolist(), rel=1e-12)
+        assert np.all(np.abs(table["error_pct"]) < 0.5), (elbow_deg, table["error_pct"])
+        assert table["analytic_hz"] is None and table["analytic_case"].startswith("none")
+        first.append(reference[0])
+    assert first[1] > first[0] > 1.01 * one_link, (first, one_link)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
