@@ -35,9 +35,12 @@ class Registry:
         return decorate
 
     def _entry_points(self) -> dict:
-        """The group's entry points by kind name (read once; none is loaded)."""
+        """The group's entry points by kind name, the first of a name winning (read once; none
+        is loaded)."""
         if self._points is None:
-            self._points = {ep.name: ep for ep in entry_points(group=self.group)}
+            self._points = {}
+            for ep in entry_points(group=self.group):
+                self._points.setdefault(ep.name, ep)
         return self._points
 
     def kinds(self) -> list[str]:
