@@ -9,7 +9,7 @@ import textwrap
 
 from conftest import SCENARIOS
 
-HEAVY = ["mujoco", "scipy", "scipy.interpolate", "scipy.signal", "control", "rerun", "matplotlib", "dask",
+HEAVY = ["numpy", "mujoco", "scipy", "scipy.interpolate", "scipy.signal", "control", "rerun", "matplotlib", "dask",
          "pyarrow"]
 
 SCRIPT = textwrap.dedent("""
@@ -43,7 +43,7 @@ def test_cli_error_and_pd_build_import_only_what_they_use():
     seen = json.loads(out.stdout.splitlines()[-1])
     assert seen["cli"] == []  # --version and argument errors: no numerics at all
     assert seen["error"].endswith("simulation.duraton: unknown key")
-    assert seen["bad key"] == ["mujoco"]  # the kinds' configs validate without scipy
+    assert seen["bad key"] == ["mujoco", "numpy"]  # the kinds' configs validate without scipy
     # the PD build: no python-control, plotting, recording or sweep machinery
     assert not set(seen["build"]) & {"control", "rerun", "matplotlib", "dask", "pyarrow", "scipy.signal"}
     # only the kinds the scenario names are loaded: rotary arm, pid controller
