@@ -385,6 +385,8 @@ def frf_h1(t, x, y, segment: float | None = None) -> tuple[np.ndarray, np.ndarra
     (a finished transient: a sweep and its ring-down); otherwise Hann segments of ``segment``
     seconds, half-overlapping, each linearly detrended (Welch averaging, for a steady random
     excitation)."""
+    import scipy.signal
+
     x, y = np.asarray(x, float), np.asarray(y, float)
     fs = 1.0 / (t[1] - t[0])
     if segment is None:
