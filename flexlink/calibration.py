@@ -1,4 +1,5 @@
-"""Model updating: fit a scenario's physical parameters to a rig's measured modes.
+"""Model updating: fit a scenario's physical parameters to a rig's measured modes and
+frequency responses.
 
 A target file names the measured data (natural frequencies of a link's in-plane bending modes
 by mode number, each with its uncertainty; optionally their damping ratios) and the free
@@ -15,6 +16,13 @@ uncertainty, never by their own spread: a fit that leaves residuals beyond it sa
 A parameter is *not determined by the data* when its +-2 sigma interval is wider than its
 bounds (4 sigma_theta > theta_max - theta_min): then the data could move it anywhere it is
 allowed to go, whatever value the optimiser stopped at.
+
+Frequency-response data (``[[response]]``: gains, optionally phases, between an actuator's
+command and a sensor channel at given frequencies) are compared with the rig's linearisation
+(``flexlink.lti.linearize``, what ``flexlink lti`` gives: exact for the linear model, the
+electrical chain's gain and filters included) evaluated at j omega. A gain's residual is taken
+on a log scale, r = ln(|H_model| / |H|) / u (u the relative uncertainty: near a resonance gains
+span decades), a phase's wrapped to (-180, 180] deg, r = (angle H_model - angle H) / sigma.
 """
 
 from __future__ import annotations
@@ -31,8 +39,8 @@ import scipy.linalg
 import scipy.optimize
 from pydantic import Field, ValidationError, model_validator
 
+from flexlink import lti, validation
 from flexlink import scenario as scenario_mod
-from flexlink import validation
 from flexlink.errors import ScenarioError, keyed
 from flexlink.loop import Experiment
 
@@ -56,18 +64,47 @@ class Measured(scenario_mod.Strict):
 
     @model_validator(mode="after")
     def _lengths(self):
-        n = len(self.modes)
-        if len(set(self.modes)) != n:
+        if len(set(self.modes)) != len(self.modes):
             raise ValueError("modes must be different mode numbers")
-        for key in ("frequencies_hz", "uncertainty_pct", "damping_ratios", "damping_uncertainty_pct"):
-            value = getattr(self, key)
-            if isinstance(value, list) and len(value) != n:
-                raise ValueError(f"{key} has {len(value)} values for {n} modes")
+        _check_lengths(self, ("frequencies_hz", "uncertainty_pct", "damping_ratios", "damping_uncertainty_pct"),
+                       len(self.modes), "modes")
         return self
 
     def each(self, key: str) -> np.ndarray:
-        value = getattr(self, key)
-        return np.broadcast_to(np.asarray(value, float), (len(self.modes),))
+        return np.broadcast_to(np.asarray(getattr(self, key), float), (len(self.modes),))
+
+
+def _check_lengths(table, keys, n: int, what: str) -> None:
+    """Each of the table's ``keys`` that is a list has n values (one per mode or frequency)."""
+    for key in keys:
+        value = getattr(table, key)
+        if isinstance(value, list) and len(value) != n:
+            raise ValueError(f"{key} has {len(value)} values for {n} {what}")
+
+
+class Response(scenario_mod.Strict):
+    """A measured frequency response from an actuator's command (``input``) to a sensor
+    channel (``output``, as ``flexlink lti`` names them): gains |H| [the channel's unit per the
+    command's] at ``frequencies_hz`` with a relative standard uncertainty [%] (one for all or
+    one each); optionally phases [deg] with a standard uncertainty [deg]."""
+
+    input: str
+    output: str
+    frequencies_hz: Annotated[list[Positive], Field(min_length=1)]
+    gain: list[Positive]
+    uncertainty_pct: Positive | list[Positive]
+    phase_deg: list[float] | None = None
+    phase_uncertainty_deg: Positive | list[Positive] = 5.0
+    source: str
+
+    @model_validator(mode="after")
+    def _lengths(self):
+        _check_lengths(self, ("gain", "uncertainty_pct", "phase_deg", "phase_uncertainty_deg"),
+                       len(self.frequencies_hz), "frequencies")
+        return self
+
+    def each(self, key: str) -> np.ndarray:
+        return np.broadcast_to(np.asarray(getattr(self, key), float), (len(self.frequencies_hz),))
 
 
 class Free(scenario_mod.Strict):
@@ -101,9 +138,16 @@ class Target(scenario_mod.Strict):
     """``fixed``: scenario keys set before the fit and kept (the model the data are fitted
     with, e.g. a tip body where the base has a free tip); ``free``: the fitted ones."""
 
-    measured: Annotated[list[Measured], Field(min_length=1)]
+    measured: list[Measured] = []
+    response: list[Response] = []
     free: Annotated[dict[str, Free], Field(min_length=1)]
     fixed: dict[str, Any] = {}
+
+    @model_validator(mode="after")
+    def _some_data(self):
+        if not self.measured and not self.response:
+            raise ValueError("give measured data: [[measured]] (modes) or [[response]] (a frequency response)")
+        return self
 
 
 def load_target(path: str | Path) -> Target:
@@ -140,12 +184,13 @@ class Fit:
     evaluations: int
 
     @property
-    def residuals_pct(self) -> list[float]:
-        return [100.0 * (r["after"] / r["measured"] - 1.0) for r in self.rows]
+    def residuals_pct(self) -> list[float | None]:
+        """model / measured - 1 [%] per datum (None for a phase: its residual in degrees is in ``rows``)."""
+        return [None if r["quantity"] == "phase_deg" else 100.0 * (r["after"] / r["measured"] - 1.0) for r in self.rows]
 
     @property
     def normalised(self) -> np.ndarray:
-        return np.array([(r["after"] - r["measured"]) / r["sigma"] for r in self.rows])
+        return normalised_residuals(self.rows, [r["after"] for r in self.rows])
 
     @property
     def beyond_uncertainty(self) -> list[dict]:
@@ -168,8 +213,8 @@ class Fit:
 
 class Model:
     """The fast model of a scenario with values for the free keys: its rig's bending modes
-    (instruments attached, no controllers), at the timestep the base scenario chose (the
-    modes do not depend on it; choosing it is most of a build's cost)."""
+    (instruments attached, no controllers) and, for response data, its linearisation, at the
+    timestep the base scenario chose (neither depends on it; choosing it is most of a build's cost)."""
 
     def __init__(self, scenario_path: str | Path, target: Target, target_source: str):
         self.path, self.target, self.target_source = Path(scenario_path), target, target_source
@@ -186,6 +231,15 @@ class Model:
             count = len(base.rig.bending_modes(m.link)[1])
             if max(m.modes) > count:
                 raise keyed(target_source, f"measured[{k}].modes", f"link {m.link!r} has {count} in-plane bending modes")
+        for k, r in enumerate(target.response):
+            if r.input not in base.actuators:
+                raise keyed(target_source, f"response[{k}].input", f"no actuator {r.input!r} in {self.path} "
+                            f"(actuators: {', '.join(base.actuators) or 'none'})")
+            if r.output not in base.channels:
+                raise keyed(target_source, f"response[{k}].output", f"no sensor channel {r.output!r} in {self.path} "
+                            f"(channels: {', '.join(base.channels) or 'none'})")
+        self.inputs = list(dict.fromkeys(r.input for r in target.response))
+        self.outputs = list(dict.fromkeys(r.output for r in target.response))
 
     def _experiment(self, data: dict) -> Experiment:
         return Experiment(scenario_mod.validate(data, str(self.path)))
@@ -218,11 +272,12 @@ class Model:
 
     def predict(self, values: dict[str, float]) -> np.ndarray:
         """The model's value of every datum, in the target's order (frequencies, then damping
-        ratios, per measured table)."""
+        ratios, per measured table; then gains, then phases [deg], per response table)."""
         data = self.data(values)
         scenario_mod.assign(data, ["simulation", "dt"], self.dt, self.target_source, "simulation.dt")
         try:
-            rig = self._experiment(data).rig
+            experiment = self._experiment(data)
+            rig = experiment.rig
         except ScenarioError as exc:
             problem = str(exc).splitlines()[0].split(": ", 1)[-1]
             raise keyed(self.target_source, "free", f"the scenario with {_listed(values)} is not valid: {problem} "
@@ -234,6 +289,14 @@ class Model:
             out += list(modes.hz[idx])
             if m.damping_ratios is not None:
                 out += list(modes.damping_ratio[idx])
+        if self.target.response:
+            sys = lti.linearize(experiment, self.inputs, self.outputs)
+            for r in self.target.response:
+                i, o = self.inputs.index(r.input), self.outputs.index(r.output)
+                h = np.array([lti.response(sys, 2.0 * np.pi * f)[o, i] for f in r.frequencies_hz])
+                out += list(np.abs(h))
+                if r.phase_deg is not None:
+                    out += list(np.degrees(np.angle(h)))
         return np.array(out)
 
 
@@ -251,7 +314,57 @@ def _data_rows(target: Target) -> list[dict]:
             for mode, z, u in zip(m.modes, m.damping_ratios, m.each("damping_uncertainty_pct")):
                 rows.append({"link": m.link, "mode": mode, "quantity": "damping_ratio", "measured": z,
                              "sigma": float(z * u / 100.0), "source": m.source})
+    for r in target.response:
+        pair = {"input": r.input, "output": r.output}
+        for f, g, u in zip(r.frequencies_hz, r.gain, r.each("uncertainty_pct")):
+            rows.append(pair | {"frequency_hz": f, "quantity": "gain", "measured": g, "sigma": float(g * u / 100.0),
+                                "source": r.source})
+        if r.phase_deg is not None:
+            for f, p, u in zip(r.frequencies_hz, r.phase_deg, r.each("phase_uncertainty_deg")):
+                rows.append(pair | {"frequency_hz": f, "quantity": "phase_deg", "measured": p, "sigma": float(u),
+                                    "source": r.source})
     return rows
+
+
+def normalised_residuals(rows: list[dict], values: np.ndarray) -> np.ndarray:
+    """(value - measured) / sigma of each datum; a gain's ln(value / measured) / (sigma / measured),
+    a phase difference wrapped to (-180, 180] deg (module docstring)."""
+    quantity = np.array([r["quantity"] for r in rows])
+    measured, sigma = np.array([r["measured"] for r in rows]), np.array([r["sigma"] for r in rows])
+    values = np.asarray(values, float)
+    gain, phase = quantity == "gain", quantity == "phase_deg"
+    diff = values - measured
+    diff[phase] = 180.0 - np.mod(180.0 - diff[phase], 360.0)
+    z = diff / sigma
+    z[gain] = np.log(values[gain] / measured[gain]) / (sigma[gain] / measured[gain])
+    return z
+
+
+def from_residuals(rows: list[dict], z: np.ndarray) -> np.ndarray:
+    """The values whose ``normalised_residuals`` are z (a phase: the one nearest the measured)."""
+    measured, sigma = np.array([r["measured"] for r in rows]), np.array([r["sigma"] for r in rows])
+    gain = np.array([r["quantity"] == "gain" for r in rows])
+    return np.where(gain, measured * np.exp(z * sigma / measured), measured + z * sigma)
+
+
+def label(row: dict) -> str:
+    """A datum's name: ``beam mode 2 f``, ``shaker -> tip.y gain at 3.1 Hz``."""
+    if "input" in row:
+        return f"{row['input']} -> {row['output']} {row['quantity'].removesuffix('_deg')} at {row['frequency_hz']:.4g} Hz"
+    return f"{row['link']} mode {row['mode']} " + ("f" if row["quantity"] == "frequency_hz" else "zeta")
+
+
+def _uncertainty_text(row: dict) -> str:
+    if row["quantity"] == "phase_deg":
+        return f"{row['sigma']:.3g} deg"
+    return f"{100 * row['sigma'] / row['measured']:.3g} %"
+
+
+def _residual_text(row: dict) -> str:
+    """The fitted model's residual: relative [%], a phase's in degrees."""
+    if row["quantity"] == "phase_deg":
+        return f"{row['after'] - row['measured']:+.2f} deg"
+    return f"{100 * (row['after'] / row['measured'] - 1):+.2f} %"
 
 
 def covariance(J: np.ndarray) -> np.ndarray:
@@ -279,7 +392,6 @@ def calibrate(scenario_path: str | Path, target_path: str | Path, target: Target
     for key, free in zip(keys, frees):  # each key on its own, so that an error names it
         model.check(key, model.initial(key, free))
     rows = _data_rows(target)
-    measured, sigma = np.array([r["measured"] for r in rows]), np.array([r["sigma"] for r in rows])
     theta0 = np.array([f.to_theta(model.initial(k, f)) for k, f in zip(keys, frees)])
     lo = np.array([f.to_theta(f.min) for f in frees])
     hi = np.array([f.to_theta(f.max) for f in frees])
@@ -290,9 +402,9 @@ def calibrate(scenario_path: str | Path, target_path: str | Path, target: Target
 
     def residuals(theta):
         evaluations[0] += 1
-        return (model.predict(values(theta)) - measured) / sigma
+        return normalised_residuals(rows, model.predict(values(theta)))
 
-    before = measured + sigma * residuals(theta0)
+    before = from_residuals(rows, residuals(theta0))
     # forward differences of 1e-4 (relative, in theta): the modes come from a finite-difference
     # linearisation whose rounding (~1e-9 relative) swamps scipy's default step (~1e-8)
     result = scipy.optimize.least_squares(residuals, np.clip(theta0, lo, hi), bounds=(lo, hi), x_scale="jac",
@@ -303,7 +415,7 @@ def calibrate(scenario_path: str | Path, target_path: str | Path, target: Target
     stderr = np.array([v * s if f.scale == "log" else s for f, v, s in zip(frees, fitted, sd_theta)])
     with np.errstate(invalid="ignore", divide="ignore"):
         correlation = cov / np.outer(sd_theta, sd_theta)
-    after = measured + sigma * result.fun
+    after = from_residuals(rows, result.fun)
     for r, b, a in zip(rows, before, after):
         r["before"], r["after"] = float(b), float(a)
     return Fit(keys=keys, values=fitted, fixed=dict(target.fixed), stderr=stderr, correlation=correlation, rows=rows,
@@ -337,15 +449,13 @@ def overlay(fit: Fit, scenario_path: str | Path, target_path: str | Path, output
     correlations, the residuals and the warnings."""
     rel = Path(os.path.relpath(Path(scenario_path).resolve(), Path(output).resolve().parent))
     lines = [f"# Calibrated rig: {Path(scenario_path).name} fitted to {Path(target_path).name} by bounded least",
-             "# squares on the model's bending modes (flexlink.calibration). Standard errors from the Jacobian,",
+             "# squares on the model's bending modes" + (" and linearisation" if any("input" in r for r in fit.rows) else "")
+             + " (flexlink.calibration). Standard errors from the Jacobian,",
              "# scaled by the data's stated uncertainty.", "#", "# data (measured +- 1 sigma: model before -> after, residual):"]
-    for r in fit.rows:
-        unit = " Hz" if r["quantity"] == "frequency_hz" else ""
-        what = "f" if r["quantity"] == "frequency_hz" else "zeta"
-        z = (r["after"] - r["measured"]) / r["sigma"]
-        lines.append(f"#   {r['link']} mode {r['mode']} {what} = {r['measured']:.6g} +- {r['sigma']:.3g}{unit}: "
-                     f"{r['before']:.6g} -> {r['after']:.6g}{unit} ({100 * (r['after'] / r['measured'] - 1):+.2f} %, "
-                     f"{z:+.2f} sigma)   [{r['source']}]")
+    for r, z in zip(fit.rows, fit.normalised):
+        unit = {"frequency_hz": " Hz", "phase_deg": " deg"}.get(r["quantity"], "")
+        lines.append(f"#   {label(r)} = {r['measured']:.6g} +- {r['sigma']:.3g}{unit}: "
+                     f"{r['before']:.6g} -> {r['after']:.6g}{unit} ({_residual_text(r)}, {z:+.2f} sigma)   [{r['source']}]")
     lines += ["#", "# fitted (value +- standard error; scale; bounds):"]
     for k, v, s, scale, (a, b) in zip(fit.keys, fit.values, fit.stderr, fit.scales, fit.bounds):
         lines.append(f"#   {k} = {v:.6g} +- {s:.3g} ({scale}; [{a:g}, {b:g}])")
@@ -355,9 +465,8 @@ def overlay(fit: Fit, scenario_path: str | Path, target_path: str | Path, output
             lines.append("#   " + " ".join(f"{c:+.3f}" if np.isfinite(c) else "   n/a" for c in fit.correlation[i]) + f"  {k}")
     lines.append(f"# chi-square {float(np.sum(fit.normalised ** 2)):.4g} over {len(fit.rows)} data, {len(fit.keys)} parameters")
     for r in fit.beyond_uncertainty:
-        lines.append(f"# WARNING: {r['link']} mode {r['mode']} {r['quantity']}: residual "
-                     f"{100 * (r['after'] / r['measured'] - 1):+.2f} % lies beyond the data's uncertainty "
-                     f"({100 * r['sigma'] / r['measured']:.3g} %): no parameter set within the bounds fits it")
+        lines.append(f"# WARNING: {label(r)}: residual {_residual_text(r)} lies beyond the data's uncertainty "
+                     f"({_uncertainty_text(r)}): no parameter set within the bounds fits it")
     for k in fit.unidentifiable:
         lines.append(f"# WARNING: {k}: the data do not determine it (+-2 sigma spans more than its bounds)")
     for k in fit.at_bounds:
@@ -371,16 +480,18 @@ def overlay(fit: Fit, scenario_path: str | Path, target_path: str | Path, output
 
 
 def plot(fit: Fit, path: str | Path) -> None:
-    """Measured data (+- 1 sigma) against the model before and after, relative to the data."""
+    """Measured data (+- 1 sigma) against the model before and after, relative to the data
+    (phases, whose residuals are in degrees, are left to the overlay's comments)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = [f"{r['link']}\nmode {r['mode']}" + ("" if r["quantity"] == "frequency_hz" else " zeta") for r in fit.rows]
-    x = np.arange(len(fit.rows))
-    rel = lambda key: np.array([100 * (r[key] / r["measured"] - 1) for r in fit.rows])
-    sig = np.array([100 * r["sigma"] / r["measured"] for r in fit.rows])
+    rows = [r for r in fit.rows if r["quantity"] != "phase_deg"]
+    labels = [f"gain\n{r['frequency_hz']:.4g} Hz" if "input" in r else label(r).replace(" ", "\n", 1) for r in rows]
+    x = np.arange(len(rows))
+    rel = lambda key: np.array([100 * (r[key] / r["measured"] - 1) for r in rows])
+    sig = np.array([100 * r["sigma"] / r["measured"] for r in rows])
     fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(x) + 2), 3.5))
     ax.errorbar(x, np.zeros(len(x)), yerr=sig, fmt="ks", label="measured +- 1 sigma")
     ax.plot(x, rel("before"), "o", color="0.6", label="model before")

@@ -205,7 +205,8 @@ def linearize(experiment, inputs: Sequence[str], outputs: Sequence[str], state=N
     at rest (or ``state``, see ``operating_point``), as a continuous-time ``control.StateSpace``
     with labelled inputs, outputs and states; the electrical chains' gain and filters in series
     (see the module docstring for what is left out). Open loop: the experiment's controllers
-    are not part of it (close loops on the result with python-control)."""
+    are not part of it (close loops on the result with python-control). python-control forbids
+    '.' in signal names: a channel ``tip.y`` (an accelerometer's axis) is labelled ``tip_y``."""
     if not inputs or not outputs:
         raise LinearizationError("give at least one input and one output")
     readers = []
@@ -214,11 +215,12 @@ def linearize(experiment, inputs: Sequence[str], outputs: Sequence[str], state=N
         readers.append(lambda data, s=sensor, k=k: np.atleast_1d(s.measure_linear(data))[k])
     A, B, C, D = jacobians(experiment, inputs, readers, state)
     names = state_names(experiment.rig.model)
-    plant = control.ss(A, B, C, D, inputs=list(inputs), outputs=[f"{o}:transducer" for o in outputs],
+    labels = [o.replace(".", "_") for o in outputs]
+    plant = control.ss(A, B, C, D, inputs=list(inputs), outputs=[f"{o}:transducer" for o in labels],
                        states=names)
     filters = [output_filter(channel(experiment, o)[0].chain_config()) for o in outputs]
     chain = control.ss(control.append(*[control.ss(f) for f in filters]))
-    filter_states = [f"{o}:filter{i}" for o, f in zip(outputs, filters) for i in range(control.ss(f).nstates)]
+    filter_states = [f"{o}:filter{i}" for o, f in zip(labels, filters) for i in range(control.ss(f).nstates)]
     A2, B2, C2, D2 = chain.A, chain.B, chain.C, chain.D
     # series: chain after plant, states [plant, filters]
     n, m = plant.nstates, chain.nstates
@@ -226,7 +228,7 @@ def linearize(experiment, inputs: Sequence[str], outputs: Sequence[str], state=N
     B_s = np.vstack([B, B2 @ D])
     C_s = np.hstack([D2 @ C, C2])
     D_s = D2 @ D
-    return control.ss(A_s, B_s, C_s, D_s, inputs=list(inputs), outputs=list(outputs), states=names + filter_states)
+    return control.ss(A_s, B_s, C_s, D_s, inputs=list(inputs), outputs=labels, states=names + filter_states)
 
 
 def reduce(sys: control.StateSpace, order: int) -> control.StateSpace:
