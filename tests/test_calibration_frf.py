@@ -36,13 +36,13 @@ def exact_modes(mass: float) -> analytic.Modes:
     return analytic.modes(spec.bare_beam(), analytic.Clamped(), analytic.TipBody(mass), TERMS)
 
 
-def accelerance(mass: float, hz, gain: float = 1.0) -> np.ndarray:
+def accelerance(mass: float, hz, gain: float = 1.0, zeta=ZETA) -> np.ndarray:
     """Tip acceleration per shaker command: A = -omega^2 gain sum_r phi_r(L)^2 / (omega_r^2 -
     omega^2 + 2 j zeta_r omega_r omega) (modal superposition, mass-normalised modes; Ewins 2000,
     Modal Testing, eq. 2.69 times -omega^2)."""
     m = exact_modes(mass)
     phi_tip = m.phi(np.array([0.5]))[:, 0]
-    zeta = np.array(ZETA + [ZETA[-1]] * (TERMS - len(ZETA)))
+    zeta = np.array(list(zeta) + [zeta[-1]] * (TERMS - len(zeta)))
     w = 2 * np.pi * np.asarray(hz, float)[:, None]
     return -w[:, 0] ** 2 * gain * np.sum(phi_tip**2 / (m.omega**2 - w**2 + 2j * zeta * m.omega * w), axis=1)
 
@@ -102,6 +102,21 @@ def test_recovers_tip_mass_and_force_constant_from_exact_frf(fit):
     assert fit.values == pytest.approx(hidden, rel=1e-3)
     assert np.all(np.abs(fit.values - hidden) < 2 * fit.stderr), (fit.values, fit.stderr)
     assert not fit.unidentifiable and not fit.beyond_uncertainty
+
+
+def test_recovers_a_damping_ratio_from_the_resonance_peak(rig_path):
+    """Gain and phase at mode 1's exact frequency and its half-power points f_1 (1 -+ zeta_1)
+    (Ewins 2000 sec. 4.3) of the exact FRF with zeta_1 = 0.8 % (the scenario's 0.5 %): the fit of
+    ``links.beam.damping_ratios.0`` recovers it within 0.5 % (measured 0.001 %)."""
+    zeta = [0.008, *ZETA[1:]]
+    f1 = exact_modes(0.01).hz[0]
+    hz = f1 * np.array([1 - zeta[0], 1.0, 1 + zeta[0]])
+    target = calibration.Target.model_validate({
+        "response": [response(hz, accelerance(0.01, hz, zeta=zeta))],
+        "free": {"links.beam.damping_ratios.0": {"min": 1e-3, "max": 0.05, "scale": "log"}}})
+    fit = calibration.calibrate(rig_path, "t.toml", target)
+    assert fit.values[0] == pytest.approx(zeta[0], rel=5e-3)
+    assert abs(fit.values[0] - zeta[0]) < 2 * fit.stderr[0] and not fit.beyond_uncertainty
 
 
 def test_fit_record_names_the_response_data(fit, rig_path, tmp_path):
