@@ -28,6 +28,7 @@ span decades), a phase's wrapped to (-180, 180] deg, r = (angle H_model - angle 
 from __future__ import annotations
 
 import copy
+import csv
 import math
 import os
 from dataclasses import dataclass
@@ -86,7 +87,8 @@ class Response(scenario_mod.Strict):
     """A measured frequency response from an actuator's command (``input``) to a sensor
     channel (``output``, as ``flexlink lti`` names them): gains |H| [the channel's unit per the
     command's] at ``frequencies_hz`` with a relative standard uncertainty [%] (one for all or
-    one each); optionally phases [deg] with a standard uncertainty [deg]."""
+    one each); optionally phases [deg] with a standard uncertainty [deg]. In a target file,
+    ``csv = "FILE"`` gives the frequencies, gains and phases as columns (``_csv_columns``)."""
 
     input: str
     output: str
@@ -150,10 +152,72 @@ class Target(scenario_mod.Strict):
         return self
 
 
+CSV_COLUMNS = ("frequency_hz", "gain", "phase_deg")  # a response CSV's header names (phase optional)
+
+
+def _csv_columns(path: Path) -> dict[str, list[float]]:
+    """The columns of a response CSV: one header line naming ``CSV_COLUMNS`` (frequency_hz and
+    gain required), then one row of numbers per frequency; lines starting with # are comments."""
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot read: {getattr(exc, 'strerror', None) or 'not UTF-8 text'}") from None
+    rows = [(n, row) for n, row in enumerate(csv.reader(lines), 1) if row and not row[0].lstrip().startswith("#")]
+    if not rows:
+        raise ValueError("is empty")
+    header = [h.strip() for h in rows[0][1]]
+    unknown = [h for h in header if h not in CSV_COLUMNS]
+    missing = [h for h in CSV_COLUMNS[:2] if h not in header]
+    if unknown or missing or len(set(header)) != len(header):
+        raise ValueError(f"line {rows[0][0]}: the header must name {', '.join(CSV_COLUMNS[:2])} and optionally "
+                         f"{CSV_COLUMNS[2]}, each once; got {', '.join(header)}")
+    if len(rows) < 2:
+        raise ValueError("has no data rows")
+    columns = {h: [] for h in header}
+    for n, row in rows[1:]:
+        try:
+            values = [float(v) for v in row]
+        except ValueError:
+            values = []
+        if len(values) != len(header) or not all(math.isfinite(v) for v in values):
+            raise ValueError(f"line {n}: needs {len(header)} finite numbers, got {','.join(row)!r}")
+        for h, v in zip(header, values):
+            columns[h].append(v)
+    return columns
+
+
+def _response_csvs(path: Path, data: dict) -> list[str]:
+    """Each ``[[response]]`` table's ``csv`` (a file name, relative to the target file) read into
+    its frequencies_hz, gain and phase_deg; the problems as ``file: key: message`` lines."""
+    problems = []
+    tables = data.get("response")
+    for k, table in enumerate(tables if isinstance(tables, list) else []):
+        if not isinstance(table, dict) or "csv" not in table:
+            continue
+        name, key = table.pop("csv"), f"response[{k}].csv"
+        given = [c for c in ("frequencies_hz", "gain", "phase_deg") if c in table]
+        if not isinstance(name, str) or given:
+            problems.append(f"{path}: {key}: " + (f"give the data in the CSV or as {', '.join(given)}, not both"
+                                                   if given else "must be a file name"))
+            continue
+        try:
+            columns = _csv_columns(path.parent / name)
+        except ValueError as exc:
+            problems.append(f"{path}: {key}: {name}: {exc}")
+            continue
+        table |= {"frequencies_hz": columns["frequency_hz"], "gain": columns["gain"]}
+        if "phase_deg" in columns:
+            table["phase_deg"] = columns["phase_deg"]
+    return problems
+
+
 def load_target(path: str | Path) -> Target:
-    """The validated target file; every problem one ``file: key: message`` line."""
+    """The validated target file (response CSVs read in); every problem one ``file: key: message`` line."""
     path = Path(path)
     data = scenario_mod.read_toml(path, "target")
+    problems = _response_csvs(path, data)
+    if problems:  # without its data, the table's other problems would only repeat them
+        raise ScenarioError("\n".join(problems))
     problems = validation.number_problems(str(path), data)
     target = None
     try:

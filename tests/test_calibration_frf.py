@@ -158,3 +158,43 @@ def test_a_target_without_data_is_refused(tmp_path):
     t.write_text('[free]\n"links.beam.tip.mass" = { min = 0.002, max = 0.2 }\n')
     with pytest.raises(ScenarioError, match=r"t.toml: .*give measured data: \[\[measured\]\] .* or \[\[response\]\]"):
         calibration.load_target(t)
+
+
+def test_a_response_csv_is_read_beside_the_target(tmp_path):
+    h = accelerance(0.02, POINTS_HZ)
+    rows = "\n".join(f"{f!r},{float(abs(v))!r},{float(np.degrees(np.angle(v)))!r}" for f, v in zip(POINTS_HZ, h))
+    (tmp_path / "frf.csv").write_text("# exact FRF\nfrequency_hz, gain, phase_deg\n" + rows + "\n")
+    t = tmp_path / "t.toml"
+    write(t, {"input": "shaker", "output": "tip.y", "csv": "frf.csv", "uncertainty_pct": 1.0, "source": "x"})
+    inline = calibration.Target.model_validate({"response": [response(POINTS_HZ, h)], "free": {
+        "links.beam.tip.mass": {"min": 0.002, "max": 0.2}}}).response[0]
+    read = calibration.load_target(t).response[0]
+    assert read.frequencies_hz == inline.frequencies_hz and read.gain == pytest.approx(inline.gain, rel=1e-15)
+    assert read.phase_deg == pytest.approx(inline.phase_deg, abs=1e-12)
+
+
+CSV_BAD = [
+    ("frequency_hz,phase_deg\n1,2\n", r"response\[0\].csv: frf.csv: line 1: the header must name frequency_hz, gain"),
+    ("frequency_hz,gain\n1,2\n3,x\n", r"response\[0\].csv: frf.csv: line 3: needs 2 finite numbers, got '3,x'"),
+    ("frequency_hz,gain\n", r"response\[0\].csv: frf.csv: has no data rows"),
+    (None, r"response\[0\].csv: frf.csv: cannot read: No such file"),
+]
+
+
+@pytest.mark.parametrize("text, message", CSV_BAD)
+def test_bad_response_csvs_are_one_line_errors(tmp_path, text, message):
+    if text is not None:
+        (tmp_path / "frf.csv").write_text(text)
+    t = tmp_path / "t.toml"
+    write(t, {"input": "shaker", "output": "tip.y", "csv": "frf.csv", "uncertainty_pct": 1.0, "source": "x"})
+    with pytest.raises(ScenarioError) as err:
+        calibration.load_target(t)
+    assert len(str(err.value).splitlines()) == 1 and re.search(r"t.toml: " + message, str(err.value)), str(err.value)
+
+
+def test_a_csv_and_inline_data_together_are_refused(tmp_path):
+    (tmp_path / "frf.csv").write_text("frequency_hz,gain\n1,2\n")
+    t = tmp_path / "t.toml"
+    write(t, GOOD | {"csv": "frf.csv"})
+    with pytest.raises(ScenarioError, match=r"t.toml: response\[0\].csv: give the data in the CSV or as frequencies_hz, gain, not both"):
+        calibration.load_target(t)
