@@ -355,9 +355,12 @@ class Model:
                 out += list(modes.damping_ratio[idx])
         if self.target.response:
             sys = lti.linearize(experiment, self.inputs, self.outputs)
-            for r in self.target.response:
+            for k, r in enumerate(self.target.response):
                 i, o = self.inputs.index(r.input), self.outputs.index(r.output)
                 h = np.array([lti.response(sys, 2.0 * np.pi * f)[o, i] for f in r.frequencies_hz])
+                if not np.all(np.abs(h) > 0):
+                    raise keyed(self.target_source, f"response[{k}]", f"{r.input!r} does not reach {r.output!r} "
+                                f"in the model with {_listed(values)} (gain 0: nothing to fit)")
                 out += list(np.abs(h))
                 if r.phase_deg is not None:
                     out += list(np.degrees(np.angle(h)))

@@ -198,3 +198,14 @@ def test_a_csv_and_inline_data_together_are_refused(tmp_path):
     write(t, GOOD | {"csv": "frf.csv"})
     with pytest.raises(ScenarioError, match=r"t.toml: response\[0\].csv: give the data in the CSV or as frequencies_hz, gain, not both"):
         calibration.load_target(t)
+
+
+def test_a_channel_the_input_cannot_reach_is_refused(rig_path, tmp_path):
+    """A longitudinal accelerometer axis sees nothing of a transverse force in the linear model."""
+    data = RIG | {"sensors": {"tip": {"kind": "accelerometer", "link": "beam", "mass": False, "axes": ["y", "x"]}}}
+    path = tmp_path / "xy.toml"
+    path.write_text(tomli_w.dumps(data))
+    t = tmp_path / "t.toml"
+    write(t, GOOD | {"output": "tip.x"})
+    with pytest.raises(ScenarioError, match=r"t.toml: response\[0\]: 'shaker' does not reach 'tip.x'"):
+        calibration.calibrate(path, t)
