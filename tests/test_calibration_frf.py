@@ -209,3 +209,11 @@ def test_a_channel_the_input_cannot_reach_is_refused(rig_path, tmp_path):
     write(t, GOOD | {"output": "tip.x"})
     with pytest.raises(ScenarioError, match=r"t.toml: response\[0\]: 'shaker' does not reach 'tip.x'"):
         calibration.calibrate(path, t)
+
+
+def test_a_dotted_channel_linearises_under_an_underscored_label(rig_path):
+    """python-control forbids '.' in signal names: lti.linearize labels tip.y as tip_y."""
+    from flexlink import lti
+    from flexlink.loop import Experiment
+
+    assert lti.linearize(Experiment(scenario.load(rig_path)), ["shaker"], ["tip.y"]).output_labels == ["tip_y"]
