@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 import tomli_w
 
-from flexlink import analytic, calibration, scenario
+from flexlink import analytic, calibration, lti, scenario
 from flexlink.errors import ScenarioError
+from flexlink.loop import Experiment
 
 # Mohamed 2005's spring-steel strip (seed 004), clamped, with a tip mass; a shaker at the tip and
 # a massless accelerometer there; the damping ratios those of seed004_clamped_chain.toml
@@ -213,7 +214,4 @@ def test_a_channel_the_input_cannot_reach_is_refused(rig_path, tmp_path):
 
 def test_a_dotted_channel_linearises_under_an_underscored_label(rig_path):
     """python-control forbids '.' in signal names: lti.linearize labels tip.y as tip_y."""
-    from flexlink import lti
-    from flexlink.loop import Experiment
-
     assert lti.linearize(Experiment(scenario.load(rig_path)), ["shaker"], ["tip.y"]).output_labels == ["tip_y"]
