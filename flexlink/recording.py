@@ -5,8 +5,9 @@ Entity paths, all on the ``sim_time`` timeline [s]:
 * ``/sensors/<channel>``, ``/actuators/<name>`` — every series of the ``Result`` at its clock's
   full rate, sent in chunks of about one simulated second as the run goes; ``/controllers/<name>/reference`` and ``.../error``
   (reference minus first input) for controllers with a reference signal;
-* ``/world/links/<name>`` — each link's centre line (line strip) with its deflection from the
-  undeformed line magnified ``recording.magnification`` times in the root frame;
+* ``/world/links/<name>`` — each link's centre line (line strip) with its deflection from its
+  line at rest (qpos0, in the root frame: a hub's root offset included, so it starts where the
+  model's first body does) magnified ``recording.magnification`` times (``drawn_centerline``);
   ``/world/bodies/<body>`` — the world pose of each body with rigid geoms (box, capsule,
   cylinder, sphere, ellipsoid, mesh; visible groups 0-2) drawn under ``/world/bodies/<body>/<geom>``;
   the links' own geoms are left out (the centre line draws them);
@@ -14,12 +15,15 @@ Entity paths, all on the ``sim_time`` timeline [s]:
   its first ``modes`` analytic modes (mass-normalised, sqrt(kg) m),
   ``flexlink.links.base.modal_projection``;
 * ``/spectrum/<channel>`` — amplitude spectrum (bar chart over frequency [Hz]) of every link
-  sensor channel, at the end (``recording.spectrum``); ``/metrics`` — metrics (markdown table).
+  sensor channel, at the end (``recording.spectrum``), in dB re 1 micro-unit of the channel
+  (``recording.spectrum_db``, ``spectrum_db``) or linear; ``/spectrum/<channel>/modes`` marks
+  the link's analytic modes; ``/metrics`` — metrics (markdown table).
 
 The 3D and modal frames stream during the run at ``recording.rate``: the first sample instant at
 or after each multiple of 1 / rate; "auto" (``frame_rate``) keeps them from aliasing the modes
-they show. The blueprint frames the arm in 3D (``camera``), groups the series by quantity
-(``QUANTITIES``) and limits the spectra to the band of the reported modes.
+they show. The blueprint frames the arm in 3D (``camera``), groups the series by their unit
+(``Instrument.unit``; titles from ``QUANTITIES``) and limits the spectra to the band of the
+reported modes.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from flexlink import metrics, report_text
+from flexlink.instruments.sensors import LinkSensorConfig
 from flexlink.link_modes import analytic_modes
 from flexlink.links.base import modal_projection
 
@@ -47,14 +52,19 @@ CAMERA_DISTANCE = 2.6  # radii of the framed disc: it fills the 3D view (rerun's
 VISIBLE_GROUPS = 3  # MuJoCo's viewer shows geom groups 0, 1, 2 by default
 LINE_RADIUS = rr.Radius.ui_points(3.0)
 LINK_COLOR = (191, 153, 77)  # the chain's geom colour
+MODE_COLOR = (230, 80, 80)  # the modes marked on the spectra
+DB_REFERENCE = 1e-6  # spectra in dB re 1 micro-unit of the channel (dB re 1 uV for a voltage: "dBuV")
+LEGEND_MAX = 6  # a panel with more series hides its legend (the names show on hover)
+GRID_COLUMNS = 3  # time-series panels per row at most
+HUB_COLOR = (153, 153, 166, 160)  # the rigid hub a link is clamped to, translucent over the model's own geoms
+HUB_THICKNESS = 0.2  # of its radius
 G = mujoco.mjtGeom
 
 
-# time-series panels by sensor kind (third-party kinds go to "other"); actuator commands and
-# the controllers' references and errors have panels of their own
+# the quantity a unit measures, for the panels' titles: series are grouped by unit
 QUANTITIES = {
-    "strain_gauge": "strain", "encoder": "angle", "tachometer": "angular rate", "accelerometer": "acceleration",
-    "pzt_patch": "voltage", "pvdf_modal": "voltage", "tip_position": "deflection",
+    "rad": "angle", "rad/s": "angular rate", "m": "displacement", "m/s": "velocity", "m/s^2": "acceleration",
+    "V": "voltage", "sqrt(kg) m": "modal coordinate", "N m": "torque", "N": "force", "A": "current",
 }
 
 
@@ -129,6 +139,7 @@ class Recorder:
         self.next_frame = 0.0
         self.filters = {name: modal_projection(link, analytic_modes(exp.rig, name)) for name, link in exp.rig.links.items()}
         self.band = SPECTRUM_BAND * highest_mode_hz(exp)
+        self.rest = rest_centerlines(exp.rig)
         self.bodies = self._log_geoms()
         stream.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 
@@ -149,6 +160,13 @@ class Recorder:
                             shape, static=True)
             if b != 0:
                 bodies[b] = body
+        for name, (b, radius) in hub_discs(self.exp).items():
+            body = f"/world/bodies/{_part(model.body(b).name or f'body{b}')}"
+            self.stream.log(f"{body}/{_part(name)}_hub", rr.Cylinders3D(
+                lengths=[HUB_THICKNESS * radius], radii=[radius], colors=[HUB_COLOR], fill_mode=rr.components.FillMode.Solid),
+                static=True)
+            if b != 0:
+                bodies[b] = body
         return bodies
 
     def on_sample(self, t: float, data: mujoco.MjData) -> None:
@@ -161,11 +179,7 @@ class Recorder:
         for b, path in self.bodies.items():
             s.log(path, rr.Transform3D(translation=data.xpos[b], mat3x3=data.xmat[b].reshape(3, 3)))
         for name, link in self.exp.rig.links.items():
-            x, points = link.centerline(data)
-            straight = np.zeros_like(points)
-            straight[:, 0] = x
-            drawn = straight + self.magnification * (points - straight)
-            world = data.xpos[link.root_id] + drawn @ data.xmat[link.root_id].reshape(3, 3).T
+            world = drawn_centerline(link, data, self.rest[name], self.magnification)
             s.log(f"/world/links/{_part(name)}", rr.LineStrips3D([world], radii=LINE_RADIUS, colors=[LINK_COLOR]))
             xg, P = self.filters[name]
             for i, q in enumerate(P @ link.curvature(data, xg)):
@@ -184,14 +198,22 @@ class Recorder:
         for name, track in metrics.tracking(self.exp, result).items():
             self._series(f"/controllers/{_part(name)}/reference", track.t, track.reference)
             self._series(f"/controllers/{_part(name)}/error", track.t, track.error)
-        if self.exp.scenario.recording.spectrum:
-            for channel in metrics.vibration_channels(self.exp):
+        spec = self.exp.scenario.recording
+        if spec.spectrum:
+            for channel, sensor in link_channels(self.exp):
                 t = result.t(f"sensors/{channel}")
                 if len(t) > 1:
                     f, a = metrics.amplitude_spectrum(t, result[f"sensors/{channel}"])
                     f, a = f[f <= self.band], a[f <= self.band]
-                    s.log(f"/spectrum/{_part(channel)}", rr.BarChart(a.astype(np.float32), abscissa=f.astype(np.float32)),
+                    bars = spectrum_db(a) if spec.spectrum_db else a
+                    s.log(f"/spectrum/{_part(channel)}", rr.BarChart(bars.astype(np.float32), abscissa=f.astype(np.float32)),
                           static=True)
+                    modes = analytic_modes(self.exp.rig, sensor.config.link).hz
+                    modes = modes[modes <= self.band]
+                    height = max(float(bars.max()), 1e-30) * np.ones(len(modes))
+                    s.log(f"/spectrum/{_part(channel)}/modes", rr.BarChart(
+                        height.astype(np.float32), abscissa=modes.astype(np.float32), color=MODE_COLOR,
+                        widths=np.full(len(modes), 2 * (f[1] - f[0]), np.float32)), static=True)
         rows = report_text.paper_table(metrics.paper_rows(values, self.exp.scenario.paper))
         table = ["| metric | simulated | paper | error % |", "|---|---|---|---|"]
         table += ["| " + " | ".join(row) + " |" for row in rows]
@@ -204,6 +226,53 @@ class Recorder:
     def _series(self, path: str, t: np.ndarray, y: np.ndarray) -> None:
         self.stream.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
                                  columns=rr.Scalars.columns(scalars=y))
+
+
+def spectrum_db(a: np.ndarray) -> np.ndarray:
+    """Amplitudes in dB re ``DB_REFERENCE`` (1 micro-unit), 20 log10(a / a_ref), at least 0 so
+    that the bars stand up from the axis (a 1 uV line shows 0 dB, 1 V 120 dB)."""
+    with np.errstate(divide="ignore"):
+        return np.maximum(20.0 * np.log10(np.asarray(a) / DB_REFERENCE), 0.0)
+
+
+def spectrum_unit(unit: str, db: bool) -> str:
+    """The bracket of a spectrum's title: "[dB re 1e-6 V]" (``spectrum_db``) or "[V]"."""
+    unit = unit or "unit"
+    return f"[dB re 1 \u00b5{f'({unit})' if ' ' in unit else unit}]" if db else f"[{unit}]"
+
+
+def link_channels(exp) -> list[tuple[str, object]]:
+    """(channel, sensor) of the sensors mounted on a link (``metrics.vibration_channels``)."""
+    return [(ch, s) for s in exp.sensors.values() if isinstance(s.config, LinkSensorConfig) for ch in s.channel_names()]
+
+
+def hub_discs(exp) -> dict[str, tuple[int, float]]:
+    """(body, radius) of the rigid hub of each link on a hub root with an offset a_h: a disc
+    about the hub body's origin reaching the link's root body as the model places it (a_h);
+    the arms' own hub geoms are smaller or absent (the 0.075 m hub of Mohamed 2005's beam)."""
+    model = exp.rig.model
+    out = {}
+    for name, link in exp.rig.links.items():
+        if getattr(exp.scenario.links[name].root, "offset", 0.0) > 0.0:
+            out[name] = (int(model.body_parentid[link.root_id]), float(np.linalg.norm(model.body_pos[link.root_id][:2])))
+    return out
+
+
+def rest_centerlines(rig) -> dict[str, np.ndarray]:
+    """Each link's centre line at qpos0 in its root frame (the line its deflection is drawn from):
+    a hub's root offset and the link's mount are in it, as the model builds them."""
+    data = mujoco.MjData(rig.model)
+    mujoco.mj_forward(rig.model, data)
+    return {name: link.centerline(data)[1] for name, link in rig.links.items()}
+
+
+def drawn_centerline(link, data: mujoco.MjData, rest: np.ndarray, magnification: float) -> np.ndarray:
+    """World points of the link's centre line, its displacement from the ``rest`` line (root
+    frame) magnified: rest + m (p - rest), so at rest, and at its unmoving root, it is the
+    model's own line."""
+    points = link.centerline(data)[1]
+    drawn = rest + magnification * (points - rest)
+    return data.xpos[link.root_id] + drawn @ data.xmat[link.root_id].reshape(3, 3).T
 
 
 def highest_mode_hz(exp) -> float:
@@ -244,37 +313,80 @@ def camera(exp) -> rrb.EyeControls3D:
                              look_target=centre, eye_up=[0.0, 0.0, 1.0])
 
 
-def _panels(exp) -> list:
-    """Time-series views: one per quantity of the sensors (``QUANTITIES``), the actuator
-    commands, and the controllers' references and errors."""
+def title(unit: str, otherwise: str) -> str:
+    """A panel's title: the quantity its unit measures and the unit ("angle [rad]"), the unit
+    alone where ``QUANTITIES`` does not name it, ``otherwise`` without a unit."""
+    if not unit:
+        return otherwise
+    return f"{QUANTITIES[unit]} [{unit}]" if unit in QUANTITIES else f"[{unit}]"
+
+
+def _series_view(name: str, paths: list[str]) -> rrb.TimeSeriesView:
+    """A time-series panel of ``paths``; beyond LEGEND_MAX series without a legend, which would
+    overflow it."""
+    legend = None if len(paths) <= LEGEND_MAX else rrb.PlotLegend(visible=False)
+    return rrb.TimeSeriesView(origin="/", contents=paths, name=name, plot_legend=legend)
+
+
+def _by_unit(pairs, otherwise: str, prefix: str = "") -> list[rrb.TimeSeriesView]:
+    """One panel per unit of the (path, unit) pairs, in order of first appearance."""
+    return [_series_view(prefix + title(unit, otherwise), paths) for unit, paths in _grouped(pairs).items()]
+
+
+def _grouped(pairs) -> dict[str, list[str]]:
+    """The paths of (path, unit) pairs by unit, in order of first appearance."""
     groups: dict[str, list[str]] = {}
-    for sensor in exp.sensors.values():
-        quantity = QUANTITIES.get(sensor.config.kind, "other")
-        if sensor.config.kind == "joint":
-            quantity = "angle" if sensor.config.quantity == "position" else "angular rate"
-        groups.setdefault(quantity, []).extend(f"/sensors/{_part(ch)}" for ch in sensor.channel_names())
-    views = [rrb.TimeSeriesView(origin="/", contents=paths, name=quantity) for quantity, paths in groups.items()]
-    if exp.actuators:
-        views.append(rrb.TimeSeriesView(origin="/actuators", name="command"))
-    tracked = [f"/controllers/{_part(name)}/{series}" for name, c in exp.controllers.items()
-               if getattr(c.config, "reference", None) is not None for series in ("reference", "error")]
-    if tracked:  # the controllers' other outputs (their bus ports) stay in the entity tree
-        views.append(rrb.TimeSeriesView(origin="/", contents=tracked, name="reference and error"))
+    for path, unit in pairs:
+        groups.setdefault(unit, []).append(path)
+    return groups
+
+
+def _panels(exp) -> list:
+    """Time-series views, each of one unit (``Instrument.unit``): the sensor channels, the
+    actuator commands, the controllers' references and errors (in their first input's unit),
+    and the signals the controllers publish on the bus (their ports besides the commands, which
+    the command panels show as they act)."""
+    units = {f"sensors/{ch}": s.unit() for s in exp.sensors.values() for ch in s.channel_names()}
+    views = _by_unit(((f"/sensors/{_part(ch)}", s.unit()) for s in exp.sensors.values() for ch in s.channel_names()),
+                     "sensors (no unit given)")
+    views += _by_unit(((f"/actuators/{_part(n)}", a.unit()) for n, a in exp.actuators.items()),
+                      "commands (no unit given)", "command: ")
+    tracked = [(f"/controllers/{_part(name)}/{series}", units.get(exp.slot_keys[exp.slots[c.inputs[0]]], ""))
+               for name, c in exp.controllers.items()
+               if getattr(c.config, "reference", None) is not None and c.inputs for series in ("reference", "error")]
+    views += [_series_view(f"reference, error [{unit}]" if unit else "reference, error", paths)
+              for unit, paths in _grouped(tracked).items()]
+    signals = [f"/controllers/{_part(name)}/{_part(port)}" for name, c in exp.controllers.items()
+               for port in c.signal_names()]
+    if signals:
+        views.append(_series_view("bus signals (units of their controller)", signals))
     return views
 
 
+def _rows(panels: list) -> list:
+    """The panels in rows of at most GRID_COLUMNS, as even as can be, so no cell stays empty."""
+    n = len(panels)
+    rows = max(1, math.ceil(n / GRID_COLUMNS))
+    sizes = [n // rows + (i < n % rows) for i in range(rows)]
+    starts = np.cumsum([0, *sizes])
+    return [rrb.Horizontal(*panels[a:b]) for a, b in zip(starts[:-1], starts[1:]) if b > a]
+
+
 def blueprint(exp) -> rrb.Blueprint:
-    """The arm in 3D (framed by ``camera``) beside the time series grouped by quantity, the
+    """The arm in 3D (framed by ``camera``) beside the time series grouped by unit, the
     modal coordinates, and tabs with the spectra (up to SPECTRUM_BAND x the highest reported
-    mode) and the metrics."""
-    spectra = [rrb.BarChartView(origin=f"/spectrum/{_part(ch)}", name=f"spectrum {ch}")
-               for ch in metrics.vibration_channels(exp)] if exp.scenario.recording.spectrum else []
+    mode, the link's modes marked) and the metrics."""
+    spec = exp.scenario.recording
+    spectra = [rrb.BarChartView(origin=f"/spectrum/{_part(ch)}", name=f"{ch} {spectrum_unit(s.unit(), spec.spectrum_db)}",
+                                plot_legend=rrb.PlotLegend(visible=False))
+               for ch, s in link_channels(exp)] if spec.spectrum else []
+    modal = [f"/links/{_part(name)}/modal/q{i + 1}" for name in exp.rig.links for i in range(len(analytic_modes(exp.rig, name).hz))]
     panels = _panels(exp)
     return rrb.Blueprint(rrb.Horizontal(
         rrb.Spatial3DView(origin="/world", name="arm", eye_controls=camera(exp)),
         rrb.Vertical(
-            rrb.Grid(*panels, grid_columns=min(3, max(1, len(panels)))),
-            rrb.TimeSeriesView(origin="/links", name="modal coordinates"),
+            rrb.Vertical(*_rows(panels)),
+            _series_view("modal coordinates [sqrt(kg) m]", modal),
             rrb.Tabs(*spectra, rrb.TextDocumentView(origin="/metrics", name="metrics")),
             row_shares=[3, 1, 1.2],
         ),

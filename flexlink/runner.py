@@ -62,7 +62,20 @@ class RunRecord:
 
         defined, undefined = jsonable(self.metrics)
         return {"scenario": self.scenario, "source": self.source, "duration": self.duration,
-                "metrics": defined, "undefined": undefined, "warnings": self.warnings, "paper": self.paper}
+                "metrics": defined, "undefined": undefined, "warnings": self.warnings, "paper": self.paper,
+                "provenance": self.provenance()}
+
+    def provenance(self) -> dict:
+        """What traces the result back to its run: the scenario file and the SHA-256 of its bytes,
+        the ``--set`` overrides, the seed, the package's version, the hash of its sources
+        (``provenance.code_version``) and the git commit (None outside a git checkout)."""
+        from importlib.metadata import version
+
+        from flexlink import provenance
+
+        return {"scenario_path": self.source, "scenario_sha256": provenance.file_sha256(self.source),
+                "overrides": self.overrides, "seed": self.seed, "flexlink_version": version("flexlink"),
+                "code_version": provenance.code_version(), "git_commit": provenance.git_commit()}
 
 
 class Watcher:

@@ -287,11 +287,13 @@ class RecordingSpec(Strict):
     """What ``flexlink run`` records besides the full-rate series: 3D and modal frames at
     ``rate`` [Hz] (the first sample instant at or after each multiple of 1 / rate; "auto": at
     least 4x the highest reported mode, see ``flexlink.recording.frame_rate``), link
-    deflections drawn ``magnification`` times larger, and the spectra of the link sensors."""
+    deflections drawn ``magnification`` times larger, and the spectra of the link sensors, in dB
+    (``spectrum_db``) or linear."""
 
     rate: Positive | Literal["auto"] = "auto"
     magnification: Positive = 20.0
     spectrum: bool = True
+    spectrum_db: bool = True
 
 
 PaperValue = float | list[float] | str

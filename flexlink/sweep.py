@@ -45,11 +45,9 @@ import json
 import logging
 import math
 import os
-import subprocess
 import tomllib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from functools import cache
 from pathlib import Path
 from typing import Annotated, Any, Union
 
@@ -57,6 +55,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from flexlink import evaluation, files
+from flexlink.provenance import code_version, git_commit
 from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError
 from flexlink.reproduction import load as load_reproduction
@@ -240,34 +239,6 @@ def _column_value(value: Any) -> Scalar:
     return value if isinstance(value, bool | int | float | str) else toml_value(value)
 
 
-@cache
-def code_version() -> str:
-    """SHA-256 (16 hex digits) of the package's Python sources and the arms' model files: a run's
-    result can change when either does."""
-    from flexlink.arms.base import MODELS
-
-    package = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for root in (package, MODELS):
-        for f in sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in (".py", ".xml", ".stl", ".obj", ".msh")):
-            digest.update(str(f.relative_to(root.parent)).encode() + b"\0" + f.read_bytes() + b"\0")
-    return digest.hexdigest()[:16]
-
-
-@cache
-def git_commit() -> str:
-    """The commit of the checkout the package runs from, with "-dirty" for local changes; "" if
-    it is not a git checkout."""
-    folder = Path(__file__).resolve().parents[1]
-    try:
-        head = subprocess.run(["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "-C", str(folder), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True)
-    except (OSError, subprocess.CalledProcessError):
-        return ""
-    return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
-
-
 def _validation_message(source: Path, data: Any, exc: ValidationError) -> str:
     err = exc.errors()[0]
     key = ".".join(str(p) for p in err["loc"] if not str(p).startswith(("list[", "Grid", "Range", "function-"))) or "(top level)"
@@ -417,7 +388,7 @@ def _metric_value(value: Any) -> Any:
 def row(run: Run, metrics: dict, status: str, error: str | None, wall_s: float) -> dict:
     return {"index": run.index, "run_id": run.run_id, "variant": run.variant, "scenario": run.scenario,
             **run.params, **metrics, "status": status, "error": error, "wall_s": wall_s,
-            "git_commit": git_commit(), "code_version": code_version(), "duration": run.duration, "seed": run.seed}
+            "git_commit": git_commit() or "", "code_version": code_version(), "duration": run.duration, "seed": run.seed}
 
 
 # ---- backends: run points, yield rows as they finish ----------------------------------------------

@@ -127,6 +127,9 @@ def test_documented_entity_paths_with_their_sample_counts(run):
     exp = Experiment.from_file(hub_scenario(folder))
     band = recording.SPECTRUM_BAND * analytic_modes(exp.rig, "beam").hz.max()
     assert bars["shape"] == [int(band * record / RECORD_RATE) + 1]
+    (marks,) = rrd["/spectrum/sg/modes"][0].column("BarChart:abscissa").to_pylist()[0]
+    modes = analytic_modes(exp.rig, "beam").hz
+    assert np.allclose(marks["buffer"], modes[modes <= band], rtol=1e-6)  # the link's analytic modes, marked
     text = rrd["/metrics"][0].column("TextDocument:text").to_pylist()[0][0]
     assert "step.pd.overshoot_pct" in text and "vibration.tip.peaks_hz" in text
     report = json.loads((folder / "run.metrics.json").read_text())

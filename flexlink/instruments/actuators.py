@@ -67,6 +67,9 @@ class Motor(Actuator):
     Config = MotorConfig
     adds_qfrc = False
 
+    def unit(self):
+        return "A" if self.config.command == "current" else "N m"
+
     def attach(self, rig):
         c = self.config
         joint = rig.spec.joint(c.joint)
@@ -119,6 +122,10 @@ class JointForce(Actuator):
 
     def bind(self, rig):
         self._dof = self.joint_of(rig, self.config.joint).dofadr[0]
+        self._unit = "N" if self.joint_unit(rig, self.config.joint) == "m" else "N m"
+
+    def unit(self):
+        return self._unit
 
     def apply(self, data, command, qfrc):
         qfrc[self._dof] += saturate(command, self.config.limit)
@@ -179,6 +186,9 @@ class PZTActuator(Actuator):
 
     Config = PZTActuatorConfig
 
+    def unit(self):
+        return "V"
+
     def bind(self, rig):
         c = self.config
         self._link = self.link_of(rig, c.link)
@@ -226,6 +236,9 @@ class Exciter(Actuator):
     and direction are those of the sample instant and are held with the force."""
 
     Config = ExciterConfig
+
+    def unit(self):
+        return self.gain_unit("gain", "N")
 
     def attach(self, rig):
         c = self.config

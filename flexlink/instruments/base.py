@@ -96,6 +96,16 @@ class Instrument:
     def attach(self, rig) -> None:
         """Edit ``rig.spec`` before the final compile (default: nothing)."""
 
+    def unit(self) -> str:
+        """The unit of the instrument's samples (a sensor) or commands (an actuator), once
+        bound, e.g. "rad", "m/s^2", "V"; "" where the kind does not say (third-party kinds)."""
+        return ""
+
+    def gain_unit(self, key: str, measured: str) -> str:
+        """``measured`` while the volts-per-quantity gain ``key`` keeps its default 1 (the output
+        is then numerically the measured quantity), "V" once the scenario gives it."""
+        return "V" if key in self.config.model_fields_set else measured
+
     def bind(self, rig) -> None:
         """Resolve names against the compiled ``rig`` (default: nothing)."""
 
@@ -105,6 +115,11 @@ class Instrument:
         if link not in rig.links:
             raise InstrumentError("link", f"no link {link!r} (links: {', '.join(rig.links)})")
         return rig.links[link]
+
+    @staticmethod
+    def joint_unit(rig, joint: str) -> str:
+        """The unit of a joint's position: "m" on a slide joint, else "rad"."""
+        return "m" if rig.model.joint(joint).type == mujoco.mjtJoint.mjJNT_SLIDE else "rad"
 
     @staticmethod
     def joint_of(rig, joint: str) -> Any:

@@ -43,6 +43,10 @@ class JointSensor(Sensor):
         joint = self.joint_of(rig, self.config.joint)
         self._adr = int(joint.qposadr[0] if self.config.quantity == "position" else joint.dofadr[0])
         self._array = "qpos" if self.config.quantity == "position" else "qvel"
+        self._unit = self.joint_unit(rig, self.config.joint) + ("" if self.config.quantity == "position" else "/s")
+
+    def unit(self):
+        return self._unit
 
     def reader(self, data):
         values, adr = memoryview(getattr(data, self._array)), self._adr  # floats, faster than numpy's item
@@ -63,6 +67,10 @@ class Encoder(Sensor):
     def bind(self, rig):
         self._adr = int(self.joint_of(rig, self.config.joint).qposadr[0])
         self._count = math.radians(self.config.resolution_deg)
+        self._unit = self.joint_unit(rig, self.config.joint)
+
+    def unit(self):
+        return self._unit
 
     def reader(self, data):
         qpos, adr, count, floor = memoryview(data.qpos), self._adr, self._count, math.floor
@@ -85,6 +93,10 @@ class Tachometer(Sensor):
 
     def bind(self, rig):
         self._adr = int(self.joint_of(rig, self.config.joint).dofadr[0])
+        self._unit = self.gain_unit("gain", self.joint_unit(rig, self.config.joint) + "/s")
+
+    def unit(self):
+        return self._unit
 
     def reader(self, data):
         qvel, adr, gain = memoryview(data.qvel), self._adr, self.config.gain
@@ -152,6 +164,9 @@ class StrainGauge(LinkSensor):
 
     def measure(self, data):
         return self._gain * self._curvature(data)[0]
+
+    def unit(self):
+        return "V"
 
     def linear_readout(self):
         linear = self.link.curvature_matrix([self.config.x])
@@ -228,6 +243,9 @@ class PiezoSensor(LinkSensor):
 
     def measure(self, data):
         return self._weights @ self._curvature(data)
+
+    def unit(self):
+        return "V"
 
     def chain_config(self):
         c = self.config
@@ -395,6 +413,9 @@ class Accelerometer(LinkSensor):
         self._index = np.array([[adr + a for a in self._axes] for adr in self._adr])
         self._weights = self.config.K_a * np.array([p.weight for p in self._probes])
 
+    def unit(self):
+        return self.gain_unit("K_a", "m/s^2")
+
     def reader(self, data):
         if self._turning and self._index.size == 1:  # one probe, one axis (a chain link): one product
             values, adr, weight = memoryview(data.sensordata), int(self._index[0, 0]), float(self._weights[0])
@@ -437,6 +458,9 @@ class TipPosition(LinkSensor):
     def measure(self, data):
         return self.config.gain * self.link.deflection(data, self._x)[0]
 
+    def unit(self):
+        return self.gain_unit("gain", "m")
+
 
 class ModalCoordinateConfig(LinkSensorConfig):
     """Modal coordinate q_i of analytic mode ``mode`` = i of the link, times ``gain``."""
@@ -463,6 +487,10 @@ class ModalCoordinate(LinkSensor):
 
     def measure(self, data):
         return self.config.gain * self._q(data)
+
+    def unit(self):
+        """The modal coordinate's own unit; "" once a ``gain`` scales it."""
+        return "" if "gain" in self.config.model_fields_set else "sqrt(kg) m"
 
 
 __all__ = ["JointSensor", "Encoder", "Tachometer", "StrainGauge", "PztPatch", "PvdfModal", "Accelerometer",
