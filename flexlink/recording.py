@@ -53,8 +53,9 @@ VISIBLE_GROUPS = 3  # MuJoCo's viewer shows geom groups 0, 1, 2 by default
 LINE_RADIUS = rr.Radius.ui_points(3.0)
 LINK_COLOR = (191, 153, 77)  # the chain's geom colour
 MODE_COLOR = (230, 80, 80)  # the modes marked on the spectra
+MODE_WIDTH = 0.005  # their bars' width, of the spectrum's band
 DB_REFERENCE = 1e-6  # spectra in dB re 1 micro-unit of the channel (dB re 1 uV for a voltage: "dBuV")
-LEGEND_MAX = 6  # a panel with more series hides its legend (the names show on hover)
+LEGEND_MAX = 4  # a panel with more series hides its legend (the names show on hover)
 GRID_COLUMNS = 3  # time-series panels per row at most
 HUB_COLOR = (153, 153, 166, 160)  # the rigid hub a link is clamped to, translucent over the model's own geoms
 HUB_THICKNESS = 0.2  # of its radius
@@ -213,7 +214,7 @@ class Recorder:
                     height = max(float(bars.max()), 1e-30) * np.ones(len(modes))
                     s.log(f"/spectrum/{_part(channel)}/modes", rr.BarChart(
                         height.astype(np.float32), abscissa=modes.astype(np.float32), color=MODE_COLOR,
-                        widths=np.full(len(modes), 2 * (f[1] - f[0]), np.float32)), static=True)
+                        widths=np.full(len(modes), self.band * MODE_WIDTH, np.float32)), static=True)
         rows = report_text.paper_table(metrics.paper_rows(values, self.exp.scenario.paper))
         table = ["| metric | simulated | paper | error % |", "|---|---|---|---|"]
         table += ["| " + " | ".join(row) + " |" for row in rows]
