@@ -1,5 +1,5 @@
 # Quick start: `make demo` (set up, run the default scenario into a recording) and `make test`
-# (set up, run the tests).
+# (set up, run the tests: ~5-13 minutes on 2 cores).
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin

@@ -386,6 +386,7 @@ def plot(fit: Fit, path: str | Path) -> None:
     ax.plot(x, rel("before"), "o", color="0.6", label="model before")
     ax.plot(x, rel("after"), "o", color="C0", label="model calibrated")
     ax.set_xticks(x, labels)
+    ax.set_xlabel("link, mode (frequency [Hz] or damping ratio [-], each relative to its measurement)")
     ax.set_ylabel("model / measured - 1 [%]")
     ax.axhline(0.0, color="0.8", lw=0.5)
     ax.legend(fontsize=8)

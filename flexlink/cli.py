@@ -311,6 +311,13 @@ def _report_run(path: Path, record, outputs: _RunOutputs) -> None:
     print(f"wrote {outputs.metrics}" + (f" and {save} ({save.stat().st_size / 1e3:.0f} kB)" if save else ""))
 
 
+def _units(exp) -> dict[str, str]:
+    """The unit of each actuator and sensor channel by its bare name (as ``lti`` labels them)."""
+    from flexlink import metrics
+
+    return {key.split("/", 1)[1]: unit for key, unit in metrics.units(exp).items() if not key.startswith("controllers/")}
+
+
 @app.command()
 def run(path: ScenarioArg, save: SaveOpt = None, spawn: SpawnOpt = False, connect: ConnectOpt = None,
         duration: DurationOpt = None, metrics_out: MetricsOpt = None,
@@ -534,7 +541,7 @@ def identify(path: ScenarioArg,
                             "attenuation_pct": made.attenuation_pct}
     if plot is not None:
         with _failing_on(OSError), files.atomic_output(plot) as tmp:
-            identification.plot(found, u, y, tmp)
+            identification.plot(found, u, y, tmp, output, _units(exp).get(output, ""))
     if json_out:
         print(json.dumps(report, indent=2))
         return
@@ -589,7 +596,7 @@ def lti(path: ScenarioArg,
     report = {"scenario": exp.scenario.name, **lti_mod.summary(plant)}
     if plot is not None:
         with atomic_output(plot) as tmp:
-            lti_mod.bode_figure(plant).savefig(tmp, format="png", dpi=120)
+            lti_mod.bode_figure(plant, units=_units(exp)).savefig(tmp, format="png", dpi=120)
     if json_out:
         print(json.dumps(report, indent=2))
     else:
@@ -651,6 +658,17 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
         print(f"flexlink: warning: {path}: metrics: no successful run has a value for {metric!r}", file=sys.stderr)
 
 
+def _sweep_units(sweep_mod, path: Path) -> dict[str, str]:
+    """The series' units of a sweep file's first run (none for a bare results table)."""
+    from flexlink import metrics
+    from flexlink.loop import Experiment
+
+    if path.suffix != ".toml":
+        return {}
+    first = sweep_mod.load(path).runs[0]
+    return metrics.units(Experiment.from_file(first.path, list(first.overrides)))
+
+
 def _plot_sweep(sweep_mod, path: Path, plot: str, by: str | None, output: Path | None) -> None:
     if output is None:
         fail("--plot: give the figure with -o FIG.png")
@@ -661,7 +679,8 @@ def _plot_sweep(sweep_mod, path: Path, plot: str, by: str | None, output: Path |
     if not table.is_file():
         fail(f"{table}: no results table (run the sweep first)")
     try:
-        sweep_mod.plot(sweep_mod.read_table(table), metric, param, by, output, title=table.stem)
+        sweep_mod.plot(sweep_mod.read_table(table), metric, param, by, output, title=table.stem,
+                       series_units=_sweep_units(sweep_mod, path))
     except sweep_mod.SweepError as exc:  # plot's arguments as the options that give them
         fail(in_option_words(str(exc), {}, {"metric": "--plot", "param": "--plot", "by": "--by"}))
     print(f"wrote {output}")

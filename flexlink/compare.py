@@ -314,7 +314,8 @@ def plot(loaded: Loaded, comparison: Comparison, path: Path) -> None:
             if i == 0:
                 ax.set_title(name)
             if j == 0:
-                ax.set_ylabel(key.split("/", 1)[-1])
+                unit = next((comparison.runs[n].record.units[key] for n in names if key in comparison.runs[n].record.units), "")
+                ax.set_ylabel(metrics.labelled(key.split("/", 1)[-1], unit))
             if i == len(series) - 1:
                 ax.set_xlabel("t [s]")
     fig.suptitle(spec.title if spec and spec.title else f"{rep.name}: {rep.description}", fontsize=9)

@@ -261,8 +261,10 @@ def tune_pid(model: ARX, targets_hz, kp_grid: np.ndarray | None = None, kd_grid:
     return best
 
 
-def plot(found: Identification, u: np.ndarray, y: np.ndarray, path) -> None:
-    """Amplitude spectra of the measured output and of the ARX model's simulated output."""
+def plot(found: Identification, u: np.ndarray, y: np.ndarray, path, output: str = "y", unit: str = "") -> None:
+    """Amplitude spectra (|DFT|, in the unit of the output) of the measured output and of the
+    ARX model's simulated output: the model as a broad translucent band, the measurement drawn
+    over it, so that neither hides the other."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -273,12 +275,13 @@ def plot(found: Identification, u: np.ndarray, y: np.ndarray, path) -> None:
     sim = found.model.simulate(u)
     f = np.fft.rfftfreq(len(y), found.model.dt)
     fig, ax = plt.subplots(figsize=(8, 4))
-    ax.semilogy(f, np.abs(np.fft.rfft(y)), lw=0.6, label="measured")
-    ax.semilogy(f, np.abs(np.fft.rfft(sim)), lw=0.6, label=f"ARX, fit {found.fit_pct:.1f} % (held out)")
+    ax.semilogy(f, np.abs(np.fft.rfft(sim)), lw=3.0, alpha=0.45, color="C1",
+                label=f"ARX, fit {found.fit_pct:.1f} % (held out)", zorder=1)
+    ax.semilogy(f, np.abs(np.fft.rfft(y)), lw=0.6, color="k", label="measured", zorder=2)
     for r in found.resonances_hz:
         ax.axvline(r, color="k", lw=0.4, ls=":")
     ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel("|Y(f)|")
+    ax.set_ylabel(f"|DFT of {output}| [{unit}]" if unit else f"|DFT of {output}|")
     top = min(f[-1], 1.5 * max(found.resonances_hz, default=f[-1]))
     shown = np.abs(np.fft.rfft(y))[f <= top]
     ax.set_xlim(0, top)

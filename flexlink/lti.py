@@ -305,9 +305,16 @@ def model(experiment, inputs, outputs, state=None, order: int | None = None,
     return sys
 
 
-def bode_figure(sys: control.StateSpace, hz: tuple[float, float] | None = None):
+def _per(out: str, inp: str) -> str:
+    """A gain's unit, out per inp: "m/V", "rad/(N m)"."""
+    return f"{out}/({inp})" if " " in inp else f"{out}/{inp}"
+
+
+def bode_figure(sys: control.StateSpace, hz: tuple[float, float] | None = None, units: dict[str, str] | None = None):
     """A matplotlib figure with the Bode plot of every input-output pair, over ``hz`` (default:
-    a decade below the slowest to a decade above the fastest elastic pole, at most 10 kHz)."""
+    a decade below the slowest to a decade above the fastest elastic pole, at most 10 kHz); the
+    magnitude in dB re 1 output unit per input unit, each pair labelled with its ``units`` (by
+    input and output name)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -324,9 +331,10 @@ def bode_figure(sys: control.StateSpace, hz: tuple[float, float] | None = None):
     fig, (mag, phase) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
     for i, out in enumerate(sys.output_labels):
         for j, inp in enumerate(sys.input_labels):
-            mag.semilogx(w / (2 * np.pi), 20 * np.log10(np.abs(g[:, i, j]) + 1e-300), label=f"{inp} -> {out}")
+            label = f"{inp} -> {out}" + (f" [{_per(units.get(out, '?'), units.get(inp, '?'))}]" if units else "")
+            mag.semilogx(w / (2 * np.pi), 20 * np.log10(np.abs(g[:, i, j]) + 1e-300), label=label)
             phase.semilogx(w / (2 * np.pi), np.degrees(np.angle(g[:, i, j])))
-    mag.set_ylabel("magnitude [dB]")
+    mag.set_ylabel("magnitude [dB re 1 output/input unit]")
     phase.set_ylabel("phase [deg]")
     phase.set_xlabel("frequency [Hz]")
     mag.legend(fontsize="small")

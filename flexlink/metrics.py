@@ -27,6 +27,7 @@ nearest each given frequency (``nearest_peaks``).
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -171,6 +172,44 @@ def tracking(exp, result) -> dict[str, Tracking]:
         held = np.searchsorted(result.t(key), t + 0.5 * exp.dt, side="right") - 1
         out[name] = Tracking(t, np.asarray(signal(t), float), result[key][held], signal)
     return out
+
+
+STAT_UNITS = {"rise_time": "s", "settling_time": "s", "overshoot_pct": "%", "peaks_hz": "Hz"}
+
+
+def units(exp) -> dict[str, str]:
+    """The unit of each series of a run's ``Result`` that has one (``Instrument.unit``):
+    ``sensors/<channel>``, ``actuators/<name>`` and the controllers' commands to them
+    (``controllers/<name>/<actuator>``); the bus's other signals have none here."""
+    out = {f"sensors/{ch}": s.unit() for s in exp.sensors.values() for ch in s.channel_names()}
+    out.update({f"actuators/{n}": a.unit() for n, a in exp.actuators.items()})
+    out.update({f"controllers/{n}/{port}": out[f"actuators/{port}"] for n, c in exp.controllers.items()
+                for port in c.output_names() if f"actuators/{port}" in out})
+    return {key: unit for key, unit in out.items() if unit}
+
+
+TABLE_UNITS = {"attenuation": "%", "reduction": "%", "amplitude_error": "%", "dominant_peak": "Hz"}
+
+
+def metric_unit(name: str, series_units: dict[str, str]) -> str:
+    """The unit of a named metric: its statistic's (s, %, Hz), else that of its channel
+    (``vibration.``) or actuator (``effort.``) in ``series_units`` (``units``); of a metric
+    table's label (``flexlink.evaluation``, "peak(sensors/tip_accel.y, 3-4 s)"): % for the
+    relative ones, Hz for a peak frequency, else its series'; "" if unknown."""
+    table = re.match(r"(\w+)\(([^,)]+)", name)
+    if table:
+        return TABLE_UNITS.get(table.group(1)) or series_units.get(table.group(2).strip(), "")
+    family, _, rest = name.partition(".")
+    thing, _, stat = rest.rpartition(".")
+    if stat in STAT_UNITS:
+        return STAT_UNITS[stat]
+    key = {"vibration": "sensors", "effort": "actuators"}.get(family)
+    return series_units.get(f"{key}/{thing}", "") if key else ""
+
+
+def labelled(name: str, unit: str) -> str:
+    """An axis label: the name and its unit in brackets (the name alone without one)."""
+    return f"{name} [{unit}]" if unit else name
 
 
 def vibration_channels(exp) -> list[str]:

@@ -50,6 +50,7 @@ class RunRecord:
     wall_s: float = 0.0
     warnings: list[str] = field(default_factory=list)  # e.g. too short to resolve the modes
     modes: dict[str, LinkModes] = field(default_factory=dict)  # by link, when ``run_one`` is asked for them
+    units: dict[str, str] = field(default_factory=dict)  # of the result's series (``metrics.units``), for figures
 
     @property
     def ok(self) -> bool:
@@ -155,6 +156,7 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
             hooks = {} if watcher is None else {"on_sample": watcher.on_sample, "on_series": watcher.on_series}
             record.result = exp.run(record.duration, seed=record.seed, **hooks)
             record.metrics = metrics.evaluate(exp, record.result)
+            record.units = metrics.units(exp)
             record.warnings = metrics.resolution_warnings(exp, record.duration)
             if watcher is not None:
                 watcher.finish(record.result, record.metrics)

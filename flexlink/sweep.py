@@ -502,9 +502,21 @@ def run_sweep(sweep: Sweep, out: Path, backend: Callable[[list[Run]], Iterator[d
 
 
 # ---- plots ------------------------------------------------------------------------------------
-def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, title: str = "") -> None:
+PARAMETER_UNITS = {"_hz": "Hz", "_deg": "deg", "_pct": "%", "_s": "s", "duration": "s"}
+
+
+def parameter_label(key: str) -> str:
+    """A scenario key as an axis label: the unit its name says (``*_hz``, ``*_deg``, ...), else
+    SI, the scenario files' rule."""
+    unit = next((u for end, u in PARAMETER_UNITS.items() if key.endswith(end)), None)
+    return f"{key} [{unit}]" if unit else f"{key} (SI units)"
+
+
+def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, title: str = "",
+         series_units: dict[str, str] | None = None) -> None:
     """``metric`` against ``param`` (one line per value of ``by``), through the mean of the rows
-    at each ``param`` value, every row a dot; failed runs and null metrics are left out."""
+    at each ``param`` value, every row a dot; failed runs and null metrics are left out. The
+    metric's unit from ``series_units`` (``metrics.units`` of the sweep's scenario) and its name."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -534,8 +546,10 @@ def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, t
         ax.scatter([position(r[param]) for r in members], [r[metric] for r in members], s=10, color=line.get_color(), alpha=0.5)
     if not numeric:
         ax.set_xticks(range(len(order)), [str(v) for v in order])
-    ax.set_xlabel(param)
-    ax.set_ylabel(metric)
+    from flexlink.metrics import labelled, metric_unit
+
+    ax.set_xlabel(parameter_label(param))
+    ax.set_ylabel(labelled(metric, metric_unit(metric, series_units or {})))
     ax.grid(True, alpha=0.3)
     if title:
         ax.set_title(title, fontsize=10)
