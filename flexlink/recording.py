@@ -211,9 +211,8 @@ class Recorder:
                           static=True)
                     modes = analytic_modes(self.exp.rig, sensor.config.link).hz
                     modes = modes[modes <= self.band]
-                    height = max(float(bars.max()), 1e-30) * np.ones(len(modes))
                     s.log(f"/spectrum/{_part(channel)}/modes", rr.BarChart(
-                        height.astype(np.float32), abscissa=modes.astype(np.float32), color=MODE_COLOR,
+                        np.full(len(modes), bars.max(), np.float32), abscissa=modes.astype(np.float32), color=MODE_COLOR,
                         widths=np.full(len(modes), self.band * MODE_WIDTH, np.float32)), static=True)
         rows = report_text.paper_table(metrics.paper_rows(values, self.exp.scenario.paper))
         table = ["| metric | simulated | paper | error % |", "|---|---|---|---|"]
@@ -237,7 +236,7 @@ def spectrum_db(a: np.ndarray) -> np.ndarray:
 
 
 def spectrum_unit(unit: str, db: bool) -> str:
-    """The bracket of a spectrum's title: "[dB re 1e-6 V]" (``spectrum_db``) or "[V]"."""
+    """The bracket of a spectrum's title: "[dB re 1 uV]" (``spectrum_db``, a micro sign) or "[V]"."""
     unit = unit or "unit"
     return f"[dB re 1 \u00b5{f'({unit})' if ' ' in unit else unit}]" if db else f"[{unit}]"
 
@@ -250,7 +249,7 @@ def link_channels(exp) -> list[tuple[str, object]]:
 def hub_discs(exp) -> dict[str, tuple[int, float]]:
     """(body, radius) of the rigid hub of each link on a hub root with an offset a_h: a disc
     about the hub body's origin reaching the link's root body as the model places it (a_h);
-    the arms' own hub geoms are smaller or absent (the 0.075 m hub of Mohamed 2005's beam)."""
+    the arms' own hub geoms may be smaller (seed 004's model draws 0.02 m for its 0.075 m hub)."""
     model = exp.rig.model
     out = {}
     for name, link in exp.rig.links.items():
