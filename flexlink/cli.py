@@ -659,14 +659,18 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
 
 
 def _sweep_units(sweep_mod, path: Path) -> dict[str, str]:
-    """The series' units of a sweep file's first run (none for a bare results table)."""
+    """The series' units of a sweep file's first run, for the figure's labels (none for a bare
+    results table, or where that run's scenario no longer builds: the table is still plotted)."""
     from flexlink import metrics
     from flexlink.loop import Experiment
 
     if path.suffix != ".toml":
         return {}
     first = sweep_mod.load(path).runs[0]
-    return metrics.units(Experiment.from_file(first.path, list(first.overrides)))
+    try:
+        return metrics.units(Experiment.from_file(first.path, list(first.overrides)))
+    except ScenarioError:
+        return {}
 
 
 def _plot_sweep(sweep_mod, path: Path, plot: str, by: str | None, output: Path | None) -> None:
