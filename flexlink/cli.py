@@ -658,21 +658,6 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
         print(f"flexlink: warning: {path}: metrics: no successful run has a value for {metric!r}", file=sys.stderr)
 
 
-def _sweep_units(sweep_mod, path: Path) -> dict[str, str]:
-    """The series' units of a sweep file's first run, for the figure's labels (none for a bare
-    results table, or where that run's scenario no longer builds: the table is still plotted)."""
-    from flexlink import metrics
-    from flexlink.loop import Experiment
-
-    if path.suffix != ".toml":
-        return {}
-    first = sweep_mod.load(path).runs[0]
-    try:
-        return metrics.units(Experiment.from_file(first.path, list(first.overrides)))
-    except ScenarioError:
-        return {}
-
-
 def _plot_sweep(sweep_mod, path: Path, plot: str, by: str | None, output: Path | None) -> None:
     if output is None:
         fail("--plot: give the figure with -o FIG.png")
@@ -684,7 +669,7 @@ def _plot_sweep(sweep_mod, path: Path, plot: str, by: str | None, output: Path |
         fail(f"{table}: no results table (run the sweep first)")
     try:
         sweep_mod.plot(sweep_mod.read_table(table), metric, param, by, output, title=table.stem,
-                       series_units=_sweep_units(sweep_mod, path))
+                       units=sweep_mod.table_units(table))
     except sweep_mod.SweepError as exc:  # plot's arguments as the options that give them
         fail(in_option_words(str(exc), {}, {"metric": "--plot", "param": "--plot", "by": "--by"}))
     print(f"wrote {output}")

@@ -442,8 +442,35 @@ def read_table(path: Path) -> list[dict]:
         raise SweepError(f"{path}: not a results table: {exc}") from None
 
 
-def write_table(path: Path, rows: list[dict], columns: list[str]) -> None:
-    """Write ``rows`` (ordered by ``index``) atomically: a temporary file renamed over ``path``."""
+UNITS_KEY = b"flexlink.units"  # the table's metadata: {metric column: unit} (``column_units``)
+
+
+def column_units(sweep: Sweep) -> dict[str, str]:
+    """The unit of each kept metric (``metrics.metric_unit``) on the sweep's first run's rig;
+    none where that scenario does not build (its rows say why)."""
+    from flexlink.loop import Experiment
+    from flexlink.metrics import metric_unit, units
+
+    first = sweep.runs[0]
+    try:
+        series = units(Experiment.from_file(first.path, list(first.overrides)))
+    except ScenarioError:
+        return {}
+    found = {m: metric_unit(m, series) for m in sweep.spec.metric_names}
+    return {m: u for m, u in found.items() if u}
+
+
+def table_units(path: Path) -> dict[str, str]:
+    """The metric columns' units a results table carries ({} for one written without them)."""
+    import pyarrow.parquet as pq
+
+    metadata = pq.read_schema(path).metadata or {}
+    return json.loads(metadata[UNITS_KEY]) if UNITS_KEY in metadata else {}
+
+
+def write_table(path: Path, rows: list[dict], columns: list[str], units: dict[str, str] | None = None) -> None:
+    """Write ``rows`` (ordered by ``index``) atomically: a temporary file renamed over ``path``;
+    the metric columns' ``units`` go in its metadata."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -452,6 +479,8 @@ def write_table(path: Path, rows: list[dict], columns: list[str]) -> None:
              "status": pa.string(), "error": pa.string(), "wall_s": pa.float64(), "git_commit": pa.string(),
              "code_version": pa.string(), "duration": pa.float64(), "seed": pa.int64()}
     table = pa.table({c: pa.array([r.get(c) for r in rows], type=known.get(c)) for c in columns})
+    if units:
+        table = table.replace_schema_metadata({UNITS_KEY: json.dumps(units, sort_keys=True)})
     with files.atomic_output(path) as tmp:  # OSError naming the path on failure
         pq.write_table(table, tmp)
 
@@ -481,9 +510,10 @@ def run_sweep(sweep: Sweep, out: Path, backend: Callable[[list[Run]], Iterator[d
             kept[r["run_id"]] = {**r, "index": wanted[r["run_id"]].index}
     todo = [r for r in sweep.runs if r.run_id not in kept]
     columns = list(FIXED_COLUMNS) + sweep.parameter_names + sweep.spec.metric_names + list(TRAILING_COLUMNS)
+    units = column_units(sweep)
     rows = dict(kept)
     if len(rows) != len(old):
-        write_table(out, list(rows.values()), columns)
+        write_table(out, list(rows.values()), columns, units)
     done = 0
     if on_start is not None:
         on_start(len(todo))
@@ -491,18 +521,18 @@ def run_sweep(sweep: Sweep, out: Path, backend: Callable[[list[Run]], Iterator[d
         for finished in backend(todo):
             rows[finished["run_id"]] = finished
             done += 1
-            write_table(out, list(rows.values()), columns)
+            write_table(out, list(rows.values()), columns, units)
             if on_row is not None:
                 on_row(finished)
     elif not out.exists():
-        write_table(out, [], columns)
+        write_table(out, [], columns, units)
     ok = [r for r in rows.values() if r["status"] == "ok"]
     empty = [m for m in sweep.spec.metric_names if ok and all(r.get(m) is None for r in ok)]
     return Outcome(done, len(kept), len(rows) - len(ok), len(old) - len(kept), empty)
 
 
 # ---- plots ------------------------------------------------------------------------------------
-PARAMETER_UNITS = {"_hz": "Hz", "_deg": "deg", "_pct": "%", "_s": "s", "duration": "s"}
+PARAMETER_UNITS = {"_hz": "Hz", "_deg": "deg", "_pct": "%", "_s": "s", "duration": "s", "frequency_error": "fraction"}
 
 
 def parameter_label(key: str) -> str:
@@ -513,10 +543,10 @@ def parameter_label(key: str) -> str:
 
 
 def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, title: str = "",
-         series_units: dict[str, str] | None = None) -> None:
+         units: dict[str, str] | None = None) -> None:
     """``metric`` against ``param`` (one line per value of ``by``), through the mean of the rows
     at each ``param`` value, every row a dot; failed runs and null metrics are left out. The
-    metric's unit from ``series_units`` (``metrics.units`` of the sweep's scenario) and its name."""
+    metric's unit from ``units`` (the table's, ``table_units``), the parameter's from its name."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -546,10 +576,10 @@ def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, t
         ax.scatter([position(r[param]) for r in members], [r[metric] for r in members], s=10, color=line.get_color(), alpha=0.5)
     if not numeric:
         ax.set_xticks(range(len(order)), [str(v) for v in order])
-    from flexlink.metrics import labelled, metric_unit
+    from flexlink.metrics import labelled
 
     ax.set_xlabel(parameter_label(param))
-    ax.set_ylabel(labelled(metric, metric_unit(metric, series_units or {})))
+    ax.set_ylabel(labelled(metric, (units or {}).get(metric, "")))
     ax.grid(True, alpha=0.3)
     if title:
         ax.set_title(title, fontsize=10)

@@ -65,13 +65,20 @@ def test_bode_figure_gives_each_pair_its_units(figures):
 
 
 def test_sweep_figure_labels_metric_and_parameter_with_units(figures, tmp_path):
+    """The results table carries its metric columns' units (from the sweep's scenario: Mohamed
+    2005's accelerometer in m/s^2, times in s), the figure reads them back."""
     from flexlink import sweep
 
-    rows = [{"status": "ok", "variant": "zvdd", "controllers.hub_pd.reference.cutoff_hz": x,
-             "peak(sensors/tip_accel.y, 3-4 s)": 10.0 * x} for x in (1.0, 2.0)]
-    sweep.plot(rows, "peak(sensors/tip_accel.y, 3-4 s)", "controllers.hub_pd.reference.cutoff_hz", None,
-               tmp_path / "s.png", series_units={"sensors/tip_accel.y": "m/s^2"})
+    spec = sweep.load(SCENARIOS.parent / "sweeps" / "seed004_robustness.toml")
+    units = sweep.column_units(spec)
+    metric = "peak(sensors/tip_accel.y, 3-4 s)"
+    assert units[metric] == "m/s^2" and units["step.hub_pd.settling_time"] == "s"
+    param = "controllers.hub_pd.reference.cutoff_hz"
+    rows = [{"index": i, "status": "ok", "variant": "zvdd", param: x, metric: 10.0 * x} for i, x in enumerate((1.0, 2.0))]
+    table = tmp_path / "s.parquet"
+    sweep.write_table(table, rows, ["index", "status", "variant", param, metric], units)
+    assert sweep.table_units(table) == units and sweep.read_table(table) == rows
+    sweep.plot(sweep.read_table(table), metric, param, None, tmp_path / "s.png", units=sweep.table_units(table))
     (ax,) = figures[0].axes
-    assert ax.get_xlabel() == "controllers.hub_pd.reference.cutoff_hz [Hz]"
-    assert ax.get_ylabel() == "peak(sensors/tip_accel.y, 3-4 s) [m/s^2]"
+    assert ax.get_xlabel() == f"{param} [Hz]" and ax.get_ylabel() == f"{metric} [m/s^2]"
     assert sweep.parameter_label("controllers.hub_pd.kp") == "controllers.hub_pd.kp (SI units)"
