@@ -50,6 +50,7 @@ class RunRecord:
     wall_s: float = 0.0
     warnings: list[str] = field(default_factory=list)  # e.g. too short to resolve the modes
     modes: dict[str, LinkModes] = field(default_factory=dict)  # by link, when ``run_one`` is asked for them
+    units: dict[str, str] = field(default_factory=dict)  # of the result's series (``metrics.units``), for figures
 
     @property
     def ok(self) -> bool:
@@ -62,7 +63,20 @@ class RunRecord:
 
         defined, undefined = jsonable(self.metrics)
         return {"scenario": self.scenario, "source": self.source, "duration": self.duration,
-                "metrics": defined, "undefined": undefined, "warnings": self.warnings, "paper": self.paper}
+                "metrics": defined, "undefined": undefined, "warnings": self.warnings, "paper": self.paper,
+                "provenance": self.provenance()}
+
+    def provenance(self) -> dict:
+        """What traces the result back to its run: the scenario file and the SHA-256 of its bytes,
+        the ``--set`` overrides, the seed, the package's version, the hash of its sources
+        (``provenance.code_version``) and the git commit (None outside a git checkout)."""
+        from importlib.metadata import version
+
+        from flexlink import provenance
+
+        return {"scenario_path": self.source, "scenario_sha256": provenance.file_sha256(self.source),
+                "overrides": self.overrides, "seed": self.seed, "flexlink_version": version("flexlink"),
+                "code_version": provenance.code_version(), "git_commit": provenance.git_commit()}
 
 
 class Watcher:
@@ -152,6 +166,7 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
             hooks = {} if watcher is None else {"on_sample": watcher.on_sample, "on_series": watcher.on_series}
             record.result = exp.run(record.duration, seed=record.seed, **hooks)
             record.metrics = metrics.evaluate(exp, record.result)
+            record.units = metrics.units(exp)
             record.warnings = metrics.resolution_warnings(exp, record.duration)
             if watcher is not None:
                 watcher.finish(record.result, record.metrics)

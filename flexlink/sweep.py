@@ -46,11 +46,10 @@ import json
 import logging
 import math
 import os
-import subprocess
 import tomllib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from functools import cache, partial
+from functools import partial
 from pathlib import Path
 from typing import Annotated, Any, Union
 
@@ -58,6 +57,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from flexlink import evaluation, files
+from flexlink.provenance import code_version, git_commit
 from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError
 from flexlink.reproduction import load as load_reproduction
@@ -241,34 +241,6 @@ def _column_value(value: Any) -> Scalar:
     return value if isinstance(value, bool | int | float | str) else toml_value(value)
 
 
-@cache
-def code_version() -> str:
-    """SHA-256 (16 hex digits) of the package's Python sources and the arms' model files: a run's
-    result can change when either does."""
-    from flexlink.arms.base import MODELS
-
-    package = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for root in (package, MODELS):
-        for f in sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in (".py", ".xml", ".stl", ".obj", ".msh")):
-            digest.update(str(f.relative_to(root.parent)).encode() + b"\0" + f.read_bytes() + b"\0")
-    return digest.hexdigest()[:16]
-
-
-@cache
-def git_commit() -> str:
-    """The commit of the checkout the package runs from, with "-dirty" for local changes; "" if
-    it is not a git checkout."""
-    folder = Path(__file__).resolve().parents[1]
-    try:
-        head = subprocess.run(["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "-C", str(folder), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True)
-    except (OSError, subprocess.CalledProcessError):
-        return ""
-    return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
-
-
 def _validation_message(source: Path, data: Any, exc: ValidationError) -> str:
     err = exc.errors()[0]
     key = ".".join(str(p) for p in err["loc"] if not str(p).startswith(("list[", "Grid", "Range", "function-"))) or "(top level)"
@@ -423,7 +395,7 @@ def _metric_value(value: Any) -> Any:
 def row(run: Run, metrics: dict, status: str, error: str | None, wall_s: float) -> dict:
     return {"index": run.index, "run_id": run.run_id, "variant": run.variant, "scenario": run.scenario,
             **run.params, **metrics, "status": status, "error": error, "wall_s": wall_s,
-            "git_commit": git_commit(), "code_version": code_version(), "duration": run.duration, "seed": run.seed}
+            "git_commit": git_commit() or "", "code_version": code_version(), "duration": run.duration, "seed": run.seed}
 
 
 # ---- backends: run points, yield rows as they finish ----------------------------------------------
@@ -477,8 +449,35 @@ def read_table(path: Path) -> list[dict]:
         raise SweepError(f"{path}: not a results table: {exc}") from None
 
 
-def write_table(path: Path, rows: list[dict], columns: list[str]) -> None:
-    """Write ``rows`` (ordered by ``index``) atomically: a temporary file renamed over ``path``."""
+UNITS_KEY = b"flexlink.units"  # the table's metadata: {metric column: unit} (``column_units``)
+
+
+def column_units(sweep: Sweep) -> dict[str, str]:
+    """The unit of each kept metric (``metrics.metric_unit``) on the sweep's first run's rig;
+    none where that scenario does not build (its rows say why)."""
+    from flexlink.loop import Experiment
+    from flexlink.metrics import metric_unit, units
+
+    first = sweep.runs[0]
+    try:
+        series = units(Experiment.from_file(first.path, list(first.overrides)))
+    except ScenarioError:
+        return {}
+    found = {m: metric_unit(m, series) for m in sweep.spec.metric_names}
+    return {m: u for m, u in found.items() if u}
+
+
+def table_units(path: Path) -> dict[str, str]:
+    """The metric columns' units a results table carries ({} for one written without them)."""
+    import pyarrow.parquet as pq
+
+    metadata = pq.read_schema(path).metadata or {}
+    return json.loads(metadata[UNITS_KEY]) if UNITS_KEY in metadata else {}
+
+
+def write_table(path: Path, rows: list[dict], columns: list[str], units: dict[str, str] | None = None) -> None:
+    """Write ``rows`` (ordered by ``index``) atomically: a temporary file renamed over ``path``;
+    the metric columns' ``units`` go in its metadata."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -487,6 +486,8 @@ def write_table(path: Path, rows: list[dict], columns: list[str]) -> None:
              "status": pa.string(), "error": pa.string(), "wall_s": pa.float64(), "git_commit": pa.string(),
              "code_version": pa.string(), "duration": pa.float64(), "seed": pa.int64()}
     table = pa.table({c: pa.array([r.get(c) for r in rows], type=known.get(c)) for c in columns})
+    if units:
+        table = table.replace_schema_metadata({UNITS_KEY: json.dumps(units, sort_keys=True)})
     with files.atomic_output(path) as tmp:  # OSError naming the path on failure
         pq.write_table(table, tmp)
 
@@ -516,9 +517,10 @@ def run_sweep(sweep: Sweep, out: Path, backend: Callable[[list[Run]], Iterator[d
             kept[r["run_id"]] = {**r, "index": wanted[r["run_id"]].index}
     todo = [r for r in sweep.runs if r.run_id not in kept]
     columns = list(FIXED_COLUMNS) + sweep.parameter_names + sweep.spec.metric_names + list(TRAILING_COLUMNS)
+    units = column_units(sweep)
     rows = dict(kept)
     if len(rows) != len(old):
-        write_table(out, list(rows.values()), columns)
+        write_table(out, list(rows.values()), columns, units)
     done = 0
     if on_start is not None:
         on_start(len(todo))
@@ -526,20 +528,32 @@ def run_sweep(sweep: Sweep, out: Path, backend: Callable[[list[Run]], Iterator[d
         for finished in backend(todo):
             rows[finished["run_id"]] = finished
             done += 1
-            write_table(out, list(rows.values()), columns)
+            write_table(out, list(rows.values()), columns, units)
             if on_row is not None:
                 on_row(finished)
     elif not out.exists():
-        write_table(out, [], columns)
+        write_table(out, [], columns, units)
     ok = [r for r in rows.values() if r["status"] == "ok"]
     empty = [m for m in sweep.spec.metric_names if ok and all(r.get(m) is None for r in ok)]
     return Outcome(done, len(kept), len(rows) - len(ok), len(old) - len(kept), empty)
 
 
 # ---- plots ------------------------------------------------------------------------------------
-def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, title: str = "") -> None:
+PARAMETER_UNITS = {"_hz": "Hz", "_deg": "deg", "_pct": "%", "_s": "s", "duration": "s", "frequency_error": "fraction"}
+
+
+def parameter_label(key: str) -> str:
+    """A scenario key as an axis label: the unit its name says (``*_hz``, ``*_deg``, ...), else
+    SI, the scenario files' rule."""
+    unit = next((u for end, u in PARAMETER_UNITS.items() if key.endswith(end)), None)
+    return f"{key} [{unit}]" if unit else f"{key} (SI units)"
+
+
+def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, title: str = "",
+         units: dict[str, str] | None = None) -> None:
     """``metric`` against ``param`` (one line per value of ``by``), through the mean of the rows
-    at each ``param`` value, every row a dot; failed runs and null metrics are left out."""
+    at each ``param`` value, every row a dot; failed runs and null metrics are left out. The
+    metric's unit from ``units`` (the table's, ``table_units``), the parameter's from its name."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -569,8 +583,10 @@ def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, t
         ax.scatter([position(r[param]) for r in members], [r[metric] for r in members], s=10, color=line.get_color(), alpha=0.5)
     if not numeric:
         ax.set_xticks(range(len(order)), [str(v) for v in order])
-    ax.set_xlabel(param)
-    ax.set_ylabel(metric)
+    from flexlink.metrics import labelled
+
+    ax.set_xlabel(parameter_label(param))
+    ax.set_ylabel(labelled(metric, (units or {}).get(metric, "")))
     ax.grid(True, alpha=0.3)
     if title:
         ax.set_title(title, fontsize=10)
