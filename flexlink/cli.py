@@ -614,6 +614,53 @@ def lti(path: ScenarioArg,
         print(f"wrote {plot}", file=sys.stderr if json_out else sys.stdout)
 
 
+@app.command("env")
+def env_(path: ScenarioArg,
+         describe: Annotated[bool, typer.Option("--describe", help="Print the specs, bounds, rate and reward.")] = False,
+         json_out: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+         actions: Annotated[Optional[str], typer.Option("--actions", help="Actuators, comma-separated.")] = None,
+         observations: Annotated[Optional[str], typer.Option("--observations", help="Channels, comma-separated.")] = None,
+         rate: Annotated[Optional[float], typer.Option("--rate", help="Steps per second [Hz].")] = None,
+         duration: Annotated[Optional[float], typer.Option("--duration", help="Episode length [s].")] = None,
+         set_: SetOpt = None) -> None:
+    """The scenario as a learning environment (flexlink.env.make): with --describe what it is;
+    without, one episode under zero actions (the scenario's own controllers alone), its return
+    and speed."""
+    from flexlink import env as env_mod
+
+    words = {": actions[": ": --actions[", ": observations[": ": --observations[", ": rate: ": ": --rate: "}
+    e = _checked(path, lambda: env_mod.make(
+        path, actions and _names("--actions", actions), observations and _names("--observations", observations),
+        rate=rate, duration=duration, overrides=set_ or []), words)
+    if not describe:
+        e.reset()
+        wall, total = time.perf_counter(), 0.0
+        while not e.done:
+            total += e.act([0.0] * len(e.actions))
+        wall = time.perf_counter() - wall
+        report = {"scenario": str(path), "steps": e.steps, "return": total, "steps_per_s": e.steps / wall}
+        print(json.dumps(report, indent=2) if json_out else
+              f"{path}: {e.steps} steps under zero actions, return {total:.6g}, {e.steps / wall:.0f} steps/s")
+        return
+    report = e.describe()
+    if json_out:
+        print(json.dumps(report, indent=2))
+        return
+    console = Console()
+    console.print(f"[bold]{report['scenario']}[/]: {report['rate']:g} Hz ({report['ticks']} steps of "
+                  f"dt = {report['dt']:g} s), episodes of {report['duration']:g} s = {report['steps']} steps, "
+                  f"seed {report['seed']}; defaults: {', '.join(report['defaults']) or 'none'}")
+    for title in ("actions", "observations"):
+        table = Table(title=title)
+        for col in ("name", "instrument", "min", "max"):
+            table.add_column(col, justify="left" if col in ("name", "instrument") else "right")
+        for row in report[title]:
+            table.add_row(row["name"], row["kind"], *("unbounded" if v is None else f"{v:g}" for v in (row["min"], row["max"])))
+        console.print(table)
+    terms = [f"{t['weight']:g} x {t['term']}" + (f"({t['channel']})" if t["channel"] else "") for t in report["reward"]]
+    console.print(f"reward per step, at its end: -({' + '.join(terms)})" if terms else "reward: 0")
+
+
 # ---- sweeps -------------------------------------------------------------------------------
 @app.command()
 def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with --plot, a results .parquet).")],
