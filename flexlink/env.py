@@ -217,6 +217,10 @@ class FlexlinkEnv(dm_env.Environment):
     def act(self, values: Sequence[float]) -> float:
         """One step of the started episode with ``values`` on ``actions`` (in that order): its
         reward. After the last step of the episode ``done`` is true."""
+        if self._step is None:
+            raise RuntimeError("the episode is over: call reset()")
+        if len(values) != len(self.actions):
+            raise ValueError(f"action: {len(values)} values, expected {len(self.actions)} ({', '.join(self.actions)})")
         commands = {}
         for name, value in zip(self.actions, values):
             commands[name] = value = float(value)

@@ -49,8 +49,6 @@ class GymnasiumEnv(gymnasium.Env):
         return self.env.observe(), self._info()
 
     def step(self, action):
-        if self.env.done:
-            raise RuntimeError("the episode is over: call reset()")
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action: shape {action.shape}, expected {self.action_space.shape} "

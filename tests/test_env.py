@@ -244,6 +244,8 @@ def test_nan_and_infinite_actions_are_refused_before_anything_moves(bad):
     assert dm.experiment.time == gymn.env.experiment.time == 0.0  # refused: no step taken
     with pytest.raises(ValueError, match=r"action: shape \(2,\), expected \(1,\) \(drive\)"):
         gymn.step(np.zeros(2))
+    with pytest.raises(ValueError, match=r"action: 2 values, expected 1 \(drive\)"):
+        dm.act([0.0, 0.0])
 
 
 def test_gymnasium_reset_seed_is_deterministic_and_the_next_episodes_draw_on():
