@@ -628,7 +628,8 @@ def env_(path: ScenarioArg,
     and speed."""
     from flexlink import env as env_mod
 
-    words = {": actions[": ": --actions[", ": observations[": ": --observations[", ": rate: ": ": --rate: "}
+    words = {": actions[": ": --actions[", ": observations[": ": --observations[", ": rate: ": ": --rate: ",
+             ": duration: ": ": --duration: "}
     e = _checked(path, lambda: env_mod.make(
         path, actions and _names("--actions", actions), observations and _names("--observations", observations),
         rate=rate, duration=duration, overrides=set_ or []), words)

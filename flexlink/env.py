@@ -90,6 +90,8 @@ class FlexlinkEnv(dm_env.Environment):
         self.ticks = period(self.rate, exp.dt, source, "rate")
         self.duration = exp.scenario.simulation.duration if duration is None else duration
         self.steps = round(self.duration * self.rate)
+        if not self.steps >= 1:
+            raise ScenarioError(f"{source}: duration: {self.duration:g} s is not one step of 1/rate = {1 / self.rate:g} s or more")
         self.seed = exp.scenario.simulation.seed if seed is None else seed
         self._terms = self._reward_terms(self._default_reward() if reward is None else reward)
         self.costs: dict[str, float] = {}  # the last step's unweighted cost of each term

@@ -180,6 +180,8 @@ def test_the_reward_is_minus_the_weighted_costs_at_the_step_end():
     ({"reward": {"speed": 1.0}}, "reward.speed: not a reward term"),
     ({"reward": {"tracking_error": 1.0}}, "reward.tracking_error: give the channel and the reference"),
     ({"rate": 3000.0}, "rate: 1/rate = 0.000333333 s must be a whole multiple"),
+    ({"duration": -1.0}, "duration: -1 s is not one step of 1/rate = 0.001 s or more"),
+    ({"duration": 0.0004}, "duration: 0.0004 s is not one step"),
 ])
 def test_bad_arguments_are_one_line_naming_the_key(kwargs, message):
     args = {"actions": ["drive"], "observations": ["hub_angle"], "reward": {"effort": 1.0}, "rate": 1000.0} | kwargs
