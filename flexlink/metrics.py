@@ -158,13 +158,17 @@ class Tracking:
         return self.reference - self.measured
 
 
+def _tracking_controllers(exp) -> dict:
+    """The controllers with a ``reference`` signal, an input and an output, by name."""
+    return {name: ctrl for name, ctrl in exp.controllers.items()
+            if getattr(ctrl.config, "reference", None) is not None and ctrl.inputs and ctrl.output_names()}
+
+
 def tracking(exp, result) -> dict[str, Tracking]:
     """Controllers with a ``reference`` signal and an input; the input is held between its
     sensor's samples, as the controller saw it."""
     out = {}
-    for name, ctrl in exp.controllers.items():
-        if getattr(ctrl.config, "reference", None) is None or not ctrl.inputs or not ctrl.output_names():
-            continue
+    for name, ctrl in _tracking_controllers(exp).items():
         signal = ctrl.reference  # as the controller bound it to the rig
         t = result.t(f"controllers/{name}/{ctrl.output_names()[0]}")  # the controller's instants
         key = exp.slot_keys[exp.slots[ctrl.inputs[0]]]
@@ -201,6 +205,46 @@ def evaluate(exp, result) -> dict[str, Value]:
             u = result[f"actuators/{name}"]
             out[f"effort.{name}.rms"], out[f"effort.{name}.peak"] = rms(u), peak(u)
     return {k: _finite(v) for k, v in out.items()}
+
+
+STEP_FIGURES = ("rise_time", "settling_time", "overshoot_pct")  # the keys of ``step_response``
+VIBRATION_FIGURES = ("rms", "peak", "residual_rms", "residual_peak", "peaks_hz")
+EFFORT_FIGURES = ("rms", "peak")
+
+
+def names(exp) -> list[str]:
+    """Every name ``evaluate`` can give a run of ``exp``, known before it runs (a residual
+    figure only appears when a step settles within the run)."""
+    steps = [name for name, ctrl in _tracking_controllers(exp).items() if isinstance(ctrl.reference, StepCommand)]
+    driven = [name for name, drivers in zip(exp.actuators, exp.layout.drivers) if drivers]
+    return ([f"step.{name}.{k}" for name in steps for k in STEP_FIGURES]
+            + [f"vibration.{ch}.{k}" for ch in vibration_channels(exp) for k in VIBRATION_FIGURES]
+            + [f"effort.{name}.{k}" for name in driven for k in EFFORT_FIGURES])
+
+
+def unknown_name(name: str, known: list[str]) -> str:
+    """The message for a metric ``name`` that is not one of ``known``, with the nearest."""
+    import difflib
+
+    near = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+    families = ", ".join(dict.fromkeys(k.rpartition(".")[0] + ".*" for k in known))
+    hint = f"did you mean {near[0]!r}?" if near else f"the run has {families}" if known else "the run has no metrics"
+    return f"no metric {name!r} ({hint})"
+
+
+def paper_problems(exp, limit: int = 10) -> list[str]:
+    """One ``file: paper.<key>: ...`` line for each ``[paper]`` key that names no metric of
+    ``exp`` (the first ``limit``, then a count of the rest); ``source``, a text, says where in
+    the paper the figures are."""
+    known = names(exp)
+    wanted = set(known)
+    source = exp.scenario.source
+    bad = [key for key, value in exp.scenario.paper.items()
+           if key not in wanted and not (key == "source" and isinstance(value, str))]
+    lines = [f"{source}: paper.{key}: {unknown_name(key, known)}" for key in bad[:limit]]
+    if len(bad) > limit:
+        lines.append(f"{source}: paper: {len(bad) - limit} more keys that name no metric")
+    return lines
 
 
 def _finite(value: Value) -> Value:

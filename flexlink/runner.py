@@ -129,6 +129,9 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
         return _ended(record, str(exc), start)
     except (ValueError, ArithmeticError) as exc:
         return _ended(record, _model_error(path, exc), start)
+    misspelt = metrics.paper_problems(exp)
+    if misspelt:
+        return _ended(record, "\n".join(misspelt), start)
     sim = exp.scenario.simulation
     record.scenario, record.paper = exp.scenario.name, exp.scenario.paper
     record.duration = sim.duration if duration is None else duration

@@ -372,16 +372,20 @@ def assign(data: dict, keys: list[str], value: Any, source: str, label: str) -> 
     for depth, key in enumerate(keys[:-1]):
         if isinstance(node, list):  # an array's item by its index (``masses.0.mass``)
             if not (key.isdigit() and int(key) < len(node)):
-                raise keyed(source, label, f"{'.'.join(keys[:depth])!r} has no item {key!r} ({len(node)} items)")
+                raise keyed(source, label, f"{'.'.join(keys[:depth])!r} has no item {key!r} ({len(node)} items, from 0)")
             node, schema = node[int(key)], None
             continue
         table = _field_table(schema, key)
         if isinstance(node, dict) and key not in node and isinstance(table, type) and not isinstance(schema, tuple):
             node[key] = {}
+        elif isinstance(node, dict) and key not in node and isinstance(_field_default(schema, key), (list, tuple)):
+            node[key] = list(_field_default(schema, key))  # an item of a default array (``simulation.gravity.0``)
         if not isinstance(node, dict) or key not in node:
             raise keyed(source, label, f"no key {'.'.join(keys[: depth + 1])!r}")
         node, schema = node[key], table
-    if isinstance(node, list) and keys[-1].isdigit() and int(keys[-1]) < len(node):
+    if isinstance(node, list):
+        if not (keys[-1].isdigit() and int(keys[-1]) < len(node)):
+            raise keyed(source, label, f"{'.'.join(keys[:-1])!r} has no item {keys[-1]!r} ({len(node)} items, from 0)")
         node[int(keys[-1])] = value
     elif not isinstance(node, dict):
         raise keyed(source, label, f"{'.'.join(keys[:-1])!r} is not a table")
@@ -404,6 +408,12 @@ def _field_table(schema: Any, key: str) -> Any:
         return annotation if issubclass(annotation, BaseModel) else None
     tables = [a for a in get_args(annotation) if isinstance(a, type) and issubclass(a, BaseModel)]
     return tables[0] if len(tables) == 1 else None
+
+
+def _field_default(schema: Any, key: str) -> Any:
+    """The default of field ``key`` of the model class ``schema`` (None if there is none)."""
+    field = schema.model_fields.get(key) if isinstance(schema, type) and issubclass(schema, BaseModel) else None
+    return None if field is None else field.default
 
 
 def leaves(data: dict, prefix: tuple = ()) -> list[tuple[list[str], Any]]:
@@ -436,12 +446,19 @@ def read_layers(path: Path, seen: tuple = ()) -> dict:
     return merged
 
 
+MAX_FILE_BYTES = 4_000_000  # a file of tables, not of data: TOML parses about 5 MB/s
+
+
 def read_toml(path: Path, what: str) -> dict:
     """The tables of the TOML file ``path`` (a ``what``: scenario, reproduction); a missing or
     broken file is a one-line error naming it."""
     if not path.is_file():
         raise ScenarioError(f"{path}: no such {what} file")
     try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError(f"{path}: {size / 1e6:.3g} MB, beyond the {MAX_FILE_BYTES / 1e6:g} MB a {what} file "
+                                "may have (the shipped ones are under 25 kB)")
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})") from None

@@ -46,7 +46,6 @@ import logging
 import math
 import os
 import subprocess
-import tomllib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import cache
@@ -278,12 +277,10 @@ def _validation_message(source: Path, data: Any, exc: ValidationError) -> str:
 def load(path: str | Path) -> Sweep:
     """Read and expand a sweep file; errors name the file and the key."""
     source = Path(path)
-    if not source.is_file():
-        raise SweepError(f"{source}: no such sweep file")
     try:
-        data = tomllib.loads(source.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{source}: invalid TOML: {exc}") from None
+        data = scenario_mod.read_toml(source, "sweep")
+    except ScenarioError as exc:
+        raise SweepError(str(exc)) from None
     try:
         spec = SweepSpec.model_validate(data)
     except ValidationError as exc:
