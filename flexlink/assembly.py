@@ -42,8 +42,9 @@ def keyed_errors(source: str, section: str, name: str):
         raise keyed(source, f"{section}.{name}", str(exc)) from None
 
 
-def assemble(scenario: Scenario) -> Assembly:
-    """Make, attach, bind and design everything the scenario names (see the module docstring)."""
+def assemble(scenario: Scenario, design: bool = True) -> Assembly:
+    """Make, attach, bind and design everything the scenario names (see the module docstring);
+    without ``design`` the controllers are bound but not designed (their wiring, no gains)."""
     source = scenario.source
 
     def make(registry, section: str) -> dict:
@@ -68,5 +69,6 @@ def assemble(scenario: Scenario) -> Assembly:
     for name, ctrl in controllers.items():
         with keyed_errors(source, "controllers", name):
             ctrl.bind(rig)
-            ctrl.design(plant)
+            if design:
+                ctrl.design(plant)
     return Assembly(rig, instruments["sensors"], instruments["actuators"], controllers)

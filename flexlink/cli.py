@@ -164,6 +164,23 @@ def write_atomic(path: Path, text: str) -> None:
         fail(str(exc))
 
 
+FIGURE = (".png",)
+FIGURES = (".png", ".pdf", ".svg")  # what matplotlib writes by the name's suffix
+
+
+def checked_output(option: str, path: Path | None, suffixes: tuple[str, ...]) -> None:
+    """Before any work: the output ``path`` given with ``option`` ends in one of ``suffixes``
+    and can be written (``files.check_writable``); a one-line error otherwise."""
+    if path is None:
+        return
+    if path.suffix.lower() not in suffixes:
+        fail(f"{option} {path}: give a {' or '.join(suffixes)} file")
+    try:
+        files.check_writable(path)
+    except OSError as exc:
+        fail(f"{option} {exc}")
+
+
 @contextmanager
 def atomic_output(path: Path):
     """``files.atomic_output``, a failure turned into a one-line error."""
@@ -266,6 +283,8 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
         fail(f"{' and '.join(sinks)}: give one of --save, --spawn, --connect")
     if save is not None and save.suffix != ".rrd":
         fail(f"--save {save}: a recording is a .rrd file")
+    if metrics_out is not None and metrics_out.suffix != ".json":
+        fail(f"--metrics {metrics_out}: the metrics are a .json file")
     metrics_out = metrics_out or (save.with_suffix(".metrics.json") if save else Path("metrics.json"))
     lost: list[str] = []  # a viewer that failed after the run
     with ExitStack() as stack:
@@ -374,6 +393,8 @@ def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]
 
     if not path.is_file():
         fail(f"{path}: no such recording")
+    if path.suffix != ".rrd":
+        fail(f"{path}: not a recording: view opens the .rrd files of flexlink run --save")
     exe = viewer_executable()
     if exe is None:
         fail("no rerun viewer found (install rerun-sdk)")
@@ -427,14 +448,15 @@ def synthesize(path: ScenarioArg,
 
     if method not in synthesis.METHODS:
         fail(f"--method {method}: must be one of {', '.join(synthesis.METHODS)}")
-    if output.suffix != ".npz":
-        fail(f"-o {output}: a controller is an .npz file")
+    checked_output("-o", output, (".npz",))
     nominal = _experiment(path, set_)
     given = _given(actuator=input_, sensor=sensor, scale=scale, perturb=perturb)
     words = {"method": "--method", "rate": "--rate", "actuator": "--input", "sensor": "--output-channel"}
+    perturbing = {"perturb = ": "--perturb " if perturb else "the default --perturb "}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        made = _checked(path, lambda: _as_options(words, lambda: synthesis.synthesize(nominal, method, rate, **given)))
+        made = _checked(path, lambda: _as_options(words, lambda: synthesis.synthesize(nominal, method, rate, **given)),
+                        perturbing)
     with _failing_on(OSError), files.atomic_output(output) as tmp:
         statespace.save(made.controller, tmp)
     report = _synthesis_report(made, str(output))
@@ -511,6 +533,8 @@ def identify(path: ScenarioArg,
         fail(f"--design {design}: the one design is lqg")
     if (design is None) != (controller is None):
         fail("--design and -o go together")
+    checked_output("-o", controller, (".npz",))
+    checked_output("--plot", plot, FIGURE)
     exp = _experiment(path, set_)
     result = exp.run(duration)
     words = {"actuator": "--input", "channel": "--output"}
@@ -581,6 +605,7 @@ def lti(path: ScenarioArg,
             point[joint.strip()] = float(value)
         except ValueError:
             fail(f"--state {item}: expected JOINT=value")
+    checked_output("--plot", plot, FIGURE)
     exp = _experiment(path, set_)
     try:
         plant = lti_mod.model(exp, _names("--inputs", inputs), _names("--outputs", outputs), point or None, order, rate)
@@ -635,8 +660,9 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
         if by is not None:
             fail("--by: goes with --plot")
         spec = sweep_mod.load(path)
-        sweep_mod.check(spec)
         out = output or Path(f"{path.stem}.parquet")
+        checked_output("-o", out, (".parquet",))
+        sweep_mod.check(spec)
         try:
             with _sweep_progress() as (on_start, on_row):
                 outcome = sweep_mod.run_sweep(spec, out, sweep_mod.backend_for(workers, dask), retry_failed,
@@ -654,6 +680,7 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
 def _plot_sweep(sweep_mod, path: Path, plot: str, by: str | None, output: Path | None) -> None:
     if output is None:
         fail("--plot: give the figure with -o FIG.png")
+    checked_output("-o", output, FIGURES)
     metric, sep, param = plot.rpartition(":")
     if not sep or not metric or not param:
         fail(f"--plot {plot}: expected METRIC:PARAM")
@@ -705,14 +732,19 @@ def compare_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML
 
     if plot is not None and len(paths) > 1:
         fail("--plot: one reproduction file at a time")
-    loaded = [_checked(path, lambda path=path: reproduction.load(path)) for path in paths]
+    checked_output("--plot", plot, FIGURE)
     if save is not None:
         if save.exists() and not save.is_dir():
             fail(f"--save {save}: not a folder")
-        save.mkdir(parents=True, exist_ok=True)
+        with _failing_on(OSError):
+            save.mkdir(parents=True, exist_ok=True)
+            files.check_writable(save / "comparison.json")
+    loaded = [_checked(path, lambda path=path: reproduction.load(path)) for path in paths]
+    for path, one in zip(paths, loaded):  # every file checked before the first run
+        _checked(path, lambda: compare.check(one))
     reports, failed = [], 0
     for path, one in zip(paths, loaded):
-        result = _checked(path, lambda: compare.compare(one, save, sensitivity=sensitivity))
+        result = _checked(path, lambda: compare.compare(one, save, sensitivity=sensitivity, checked=True))
         report = result.to_json()
         if plot is not None:
             with atomic_output(plot) as tmp:

@@ -190,6 +190,45 @@ def check_inputs(loaded: Loaded) -> None:
                             f"input {p.key}: the file says {p.value!r}, the scenario as run has {actual!r}")
 
 
+def check_metrics(loaded: Loaded) -> None:
+    """Before any run: each run built (not run), its scenario's ``[paper]`` keys, every row's
+    metric against each run it reads and the ``[plot]`` series: every problem at once, one
+    line each."""
+    from flexlink import scenario
+    from flexlink.loop import Experiment
+
+    rep, source = loaded.reproduction, loaded.source
+    built, problems = {}, []
+    for name, spec in rep.runs.items():
+        try:
+            built[name] = Experiment(scenario.load(loaded.scenario_path(name), list(spec.set)), design=False)
+        except ScenarioError as exc:
+            problems += [str(keyed(source, f"runs.{name}", line)) for line in str(exc).splitlines()]
+        except (ValueError, ArithmeticError):  # a model MuJoCo cannot compile: the run names it
+            pass
+    for exp in built.values():
+        problems += [line for line in metrics.paper_problems(exp) if line not in problems]
+    for i, row in enumerate(rep.rows):
+        for run in row.runs(rep.baseline):
+            if run in built:
+                problems += [str(keyed(source, f"rows[{i}].metric", f"{message} (run {run})"))
+                             for message in evaluation.problems(row.metric, built[run])]
+    if rep.plot is not None:
+        names = [n for n in (rep.plot.runs or rep.runs) if n in built]
+        for i, key in enumerate(rep.plot.series):
+            if names and not any(key in metrics.series_keys(built[n]) for n in names):
+                problems.append(str(keyed(source, f"plot.series[{i}]", f"no run of {', '.join(names)} has a series {key!r}")))
+    if problems:
+        raise ScenarioError("\n".join(problems))
+
+
+def check(loaded: Loaded) -> None:
+    """Everything about a reproduction that can be checked before running it: the stated
+    inputs (``check_inputs``) and the metrics (``check_metrics``)."""
+    check_inputs(loaded)
+    check_metrics(loaded)
+
+
 def _task(loaded: Loaded, name: str, extra: list[str] = (), save: Path | None = None) -> evaluation.Task:
     spec = loaded.reproduction.runs[name]
     return evaluation.Task(name, str(loaded.scenario_path(name)), tuple(spec.set) + tuple(extra), spec.duration,
@@ -214,12 +253,15 @@ def _simulated(value):
     return list(value) if isinstance(value, dict) else float(value)
 
 
-def compare(loaded: Loaded, save: Path | None = None, workers: int = WORKERS, sensitivity: bool = False) -> Comparison:
+def compare(loaded: Loaded, save: Path | None = None, workers: int = WORKERS, sensitivity: bool = False,
+            checked: bool = False) -> Comparison:
     """Run every run of the reproduction (``workers`` processes) and evaluate its rows; with
     ``sensitivity``, also each row's assumed inputs at their low and high factors. A run that
-    fails, or states an input its scenario does not hold, is an error naming it (``runs.<name>``)."""
+    fails, or states an input its scenario does not hold, is an error naming it (``runs.<name>``);
+    the file is ``check``-ed first unless ``checked``."""
     rep = loaded.reproduction
-    check_inputs(loaded)
+    if not checked:
+        check(loaded)
     tasks = [_task(loaded, name, save=save / f"{name}.rrd" if save else None) for name in rep.runs]
     runs = {d.name: d for d in run_tasks(loaded, tasks, workers)}
     rows, notes = [], []

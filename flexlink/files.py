@@ -63,6 +63,22 @@ def atomic_output(path: Path) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+def check_writable(path: Path) -> None:
+    """Before a long computation: that ``atomic_output`` could write ``path`` (its folder
+    exists and takes a file, and it is not a folder itself); an ``OSError`` naming it."""
+    path = Path(path)
+    if path.is_dir():
+        raise OSError(f"{path}: is a folder; give a file name")
+    if not path.parent.is_dir():
+        raise OSError(f"{path}: output folder does not exist")
+    try:
+        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
+    except OSError as exc:
+        raise OSError(f"{path}: cannot write: {exc.strerror}") from None
+    os.close(fd)
+    os.unlink(name)
+
+
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through ``atomic_output``."""
     with atomic_output(path) as tmp:

@@ -51,9 +51,9 @@ class Experiment:
     schedule (``flexlink.schedule``), the stepping (``flexlink.stepping``), the readout
     (``flexlink.instruments.readout``) and the runners (``flexlink.runners``)."""
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, design: bool = True):
         self._scenario = scenario
-        self._parts = parts = assemble(scenario)
+        self._parts = parts = assemble(scenario, design)  # design=False: to check the wiring, not to run
         self._dt, self._data = parts.rig.model.opt.timestep, parts.rig.data
         channels = {name: sensor.channel_names() for name, sensor in parts.sensors.items()}
         wires = {name: Wires(c.inputs, c.config.outputs, c.output_names()) for name, c in parts.controllers.items()}

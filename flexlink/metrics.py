@@ -222,6 +222,13 @@ def names(exp) -> list[str]:
             + [f"effort.{name}.{k}" for name in driven for k in EFFORT_FIGURES])
 
 
+def series_keys(exp) -> list[str]:
+    """The keys of the series a run of ``exp`` records (``Result``): sensor channels,
+    controller ports and the commands of the actuators a controller drives."""
+    return list(exp.layout.keys) + [f"actuators/{name}" for name, drivers in zip(exp.actuators, exp.layout.drivers)
+                                    if drivers]
+
+
 def unknown_name(name: str, known: list[str]) -> str:
     """The message for a metric ``name`` that is not one of ``known``, with the nearest."""
     import difflib

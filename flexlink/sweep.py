@@ -53,12 +53,13 @@ from pathlib import Path
 from typing import Annotated, Any, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, model_validator
 
 from flexlink import evaluation, files
 from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError
 from flexlink.reproduction import load as load_reproduction
+from flexlink.validation import validation_problems
 
 Scalar = Union[bool, int, float, str]
 FIXED_COLUMNS = ("index", "run_id", "variant", "scenario")
@@ -123,6 +124,16 @@ class Distribution(_Strict):
             raise ValueError("give exactly one of uniform, normal, loguniform")
         return self
 
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.normal is not None and self.normal[1] < 0:
+            raise ValueError(f"normal: [mean, std]: the standard deviation must be >= 0, got {self.normal[1]:g}")
+        for name in ("uniform", "loguniform"):
+            bounds = getattr(self, name)
+            if bounds is not None and bounds[0] > bounds[1]:
+                raise ValueError(f"{name}: [low, high]: low must be <= high, got {bounds[0]:g} > {bounds[1]:g}")
+        return self
+
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         if self.uniform is not None:
             return rng.uniform(*self.uniform, n)
@@ -152,7 +163,17 @@ class Variant(_Strict):
         return self
 
 
-ParameterSpec = Union[Annotated[list[Any], Field(min_length=1)], Grid, Range]
+def _parameter_tag(value) -> str | None:
+    """Which form a parameter takes: a list, a grid (``num``) or a range (anything else)."""
+    if isinstance(value, list | Grid | Range):
+        return type(value).__name__.lower()
+    return ("grid" if "num" in value else "range") if isinstance(value, dict) else None
+
+
+ParameterSpec = Annotated[Union[Annotated[Annotated[list[Any], Field(min_length=1)], Tag("list")],
+                                Annotated[Grid, Tag("grid")], Annotated[Range, Tag("range")]],
+                          Discriminator(_parameter_tag, custom_error_type="parameter",
+                                        custom_error_message="a list of values, { start, stop, num } or { start, stop, step }")]
 
 
 class SweepSpec(_Strict):
@@ -267,13 +288,6 @@ def git_commit() -> str:
     return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
 
 
-def _validation_message(source: Path, data: Any, exc: ValidationError) -> str:
-    err = exc.errors()[0]
-    key = ".".join(str(p) for p in err["loc"] if not str(p).startswith(("list[", "Grid", "Range", "function-"))) or "(top level)"
-    more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
-    return f"{source}: {key}: {err['msg'].removeprefix('Value error, ')}{more}"
-
-
 def load(path: str | Path) -> Sweep:
     """Read and expand a sweep file; errors name the file and the key."""
     source = Path(path)
@@ -284,7 +298,7 @@ def load(path: str | Path) -> Sweep:
     try:
         spec = SweepSpec.model_validate(data)
     except ValidationError as exc:
-        raise SweepError(_validation_message(source, data, exc)) from None
+        raise SweepError("\n".join(validation_problems(str(source), data, exc))) from None
     return Sweep(source, spec, _expand(source, spec))
 
 
@@ -312,17 +326,32 @@ def _random_points(spec: SweepSpec) -> list[dict]:
 
 
 def check(sweep: Sweep) -> None:
-    """Validate every point's scenario (no rig is built); a sweep none of whose points is a
-    valid scenario is an error of the sweep file, otherwise invalid points become rows."""
-    first = None
+    """Before any run: the points as scenarios (none valid: an error of the sweep file; an
+    invalid point becomes a row) and, on the first valid point of each variant, built (no
+    run), the kept metrics and the scenario's ``[paper]`` keys: every problem at once."""
+    from flexlink import metrics
+    from flexlink.loop import Experiment
+
+    first, built = None, {}
     for run in sweep.runs:
+        if run.variant in built:
+            continue
         try:
-            scenario_mod.load(run.path, list(run.overrides))
-            return
+            built[run.variant] = Experiment(scenario_mod.load(run.path, list(run.overrides)), design=False)
         except ScenarioError as exc:
             first = first or exc
-    if first is not None:
+        except (ValueError, ArithmeticError):  # a model MuJoCo cannot compile: its row says
+            pass
+    if not built and first is not None:
         raise SweepError(f"{sweep.source}: no point is a valid scenario; the first: {first}") from None
+    problems = []
+    for variant, exp in built.items():
+        where = f" (variant {variant})" if sweep.spec.variants else ""
+        problems += [f"{sweep.source}: metrics[{j}]: {message}{where}"
+                     for j, m in enumerate(sweep.spec.metrics) for message in evaluation.problems(m, exp)]
+        problems += [line for line in metrics.paper_problems(exp) if line not in problems]
+    if problems:
+        raise SweepError("\n".join(problems))
 
 
 def _expand(source: Path, spec: SweepSpec) -> list[Run]:

@@ -40,6 +40,7 @@ from slycot.exceptions import SlycotError
 
 from flexlink import lti
 from flexlink import scenario as scenario_mod
+from flexlink.errors import ScenarioError
 from flexlink.loop import Experiment
 
 PARAMETERS = ("phi12", "two_xi", "omega", "omega2")  # eq. 9-12, in this order per mode
@@ -583,7 +584,11 @@ def synthesize(nominal_plant, method: str, rate: float, actuator: str = "pzt", s
     scenario = nominal_plant.rig.scenario
     loops = {name: c.config.model_dump(exclude_unset=True) for name, c in nominal_plant.controllers.items()
              if c.config.kind == "pid"}
-    perturbed = Experiment(scenario_mod.revised(scenario, perturb, controllers=loops))
+    try:
+        perturbed = Experiment(scenario_mod.revised(scenario, perturb, controllers=loops))
+    except ScenarioError as exc:
+        raise ScenarioError("\n".join(f"{line} (in the perturbed model: perturb = {' '.join(perturb)})"
+                                       for line in str(exc).splitlines())) from None
     plants = [link_plant(e, actuator, sensor, scale) for e in (nominal_plant, perturbed)]
     models = [modal_model(p) for p in plants]
     nominal, ranges = uncertain_model(models)

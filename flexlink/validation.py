@@ -25,15 +25,15 @@ def key_path(data: Any, loc: tuple) -> str:
     against the input: the tags pydantic adds for tagged unions and union members are skipped."""
     parts: list[str] = []
     node = data
-    for item in loc:
+    for i, item in enumerate(loc):
         if isinstance(node, list) and isinstance(item, int):
             parts[-1] += f"[{item}]"
             node = node[item] if item < len(node) else None
         elif isinstance(node, dict) and item in node:
             parts.append(str(item))
             node = node[item]
-        elif isinstance(node, dict) and item != node.get("kind"):
-            parts.append(str(item))  # a missing or unknown key
+        elif isinstance(node, dict) and item != node.get("kind") and i == len(loc) - 1:
+            parts.append(str(item))  # a missing or unknown key (the last; one before it is a union's tag)
             node = None
     return ".".join(parts) or "(top level)"
 
