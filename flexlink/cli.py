@@ -268,6 +268,7 @@ class _RunOutputs:
     metrics: Path
     save: Path | None
     lost: list[str]
+    shown: list[str]  # warnings printed before the run
 
 
 @contextmanager
@@ -287,6 +288,7 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
         fail(f"--metrics {metrics_out}: the metrics are a .json file")
     metrics_out = metrics_out or (save.with_suffix(".metrics.json") if save else Path("metrics.json"))
     lost: list[str] = []  # a viewer that failed after the run
+    warned: list[str] = []
     with ExitStack() as stack:
         for out in (save, metrics_out):
             if out is not None and out.is_dir():
@@ -301,6 +303,9 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
 
         @contextmanager
         def watch(exp):
+            for warning in exp.rig.warnings:  # before the run: what it will cost
+                print(f"flexlink: warning: {exp.scenario.source}: {warning}", file=sys.stderr)
+                warned.append(warning)
             with ExitStack() as inner:
                 recorder = None
                 if sinks:
@@ -310,7 +315,7 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
                 shown = exp.scenario.simulation.duration if duration is None else duration
                 yield Watchers(recorder, inner.enter_context(_progress(shown)))
 
-        yield _RunOutputs(watch, json_tmp, metrics_out, save, lost)
+        yield _RunOutputs(watch, json_tmp, metrics_out, save, lost, warned)
 
 
 def _report_run(path: Path, record, outputs: _RunOutputs) -> None:
@@ -318,7 +323,8 @@ def _report_run(path: Path, record, outputs: _RunOutputs) -> None:
     from flexlink import metrics, report_text
 
     for warning in record.warnings:
-        print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
+        if warning not in outputs.shown:
+            print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
     for message in outputs.lost:
         print(f"flexlink: warning: {in_option_words(message, RUN_WORDS, SINKS)}; the metrics are kept", file=sys.stderr)
     rows = report_text.paper_table(metrics.paper_rows(record.metrics, record.paper))
@@ -536,10 +542,20 @@ def identify(path: ScenarioArg,
     checked_output("-o", controller, (".npz",))
     checked_output("--plot", plot, FIGURE)
     exp = _experiment(path, set_)
+    words = {"actuator": "--input", "channel": "--output", "na": "--na",
+             "duration": "simulation.duration" if duration is None else "--duration"}
+    period = _checked(path, lambda: _as_options(words, lambda: identification.sample_period(exp, input_, output)))
+    span = exp.scenario.simulation.duration if duration is None else duration
+    _checked(path, lambda: _as_options(words, lambda: identification.check_data(int(span / period + 1e-9) + 1, period,
+                                                                               na, nb, nk)))
     result = exp.run(duration)
-    words = {"actuator": "--input", "channel": "--output"}
     u, y, dt = _checked(path, lambda: _as_options(words, lambda: identification.from_result(result, input_, output)))
-    found = _checked(path, lambda: identification.identify(u, y, dt, na, nb, nk, band_hz=band))
+    found = _checked(path, lambda: _as_options(words, lambda: identification.identify(u, y, dt, na, nb, nk, band_hz=band)))
+    wrong, doubts = identification.plausibility(found)
+    if wrong:
+        fail(f"{path}: --na {na} --nb {nb}: {wrong}; lower --na / --nb")
+    for doubt in doubts:
+        print(f"flexlink: warning: {path}: --na {na} --nb {nb}: {doubt}; lower --na / --nb", file=sys.stderr)
     model = found.model
     hz, zeta = model.poles()
     report = {"scenario": exp.scenario.name, "input": input_, "output": output,

@@ -27,6 +27,7 @@ from flexlink import scenario as scenario_mod
 from flexlink.loop import Experiment
 
 RESONANCE_DAMPING = 0.05  # a pole pair damped less than this is a resonance
+BLOCK_S = 1.0  # the interleaved estimation and held-out blocks [s]
 
 
 @dataclass(frozen=True)
@@ -143,9 +144,10 @@ class Identification:
 
 
 def identify(u: np.ndarray, y: np.ndarray, dt: float, na: int, nb: int, nk: int = 1,
-             block_s: float = 1.0, band_hz: float | None = None) -> Identification:
+             block_s: float = BLOCK_S, band_hz: float | None = None) -> Identification:
     """Means removed, ARX on the even ``block_s`` blocks, fit on the odd ones, resonances up to
-    ``band_hz`` (default: Nyquist)."""
+    ``band_hz`` (default: Nyquist); too few samples for the orders is a ValueError (``check_data``)."""
+    check_data(len(y), dt, na, nb, nk, block_s)
     u = np.asarray(u, dtype=float) - np.mean(u)
     y = np.asarray(y, dtype=float) - np.mean(y)
     est, val = interleaved_halves(len(y), max(1, int(round(block_s / dt))))
@@ -154,15 +156,66 @@ def identify(u: np.ndarray, y: np.ndarray, dt: float, na: int, nb: int, nk: int 
     return Identification(model, fit_pct(model, u, y, val), hz, zeta)
 
 
+def _series(keys, actuator: str, channel: str) -> dict[str, str]:
+    """The series keys of ``actuator``'s command and ``channel`` among a run's ``keys``; a
+    ValueError naming the one it lacks."""
+    wanted = {f"actuators/{actuator}": "actuator", f"sensors/{channel}": "channel"}
+    for key, what in wanted.items():
+        if key not in keys:
+            names = sorted(k.split("/", 1)[1] for k in keys if k.startswith(key.split("/")[0]))
+            raise ValueError(f"{what}: the run has no {key} (has: {', '.join(names)})")
+    return wanted
+
+
+def sample_period(exp, actuator: str, channel: str) -> float:
+    """Before running: the sample period [s] of ``channel`` in a run of ``exp``, the actuator
+    and the channel checked as ``from_result`` checks them."""
+    from flexlink import metrics
+
+    _series(metrics.series_keys(exp), actuator, channel)
+    sensor = next(s for s in exp.sensors.values() if channel in s.channel_names())
+    return next(c.period for c in exp.clocks if sensor in c.sensors) * exp.dt
+
+
+def check_data(n: int, dt: float, na: int, nb: int, nk: int, block_s: float = BLOCK_S) -> None:
+    """Before fitting (and, from the duration, before running): ``n`` samples at ``dt`` must give
+    ``identify``'s estimation half more equations than ARX(na, nb) has coefficients, and a
+    held-out block longer than the model's lag; a ValueError naming ``duration`` or ``na``."""
+    block = max(1, int(round(block_s / dt)))
+    est, val = interleaved_halves(n, block)
+    p = lag(na, nb, nk)
+    rows = sum(max(0, e - s - p) for s, e in est)
+    if not any(e - s > p for s, e in val):
+        raise ValueError(f"duration: {n} samples at {1 / dt:g} S/s: the fit needs a {block_s:g} s block to estimate on "
+                         f"and a held-out block longer than the model's lag ({p} samples): give at least "
+                         f"{(block + p + 1) * dt:.6g} s")
+    if rows <= na + nb:
+        raise ValueError(f"na: ARX({na}, {nb}) has {na + nb} coefficients and the estimation half {rows} equations: "
+                         "lower --na / --nb or run longer")
+
+
+def plausibility(found: Identification) -> tuple[str | None, list[str]]:
+    """(the reason a fit cannot be right, or None; warnings): a held-out fit below 0 % predicts
+    worse than the output's mean; poles outside the unit circle (negative damping) make an
+    unstable model, which a passive rig is not."""
+    model = found.model
+    z = np.roots(model.a)
+    unstable = z[np.abs(z) > 1.0]
+    hz, zeta = model.poles()
+    growing = [f"{f:.4g} Hz ({d:.3g})" for f, d in zip(hz, zeta) if d < 0]
+    na, nb = len(model.a) - 1, len(model.b)
+    why = (f"{len(unstable)} of the {na} poles of A(z) lie outside the unit circle (negative damping at "
+           f"{', '.join(growing[:5])}{', ...' if len(growing) > 5 else ''})" if len(unstable) else "")
+    if found.fit_pct < 0:
+        return (f"ARX({na}, {nb}) fits the held-out half {found.fit_pct:.3g} %, worse than the output's mean"
+                + (f": {why}" if why else "")), []
+    return None, [f"ARX({na}, {nb}): {why}: an unstable model of a passive rig"] if why else []
+
+
 def from_result(result, actuator: str, channel: str) -> tuple[np.ndarray, np.ndarray, float]:
     """(u, y, dt) of a run: u the command of ``actuator``, y the sensor ``channel``, both on the
     same clock."""
-    keys = {f"actuators/{actuator}": "actuator", f"sensors/{channel}": "channel"}
-    for key, what in keys.items():
-        if key not in result.keys():
-            names = sorted(k.split("/", 1)[1] for k in result.keys() if k.startswith(key.split("/")[0]))
-            raise ValueError(f"{what}: the run has no {key} (has: {', '.join(names)})")
-    ku, ky = keys
+    ku, ky = _series(result.keys(), actuator, channel)
     tu, ty = result.t(ku), result.t(ky)
     if len(tu) != len(ty) or not np.allclose(tu, ty):
         fu, fy = 1 / (tu[1] - tu[0]), 1 / (ty[1] - ty[0])

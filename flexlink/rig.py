@@ -36,6 +36,7 @@ from flexlink.scenario import Scenario
 
 DT_MARGIN = 0.9  # dt <= DT_MARGIN x the stability limit of semi-implicit Euler (stability_limit)
 DT_MAX = 1e-3
+SLOW_CLOCKS = 2.0  # an auto dt this many times below what the links allow is warned about
 TOP_MODE_DAMPING = 1.0  # zeta of a chain's highest mode (assumed: critical; see _add_modal_dampers)
 INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -58,6 +59,7 @@ class Rig:
     # what is derived from the compiled model, computed once and shared (the analytic modes of
     # ``link_modes.analytic_modes`` by link and number); ``recompile`` empties it
     derived: dict = field(default_factory=dict, repr=False, compare=False)
+    warnings: list[str] = field(default_factory=list)  # e.g. a timestep the sample clocks force far down
 
     def _free_mount_dofs(self, name: str) -> list[int]:
         """Dofs of the link's mount joints that are free to vibrate: a joint with Coulomb
@@ -345,6 +347,13 @@ def _choose_integration(rig: Rig) -> None:
         dt_max = min(DT_MAX, DT_MARGIN * limit, rig.arm.timestep_limit or DT_MAX)
         period = sample_period(rig.scenario)
         dt = period / math.ceil(period / dt_max * (1 - 1e-12))
+        if dt < dt_max / SLOW_CLOCKS:  # only when the clocks' common period is itself that short
+            rates = [f"controllers.{name}.rate = {c.rate:g} Hz" for name, c in rig.scenario.controllers.items()]
+            rig.warnings.append(
+                f"simulation.dt: the sample clocks ({', '.join(rates + [f'simulation.record_rate = {sim.record_rate:g} Hz'])}) "
+                f"share a period of only {period:.3g} s, so the timestep is {dt:.3g} s, {dt_max / dt:.0f}x below the "
+                f"{dt_max:.3g} s the links allow: about {dt_max / dt:.0f}x the steps and wall time; rates whose periods "
+                "are whole multiples of one step keep it")
     else:
         dt = sim.dt
         if rig.arm.timestep_limit and dt > rig.arm.timestep_limit * (1 + 1e-9):

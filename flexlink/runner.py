@@ -145,7 +145,7 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
             hooks = {} if watcher is None else {"on_sample": watcher.on_sample, "on_series": watcher.on_series}
             record.result = exp.run(record.duration, seed=record.seed, **hooks)
             record.metrics = metrics.evaluate(exp, record.result)
-            record.warnings = metrics.resolution_warnings(exp, record.duration)
+            record.warnings = exp.rig.warnings + metrics.resolution_warnings(exp, record.duration)
             if watcher is not None:
                 watcher.finish(record.result, record.metrics)
         if modes:
