@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -455,6 +456,12 @@ def synthesize(path: ScenarioArg,
     if method not in synthesis.METHODS:
         fail(f"--method {method}: must be one of {', '.join(synthesis.METHODS)}")
     checked_output("-o", output, (".npz",))
+    for option, value in (("--rate", rate), ("--scale", scale)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            fail(f"{option} {value:g}: must be a finite number > 0")
+    for item in perturb or []:
+        if "=" not in item:
+            fail(f"--perturb {item}: expected key.path=value")
     nominal = _experiment(path, set_)
     given = _given(actuator=input_, sensor=sensor, scale=scale, perturb=perturb)
     words = {"method": "--method", "rate": "--rate", "actuator": "--input", "sensor": "--output-channel"}
@@ -622,9 +629,12 @@ def lti(path: ScenarioArg,
         except ValueError:
             fail(f"--state {item}: expected JOINT=value")
     checked_output("--plot", plot, FIGURE)
+    names = _names("--inputs", inputs), _names("--outputs", outputs)
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        fail(f"--rate {rate:g}: must be a finite number > 0 [Hz]")
     exp = _experiment(path, set_)
     try:
-        plant = lti_mod.model(exp, _names("--inputs", inputs), _names("--outputs", outputs), point or None, order, rate)
+        plant = lti_mod.model(exp, *names, point or None, order, rate)
     except lti_mod.LinearizationError as exc:
         fail(f"{path}: {exc}")
     report = {"scenario": exp.scenario.name, **lti_mod.summary(plant)}
@@ -849,11 +859,15 @@ def serve(path: ScenarioArg,
     from flexlink.divergence import DivergenceError
     from flexlink.runner import RunRecord
 
+    for option, value in (("--duration", duration), ("--timeout", timeout)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            fail(f"{option} {value:g}: must be a finite number > 0")
+    for option, out, suffix in (("--save", save, ".rrd"), ("--metrics", metrics_out, ".json")):
+        if out is not None and out.suffix != suffix:
+            fail(f"{option} {out}: give a {suffix} file")
     scenario = _checked(path, lambda: scenario_mod.load(path, set_))
     exp, standing = _checked(path, lambda: remote.experiment(scenario, replace or [], clock), SERVE_WORDS)
     duration = scenario.simulation.duration if duration is None else duration
-    if not duration > 0:
-        fail(f"--duration {duration:g}: must be > 0")
     try:
         server = _checked(path, lambda: remote.Server(exp, standing, observe=observe or [], host=host, port=port,
                                                       realtime=realtime, timeout=timeout), SERVE_WORDS)

@@ -211,8 +211,8 @@ def check_metrics(loaded: Loaded) -> None:
     for i, row in enumerate(rep.rows):
         for run in row.runs(rep.baseline):
             if run in built:
-                problems += [str(keyed(source, f"rows[{i}].metric", f"{message} (run {run})"))
-                             for message in evaluation.problems(row.metric, built[run])]
+                problems += [str(keyed(source, f"rows[{i}].metric", message))
+                             for message in evaluation.problems(row.metric, built[run], f"run {run}")]
     if rep.plot is not None:
         names = [n for n in (rep.plot.runs or rep.runs) if n in built]
         for i, key in enumerate(rep.plot.series):

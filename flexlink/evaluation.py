@@ -316,9 +316,9 @@ def parts(m):
         yield from parts(m.of)
 
 
-def problems(m, exp) -> list[str]:
-    """What the metric ``m`` reads that a run of the built experiment ``exp`` will not have
-    (a metric name, a series, a link), one message each; checked before running."""
+def problems(m, exp, where: str = "the run") -> list[str]:
+    """What the metric ``m`` reads that a run of the built experiment ``exp`` (``where``) will
+    not have (a metric name, a series, a link), one message each; checked before running."""
     import difflib
 
     known, series = metrics.names(exp), metrics.series_keys(exp)
@@ -326,12 +326,12 @@ def problems(m, exp) -> list[str]:
     for part in parts(m):
         if isinstance(part, str):
             if part not in known:
-                out.append(metrics.unknown_name(part, known))
+                out.append(metrics.unknown_name(part, known, where))
             continue
         for key in keys(part):
             if key not in series:
                 near = difflib.get_close_matches(key, series, n=1, cutoff=0.6)
-                out.append(f"no series {key!r} in the run (" + (f"did you mean {near[0]!r}?)" if near else
+                out.append(f"no series {key!r} in {where} (" + (f"did you mean {near[0]!r}?)" if near else
                                                                 f"has: {', '.join(series)})"))
         if isinstance(part, SpectralMetric) and part.link is not None and part.link not in exp.rig.links:
             out.append(f"link: no link {part.link!r} (links: {', '.join(exp.rig.links)})")

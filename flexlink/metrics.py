@@ -229,14 +229,14 @@ def series_keys(exp) -> list[str]:
                                     if drivers]
 
 
-def unknown_name(name: str, known: list[str]) -> str:
-    """The message for a metric ``name`` that is not one of ``known``, with the nearest."""
+def unknown_name(name: str, known: list[str], where: str = "the run") -> str:
+    """The message for a metric ``name`` that is not one of ``known`` (of ``where``), with the nearest."""
     import difflib
 
     near = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
     families = ", ".join(dict.fromkeys(k.rpartition(".")[0] + ".*" for k in known))
     hint = f"did you mean {near[0]!r}?" if near else f"the run has {families}" if known else "the run has no metrics"
-    return f"no metric {name!r} ({hint})"
+    return f"no metric {name!r} in {where} ({hint})"
 
 
 def paper_problems(exp, limit: int = 10) -> list[str]:

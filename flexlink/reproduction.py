@@ -66,7 +66,7 @@ from pydantic import Field, ValidationError, model_validator
 from flexlink import evaluation
 from flexlink.errors import ScenarioError, keyed
 from flexlink.scenario import Strict, read_toml
-from flexlink.validation import validation_problems
+from flexlink.validation import number_problems, validation_problems
 
 
 class Tolerance(Strict):
@@ -291,12 +291,14 @@ def load(path: str | Path) -> Loaded:
     source = str(path)
     data = read_toml(path, "reproduction")
     data.setdefault("name", path.stem)
+    problems = number_problems(source, data)
     try:
         rep = Reproduction.model_validate(data)
     except ValidationError as exc:
         # a cross-reference error names its key itself: "file: (top level): rows[2].run: ..."
-        problems = [line.replace(": (top level): ", ": ", 1) for line in validation_problems(source, data, exc)]
-        raise ScenarioError("\n".join(problems)) from None
+        problems += [line.replace(": (top level): ", ": ", 1) for line in validation_problems(source, data, exc)]
+    if problems:
+        raise ScenarioError("\n".join(problems))
     loaded = Loaded(rep, source, path.parent)
     for name in rep.runs:
         if not loaded.scenario_path(name).is_file():

@@ -59,7 +59,7 @@ from flexlink import evaluation, files
 from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError
 from flexlink.reproduction import load as load_reproduction
-from flexlink.validation import validation_problems
+from flexlink.validation import number_problems, validation_problems
 
 Scalar = Union[bool, int, float, str]
 FIXED_COLUMNS = ("index", "run_id", "variant", "scenario")
@@ -295,10 +295,13 @@ def load(path: str | Path) -> Sweep:
         data = scenario_mod.read_toml(source, "sweep")
     except ScenarioError as exc:
         raise SweepError(str(exc)) from None
+    problems = number_problems(str(source), data)
     try:
         spec = SweepSpec.model_validate(data)
     except ValidationError as exc:
-        raise SweepError("\n".join(validation_problems(str(source), data, exc))) from None
+        problems += validation_problems(str(source), data, exc)
+    if problems:
+        raise SweepError("\n".join(problems))
     return Sweep(source, spec, _expand(source, spec))
 
 
@@ -346,9 +349,9 @@ def check(sweep: Sweep) -> None:
         raise SweepError(f"{sweep.source}: no point is a valid scenario; the first: {first}") from None
     problems = []
     for variant, exp in built.items():
-        where = f" (variant {variant})" if sweep.spec.variants else ""
-        problems += [f"{sweep.source}: metrics[{j}]: {message}{where}"
-                     for j, m in enumerate(sweep.spec.metrics) for message in evaluation.problems(m, exp)]
+        where = f"variant {variant}" if sweep.spec.variants else "the run"
+        problems += [f"{sweep.source}: metrics[{j}]: {message}"
+                     for j, m in enumerate(sweep.spec.metrics) for message in evaluation.problems(m, exp, where)]
         problems += [line for line in metrics.paper_problems(exp) if line not in problems]
     if problems:
         raise SweepError("\n".join(problems))
