@@ -536,8 +536,8 @@ def identify(path: ScenarioArg,
     from flexlink import identification
     from flexlink.controllers import statespace
 
-    if duration is not None and not duration > 0:
-        fail(f"--duration {duration:g}: must be > 0")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        fail(f"--duration {duration:g}: must be a finite number > 0")
     try:
         targets = [float(f) for f in tune_pid.split(",")] if tune_pid else None
     except ValueError:

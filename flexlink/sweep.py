@@ -63,6 +63,7 @@ from flexlink.validation import number_problems, validation_problems
 
 Scalar = Union[bool, int, float, str]
 FIXED_COLUMNS = ("index", "run_id", "variant", "scenario")
+MAX_POINTS = 1_000_000  # points a sweep file may expand to (each a row held in memory)
 TRAILING_COLUMNS = ("status", "error", "wall_s", "git_commit", "code_version", "duration", "seed")
 
 
@@ -86,7 +87,7 @@ class Grid(_Strict):
 
     start: float
     stop: float
-    num: Annotated[int, Field(ge=1)]
+    num: Annotated[int, Field(ge=1, le=MAX_POINTS)]
 
     def values(self) -> list:
         return [_decimal(v) for v in np.linspace(self.start, self.stop, self.num)]
@@ -104,6 +105,8 @@ class Range(_Strict):
         n = math.floor((self.stop - self.start) / self.step + 1e-9) + 1
         if n < 1:
             raise ValueError("stop must be >= start")
+        if n > MAX_POINTS:
+            raise ValueError(f"{n:.3g} values, beyond the {MAX_POINTS:.0e} points a sweep may have")
         if all(isinstance(v, int) for v in (self.start, self.stop, self.step)):
             return [self.start + k * self.step for k in range(n)]
         return [_decimal(self.start + k * self.step) for k in range(n)]
@@ -143,7 +146,7 @@ class Distribution(_Strict):
 
 
 class RandomSpec(_Strict):
-    samples: Annotated[int, Field(ge=1)]
+    samples: Annotated[int, Field(ge=1, le=MAX_POINTS)]
     seed: Annotated[int, Field(ge=0)] = 0
     parameters: Annotated[dict[str, Distribution], Field(min_length=1)]
 
@@ -367,6 +370,9 @@ def _expand(source: Path, spec: SweepSpec) -> list[Run]:
     if reserved:
         raise SweepError(f"{source}: {sorted(reserved)[0]}: the name of one of the table's own columns")
     variants = spec.variants or [Variant(name="default")]
+    points = math.prod(len(values) for _, values in axes) * (spec.random.samples if spec.random else 1) * len(variants)
+    if points > MAX_POINTS:
+        raise SweepError(f"{source}: parameters: {points:.3g} points, beyond the {MAX_POINTS:.0e} a sweep may have")
     metrics, names = tuple(spec.metrics), tuple(spec.metric_names)
     tables = json.dumps([m if isinstance(m, str) else m.model_dump(mode="json") for m in metrics], sort_keys=True)
     reproduction = _reproduction(source, spec)

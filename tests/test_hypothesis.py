@@ -16,6 +16,7 @@ import time
 import tomllib
 from collections import Counter
 from contextlib import contextmanager
+from pathlib import Path
 
 import pytest
 import tomli_w
@@ -35,7 +36,8 @@ SETTINGS = dict(deadline=None, derandomize=True, database=None, suppress_health_
 # tables whose keys the schema fixes (an added key is unknown there); [paper] and the name
 # tables (links, sensors, ...) take any key
 STRICT = re.compile(r"^(simulation|recording|arm|links\.\w+(\.material)?|sensors\.\w+|actuators\.\w+|controllers\.\w+)$")
-FILE_LEVEL = ("no such scenario file", "invalid TOML", "not UTF-8 text", "cannot read")
+FILE_LEVEL = ("no such scenario file", "no such reproduction file", "no such sweep file", "invalid TOML",
+              "not UTF-8 text", "cannot read")
 KEY = r"(\(top level\)|--[\w-]+[^:]*|[A-Za-z_][\w.\[\]\"'-]*)"
 
 EXTREMES = [math.inf, -math.inf, math.nan, 0, 0.0, -1, -1e-9, 1e-300, 1e300, 1e-12, 2**63, -(2**63), 10**30,
@@ -262,3 +264,248 @@ def test_the_issue_cases_name_their_key(tmp_path, monkeypatch, text, named):
     path.write_text(tomli_w.dumps(data))
     out = invoke("run", path, "--duration", DURATION)
     assert out.exit_code == 2 and f"flexlink: error: {path}: {named}" in out.stderr.splitlines(), out.stderr
+
+
+# ---- issue 23: reproduction files, sweep files and the options of the other commands ------------
+# Only what fails before a simulation is fuzzed: a file that validates reaches ``compare.check``
+# or ``sweep.check`` (which build the rigs), stubbed here to raise ``Reached``; an option set
+# always holds at least one invalid option and must be refused (exit 2) before any rig is built.
+REPRODUCTIONS = SCENARIOS.parent / "reproductions"
+REPRO_BASES = ["seed003", "seed002", "seed004"]
+
+
+@pytest.fixture
+def one_command(monkeypatch):
+    """The click command of the typer app made once, not at every ``invoke`` (it costs more
+    than the validation fuzzed here)."""
+    import functools
+
+    import typer.main
+    import typer.testing
+
+    monkeypatch.setattr(typer.testing, "_get_command", functools.cache(typer.main.get_command))
+
+
+class Reached(Exception):
+    """A fuzzed input got past validation to the point where runs would be prepared."""
+
+
+def absolute_runs(data, folder):
+    """The reproduction's data with its runs' scenarios as absolute paths (the file moves)."""
+    for run in data.get("runs", {}).values():
+        run["scenario"] = str((folder / run["scenario"]).resolve())
+    return data
+
+
+@contextmanager
+def stubbed(monkeypatch, module, name):
+    def reached(*args, **kwargs):
+        raise Reached(name)
+
+    monkeypatch.setattr(module, name, reached)
+    yield
+
+
+def outcome_of(out, source, args=()) -> str:
+    """"reached" for an input that validated, else the exit code after ``check_outcome``."""
+    if isinstance(out.exception, Reached):
+        return "reached"
+    return str(check_outcome(out, source, args))
+
+
+@st.composite
+def file_mutation(draw, data, strict):
+    """(label, mutated data or bytes, the key an error must name or None) of a TOML document:
+    a value replaced, made non-finite, deleted or misspelt, an unknown key in a table whose
+    keys the schema fixes (``strict``), or the file truncated or corrupted."""
+    kind = draw(st.sampled_from(["value", "value", "non-finite", "delete", "typo", "unknown", "file"]))
+    all_paths = list(paths(data))
+    if kind == "file":
+        text = tomli_w.dumps(data)
+        at = draw(st.integers(0, len(text)))
+        how = draw(st.sampled_from(["truncate", "insert", "binary"]))
+        if how == "truncate":
+            return how, text[:at].encode(), None
+        if how == "insert":
+            return how, (text[:at] + draw(st.text(string.printable, min_size=1, max_size=3)) + text[at:]).encode(), None
+        return how, text[:at].encode() + b"\xff\xfe\x00" + text[at:].encode(), None
+    if kind == "unknown":
+        tables = [p for p in [()] + all_paths if isinstance(parent_of(data, p + ("x",)), dict) and strict.match(dotted(p))]
+        table = draw(st.sampled_from(tables))
+        key = "zz_" + draw(NAME)
+        parent_of(data, table + (key,))[key] = draw(VALUES)
+        return kind, data, f"{dotted(table + (key,)) if table else key}: unknown key"
+    path = draw(st.sampled_from(all_paths))
+    parent = parent_of(data, path)
+    if kind == "delete":
+        del parent[path[-1]]
+        return kind, data, None
+    if kind == "typo" and isinstance(parent, dict):
+        key = path[-1]
+        cut = draw(st.integers(0, len(key)))
+        wrong = key[:cut] + draw(st.sampled_from(string.ascii_lowercase)) + key[cut + 1:]
+        if wrong not in parent:
+            parent[wrong] = parent.pop(key)
+        return kind, data, None
+    if kind == "non-finite":
+        parent[path[-1]] = draw(st.sampled_from([math.inf, -math.inf, math.nan]))
+        return kind, data, f"{dotted(path)}: must be a finite number"
+    parent[path[-1]] = draw(VALUES)
+    return "value", data, None
+
+
+def fuzz_files(tmp_path, draw_case, run, examples=300):
+    """Write each drawn file, ``run(path)`` it; returns the counts by (label, outcome)."""
+    seen = Counter()
+
+    @settings(max_examples=examples, **SETTINGS)
+    @given(draw_case)
+    def check(case):
+        label, content, named = case
+        source = tmp_path / "fuzzed.toml"
+        source.write_bytes(content if isinstance(content, bytes) else tomli_w.dumps(content).encode())
+        out = run(source)
+        result = outcome_of(out, str(source))
+        if named is not None:
+            assert result == "2" and named in out.stderr, (named, out.stderr)
+        seen[label, result] += 1
+
+    check()
+    return seen
+
+
+REPRO_STRICT = re.compile(r"^(|runs\.\w+|rows\[\d+\](\.tolerance)?|plot|paper_notes\[\d+\]|(runs\.\w+\.)?inputs\[\d+\])$")
+
+
+def test_reproduction_file_mutations(tmp_path, monkeypatch, one_command):
+    """300 mutated reproduction files through ``flexlink compare``: validation only."""
+    monkeypatch.chdir(tmp_path)
+    bases = {name: absolute_runs(tomllib.loads((REPRODUCTIONS / f"{name}.toml").read_text()), REPRODUCTIONS)
+             for name in REPRO_BASES}
+    strategy = st.sampled_from(REPRO_BASES).flatmap(
+        lambda name: file_mutation(tomllib.loads(tomli_w.dumps(bases[name])), REPRO_STRICT))
+    from flexlink import compare
+
+    start = time.perf_counter()
+    with stubbed(monkeypatch, compare, "check"):
+        seen = fuzz_files(tmp_path, strategy, lambda source: invoke("compare", source))
+    print(f"{sum(seen.values())} reproduction mutations in {time.perf_counter() - start:.0f} s:", dict(seen))
+    assert sum(seen.values()) >= 300 and sum(n for (label, r), n in seen.items() if r == "2") >= 100
+
+
+SWEEP_BASES = {
+    "grid": {"description": "d", "scenario": str(SCENARIOS / "seed004_single_link_pd_chain.toml"), "duration": 0.5,
+             "seed": 1, "set": ["controllers.hub_pd.kd=0.06"],
+             "metrics": ["step.hub_pd.settling_time", {"kind": "window", "series": "sensors/tip_accel.y", "stat": "rms",
+                                                       "t0": 0.1, "t1": 0.5}],
+             "parameters": {"controllers.hub_pd.kp": [1.0, 2.0], "links.beam.tip.mass": {"start": 0.1, "stop": 0.4, "num": 4},
+                            "simulation.seed": {"start": 0, "stop": 3, "step": 1}}},
+    "random": {"scenario": str(SCENARIOS / "seed004_clamped_chain.toml"), "metrics": ["vibration.tip_accel.y.rms"],
+               "variants": [{"name": "a", "set": ["links.beam.elements=8"]},
+                            {"name": "b", "scenario": str(SCENARIOS / "seed004_clamped_chain.toml")}],
+               "random": {"samples": 3, "seed": 2, "parameters": {"links.beam.damping_ratios": {"uniform": [0.01, 0.02]},
+                                                                  "links.beam.length": {"normal": [0.5, 0.01]},
+                                                                  "links.beam.material.young": {"loguniform": [1e10, 2e11]}}}},
+}
+SWEEP_STRICT = re.compile(r"^(|variants\[\d+\]|random|parameters\.[\w.]+|random\.parameters\.[\w.]+)$")
+def test_sweep_file_mutations(tmp_path, monkeypatch, one_command):
+    """300 mutated sweep files through ``flexlink sweep``: validation and expansion only."""
+    from flexlink import sweep
+
+    monkeypatch.chdir(tmp_path)
+    strategy = st.sampled_from(list(SWEEP_BASES)).flatmap(
+        lambda name: file_mutation(tomllib.loads(tomli_w.dumps(SWEEP_BASES[name])), SWEEP_STRICT))
+    start = time.perf_counter()
+    with stubbed(monkeypatch, sweep, "check"):
+        seen = fuzz_files(tmp_path, strategy, lambda source: invoke("sweep", source, "-o", tmp_path / "r.parquet"))
+    print(f"{sum(seen.values())} sweep mutations in {time.perf_counter() - start:.0f} s:", dict(seen))
+    assert sum(seen.values()) >= 300 and not (tmp_path / "r.parquet").exists()
+
+
+PD_FILE = SCENARIOS / "seed004_single_link_pd_chain.toml"
+TUBE_FILE = SCENARIOS / "seed003_tube_arx_chain.toml"
+BAD_NUMBERS = ["0", "-1", "nan", "inf", "-inf", "abc", ""]
+# per command: the positional arguments, a valid option set, and invalid options (one or more
+# of which each case takes), each checked before a rig is built
+COMMANDS = {
+    "identify": ([TUBE_FILE], {"--input": "mfc2", "--output": "mfc2", "--na": "4", "--nb": "4"}, {
+        "--na": ["0", "-3", "x", ""], "--nb": ["0", "x"], "--nk": ["-1", "y"], "--duration": BAD_NUMBERS,
+        "--tune-pid": ["a,b", "1,,2", "x"], "--design": ["place", "LQG"], "-o": ["k.mat", "nowhere/k.npz"],
+        "--plot": ["f.jpg", "nowhere/f.png", "."], "--band": ["x"], "--bogus": [""], "--input": [None], "paths": ["random"],
+        "--set": ["x", "=1", "links.nothere.length=1", "simulation.duration=nan"]}),
+    "synthesize": ([PD_FILE], {"--method": "hinf", "-o": "k.npz"}, {
+        "--method": ["lqg", "", "HINF"], "-o": ["k.mat", "nowhere/k.npz", ".", None], "--rate": BAD_NUMBERS,
+        "--scale": BAD_NUMBERS, "--perturb": ["links.beam.tip.mass", "x"], "--bogus": [""], "--method ": [None],
+        "paths": ["random"],
+        "--set": ["x", "links.beam.length=-1"]}),
+    "lti": ([PD_FILE], {"--inputs": "drive", "--outputs": "hub_angle"}, {
+        "--inputs": [",", " , ", None], "--outputs": [",", None], "--order": ["0", "-1", "x"], "--rate": BAD_NUMBERS,
+        "--state": ["hub", "hub=x", "=1x"], "--plot": ["b.svg", "nowhere/b.png"], "--bogus": [""], "paths": ["random"],
+        "--set": ["x", "simulation.dt=0"]}),
+    "compare": ([REPRODUCTIONS / "seed003.toml"], {}, {
+        "paths": ["random", [REPRODUCTIONS / "nothere.toml"], [PD_FILE], [REPRODUCTIONS / "seed003.toml", REPRODUCTIONS / "seed004.toml"]],
+        "--plot": ["x.jpg", "nowhere/x.png"], "--save": ["a_file"], "--bogus": [""], "--strict": ["x"]}),
+    "sweep": ([Path("s.toml")], {"-o": "r.parquet"}, {
+        "paths": ["random", [SCENARIOS.parent / "sweeps" / "nothere.toml"], [PD_FILE], []],
+        "-o": ["r.csv", "nowhere/r.parquet", "a_file/r.parquet"], "--workers": ["0", "-2", "x"],
+        "--plot": ["x", ":", "a:", ":b"], "--by": ["variant"], "--bogus": [""]}),
+    "serve": ([PD_FILE], {"--duration": "0.01", "--timeout": "0.5"}, {
+        "--duration": BAD_NUMBERS, "--timeout": BAD_NUMBERS, "--port": ["-1", "70000", "x"],
+        "--save": ["x.txt", "x"], "--metrics": ["m.rrd", "m"], "--bogus": [""],
+        "paths": ["random", [PD_FILE.with_name("nothere.toml")], [REPRODUCTIONS / "seed003.toml"]],
+        "--set": ["x", "controllers.hub_pd.rate=-1", "links.beam.length=nan"]}),
+}
+
+
+@st.composite
+def invalid_options(draw, command):
+    """An argument list of ``command`` with one to three invalid options (and, for a plot
+    option of sweep, the figure it needs)."""
+    positional, valid, invalid = COMMANDS[command]
+    options, paths_, extra = dict(valid), list(positional), []
+    for name in draw(st.lists(st.sampled_from(sorted(invalid)), min_size=1, max_size=3, unique=True)):
+        value = draw(st.sampled_from(invalid[name]))
+        if name == "paths":
+            paths_ = value if value != "random" else [draw(NAME) + draw(st.sampled_from([".toml", ".json", ""]))]
+        elif value is None:
+            options.pop(name.strip(), None)
+        elif name in ("--bogus", "--strict") or name == "--by":
+            extra += [name] + ([value] if value else [])
+        elif name == "--set":
+            extra += ["--set", value]
+        else:
+            options[name] = value
+    if command == "compare" and len(paths_) == 2:
+        options.setdefault("--plot", "x.png")  # two files: not with --plot
+    if command == "sweep" and "--plot" in options and "-o" in options and "--by" not in extra:
+        options["-o"] = draw(st.sampled_from(["f.txt", "nowhere/f.png"]))  # a figure that cannot be written
+    args = [command, *paths_]
+    for name, value in options.items():
+        args += [name] + ([value] if value != "" else [])
+    return args + extra
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_invalid_options_are_refused_before_any_rig_is_built(tmp_path, monkeypatch, one_command, command):
+    """300 option sets per command, each with an invalid option: exit 2 with one-line errors,
+    never a rig built (``Experiment.__init__`` is stubbed to raise ``Reached``)."""
+    from flexlink import compare, loop, sweep
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "a_file").write_text("")
+    (tmp_path / "s.toml").write_text(tomli_w.dumps(SWEEP_BASES["grid"]))
+    seen, start = Counter(), time.perf_counter()
+    with stubbed(monkeypatch, loop.Experiment, "__init__"), stubbed(monkeypatch, compare, "check"), \
+            stubbed(monkeypatch, sweep, "check"):
+        @settings(max_examples=300, **SETTINGS)
+        @given(invalid_options(command))
+        def check(args):
+            out = invoke(*args)
+            source = next((str(a) for a in args[1:] if str(a).endswith(".toml")), None)
+            result = outcome_of(out, source, args)
+            assert result == "2", (args, result, out.output)
+            seen[result] += 1
+
+        check()
+    print(f"{sum(seen.values())} {command} option sets in {time.perf_counter() - start:.0f} s")
+    assert sum(seen.values()) >= 300
