@@ -174,7 +174,16 @@ def sample_period(exp, actuator: str, channel: str) -> float:
 
     _series(metrics.series_keys(exp), actuator, channel)
     sensor = next(s for s in exp.sensors.values() if channel in s.channel_names())
-    return next(c.period for c in exp.clocks if sensor in c.sensors) * exp.dt
+    ty = next(c.period for c in exp.clocks if sensor in c.sensors) * exp.dt
+    tu = next(c.period for c in exp.clocks if actuator in c.commands) * exp.dt
+    if not math.isclose(tu, ty, rel_tol=1e-9):
+        raise ValueError(_two_clocks(actuator, channel, 1 / tu, 1 / ty))
+    return ty
+
+
+def _two_clocks(actuator: str, channel: str, fu: float, fy: float) -> str:
+    return (f"channel: {channel} is sampled at {fy:g} Hz and {actuator} at {fu:g} Hz: set "
+            f"simulation.record_rate = {fu:g} (or read the sensor from a controller at that rate)")
 
 
 def check_data(n: int, dt: float, na: int, nb: int, nk: int, block_s: float = BLOCK_S) -> None:
@@ -218,9 +227,7 @@ def from_result(result, actuator: str, channel: str) -> tuple[np.ndarray, np.nda
     ku, ky = _series(result.keys(), actuator, channel)
     tu, ty = result.t(ku), result.t(ky)
     if len(tu) != len(ty) or not np.allclose(tu, ty):
-        fu, fy = 1 / (tu[1] - tu[0]), 1 / (ty[1] - ty[0])
-        raise ValueError(f"channel: {channel} is sampled at {fy:g} Hz and {actuator} at {fu:g} Hz: set "
-                         f"simulation.record_rate = {fu:g} (or read the sensor from a controller at that rate)")
+        raise ValueError(_two_clocks(actuator, channel, 1 / (tu[1] - tu[0]), 1 / (ty[1] - ty[0])))
     return result[ku], result[ky], float(tu[1] - tu[0])
 
 
