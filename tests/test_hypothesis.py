@@ -116,46 +116,9 @@ def check_outcome(out, source: str | None, args=()) -> int:
 def mutation(draw):
     """(label, base name, text of the mutated file, the key an error must name or None)."""
     base = draw(st.sampled_from(BASES))
-    data = tomllib.loads((SCENARIOS / f"{base}.toml").read_text())
-    kind = draw(st.sampled_from(["value", "value", "value", "non-finite", "delete", "typo", "unknown", "file"]))
-    all_paths = list(paths(data))
-    if kind == "file":
-        text = (SCENARIOS / f"{base}.toml").read_text()
-        how = draw(st.sampled_from(["truncate", "insert", "empty", "binary"]))
-        at = draw(st.integers(0, len(text)))
-        if how == "truncate":
-            return "truncate", base, text[:at].encode(), None
-        if how == "insert":
-            return "insert", base, (text[:at] + draw(st.text(string.printable, min_size=1, max_size=3)) + text[at:]).encode(), None
-        if how == "empty":
-            return "empty", base, b"", None
-        return "binary", base, text[:at].encode() + b"\xff\xfe\x00" + text[at:].encode(), None
-    if kind == "unknown":
-        tables = [p for p in all_paths if isinstance(parent_of(data, p + ("x",)), dict) and STRICT.match(dotted(p))]
-        table = draw(st.sampled_from(tables))
-        key = "zz_" + draw(NAME)
-        parent_of(data, table + (key,))[key] = draw(VALUES)
-        return "unknown", base, tomli_w.dumps(data).encode(), f"{dotted(table + (key,))}: unknown key"
-    path = draw(st.sampled_from(all_paths))
-    parent = parent_of(data, path)
-    if kind == "delete":
-        if isinstance(parent, list):
-            del parent[path[-1]]
-        else:
-            del parent[path[-1]]
-        return "delete", base, tomli_w.dumps(data).encode(), None
-    if kind == "typo" and isinstance(parent, dict):
-        key = path[-1]
-        cut = draw(st.integers(0, len(key)))
-        wrong = key[:cut] + draw(st.sampled_from(string.ascii_lowercase)) + key[cut + 1 :]
-        if wrong not in parent:
-            parent[wrong] = parent.pop(key)
-        return "typo", base, tomli_w.dumps(data).encode(), None
-    if kind == "non-finite":
-        parent[path[-1]] = draw(st.sampled_from([math.inf, -math.inf, math.nan]))
-        return "non-finite", base, tomli_w.dumps(data).encode(), f"{dotted(path)}: must be a finite number"
-    parent[path[-1]] = draw(VALUES)
-    return "value", base, tomli_w.dumps(data).encode(), None
+    text = (SCENARIOS / f"{base}.toml").read_text()
+    label, content, named = draw(file_mutation(tomllib.loads(text), STRICT, text))
+    return label, base, content if isinstance(content, bytes) else tomli_w.dumps(content).encode(), named
 
 
 def test_scenario_mutations(tmp_path, monkeypatch):
@@ -314,20 +277,23 @@ def outcome_of(out, source, args=()) -> str:
 
 
 @st.composite
-def file_mutation(draw, data, strict):
-    """(label, mutated data or bytes, the key an error must name or None) of a TOML document:
-    a value replaced, made non-finite, deleted or misspelt, an unknown key in a table whose
-    keys the schema fixes (``strict``), or the file truncated or corrupted."""
-    kind = draw(st.sampled_from(["value", "value", "non-finite", "delete", "typo", "unknown", "file"]))
+def file_mutation(draw, data, strict, text=None):
+    """(label, mutated data or bytes, the key an error must name or None) of a TOML document
+    (``data``, read from ``text``): a value replaced, made non-finite, deleted or misspelt, an
+    unknown key in a table whose keys the schema fixes (``strict``), or the file truncated,
+    corrupted, emptied or not UTF-8."""
+    kind = draw(st.sampled_from(["value", "value", "value", "non-finite", "delete", "typo", "unknown", "file"]))
     all_paths = list(paths(data))
     if kind == "file":
-        text = tomli_w.dumps(data)
+        text = tomli_w.dumps(data) if text is None else text
+        how = draw(st.sampled_from(["truncate", "insert", "empty", "binary"]))
         at = draw(st.integers(0, len(text)))
-        how = draw(st.sampled_from(["truncate", "insert", "binary"]))
         if how == "truncate":
             return how, text[:at].encode(), None
         if how == "insert":
             return how, (text[:at] + draw(st.text(string.printable, min_size=1, max_size=3)) + text[at:]).encode(), None
+        if how == "empty":
+            return how, b"", None
         return how, text[:at].encode() + b"\xff\xfe\x00" + text[at:].encode(), None
     if kind == "unknown":
         tables = [p for p in [()] + all_paths if isinstance(parent_of(data, p + ("x",)), dict) and strict.match(dotted(p))]
