@@ -867,6 +867,9 @@ def serve(path: ScenarioArg,
             fail(f"{option} {out}: give a {suffix} file")
     scenario = _checked(path, lambda: scenario_mod.load(path, set_))
     exp, standing = _checked(path, lambda: remote.experiment(scenario, replace or [], clock), SERVE_WORDS)
+    misspelt = metrics.paper_problems(exp)
+    if misspelt:
+        fail("\n".join(misspelt))
     duration = scenario.simulation.duration if duration is None else duration
     try:
         server = _checked(path, lambda: remote.Server(exp, standing, observe=observe or [], host=host, port=port,
