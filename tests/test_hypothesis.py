@@ -38,7 +38,7 @@ SETTINGS = dict(deadline=None, derandomize=True, database=None, suppress_health_
 STRICT = re.compile(r"^(simulation|recording|arm|links\.\w+(\.material)?|sensors\.\w+|actuators\.\w+|controllers\.\w+)$")
 FILE_LEVEL = ("no such scenario file", "no such reproduction file", "no such sweep file", "invalid TOML",
               "not UTF-8 text", "cannot read")
-KEY = r"(\(top level\)|--[\w-]+[^:]*|[A-Za-z_][\w.\[\]\"'-]*)"
+KEY = r"(\(top level\)|--[\w-]+[^:]*|\w[\w.\[\]\"'-]*)"  # a key may start with a digit (an inserted one)
 
 EXTREMES = [math.inf, -math.inf, math.nan, 0, 0.0, -1, -1e-9, 1e-300, 1e300, 1e-12, 2**63, -(2**63), 10**30,
             True, False, "", "abc", "auto", [], [math.nan], [1, 2, 3], {}, {"kind": "nope"}]
@@ -286,8 +286,8 @@ def file_mutation(draw, data, strict, text=None):
     all_paths = list(paths(data))
     if kind == "file":
         text = tomli_w.dumps(data) if text is None else text
-        how = draw(st.sampled_from(["truncate", "insert", "empty", "binary"]))
         at = draw(st.integers(0, len(text)))
+        how = draw(st.sampled_from(["truncate", "insert", "empty", "binary"]))
         if how == "truncate":
             return how, text[:at].encode(), None
         if how == "insert":
