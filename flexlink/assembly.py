@@ -62,11 +62,12 @@ def keyed_errors(source: str, section: str, name: str):
         raise keyed(source, f"{section}.{name}", str(exc)) from None
 
 
-def assemble(scenario: Scenario, reuse: Assembly | None = None) -> Assembly:
+def assemble(scenario: Scenario, reuse: Assembly | None = None, design: bool = True) -> Assembly:
     """Make, attach, bind and design everything the scenario names (see the module docstring).
     With ``reuse``, an assembly of a scenario with the same rig (``same_rig``), its rig and
     instruments are kept, the rig's data put back as they were bound, and only the controllers
-    are made and designed anew."""
+    are made and designed anew; without ``design`` the controllers are bound but not designed
+    (their wiring, no gains)."""
     source = scenario.source
 
     def make(registry, section: str) -> dict:
@@ -79,7 +80,8 @@ def assemble(scenario: Scenario, reuse: Assembly | None = None) -> Assembly:
     if reuse is not None:
         rig = dataclasses.replace(reuse.rig, scenario=scenario)  # the same model and data
         mujoco.mj_copyData(rig.data, rig.model, reuse.bound)
-        return _designed(scenario, rig, reuse.sensors, reuse.actuators, make(CONTROLLERS, "controllers"), reuse.bound)
+        return _designed(scenario, rig, reuse.sensors, reuse.actuators, make(CONTROLLERS, "controllers"), reuse.bound,
+                         design)
     instruments = {"sensors": make(SENSORS, "sensors"), "actuators": make(ACTUATORS, "actuators")}
     controllers = make(CONTROLLERS, "controllers")
 
@@ -91,15 +93,17 @@ def assemble(scenario: Scenario, reuse: Assembly | None = None) -> Assembly:
 
     rig = rig_mod.build(scenario, attach=lambda built: each("attach", built))
     each("bind", rig)
-    return _designed(scenario, rig, instruments["sensors"], instruments["actuators"], controllers, copy.copy(rig.data))
+    return _designed(scenario, rig, instruments["sensors"], instruments["actuators"], controllers, copy.copy(rig.data),
+                     design)
 
 
 def _designed(scenario: Scenario, rig: rig_mod.Rig, sensors: dict, actuators: dict, controllers: dict,
-              bound: mujoco.MjData) -> Assembly:
-    """The assembly with its controllers bound to the rig and designed on its plant."""
+              bound: mujoco.MjData, design: bool) -> Assembly:
+    """The assembly with its controllers bound to the rig and (``design``) designed on its plant."""
     plant = Plant(rig, sensors, actuators, controllers)
     for name, ctrl in controllers.items():
         with keyed_errors(scenario.source, "controllers", name):
             ctrl.bind(rig)
-            ctrl.design(plant)
+            if design:
+                ctrl.design(plant)
     return Assembly(rig, sensors, actuators, controllers, bound)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -164,6 +165,23 @@ def write_atomic(path: Path, text: str) -> None:
         fail(str(exc))
 
 
+FIGURE = (".png",)
+FIGURES = (".png", ".pdf", ".svg")  # what matplotlib writes by the name's suffix
+
+
+def checked_output(option: str, path: Path | None, suffixes: tuple[str, ...]) -> None:
+    """Before any work: the output ``path`` given with ``option`` ends in one of ``suffixes``
+    and can be written (``files.check_writable``); a one-line error otherwise."""
+    if path is None:
+        return
+    if path.suffix.lower() not in suffixes:
+        fail(f"{option} {path}: give a {' or '.join(suffixes)} file")
+    try:
+        files.check_writable(path)
+    except OSError as exc:
+        fail(f"{option} {exc}")
+
+
 @contextmanager
 def atomic_output(path: Path):
     """``files.atomic_output``, a failure turned into a one-line error."""
@@ -251,6 +269,7 @@ class _RunOutputs:
     metrics: Path
     save: Path | None
     lost: list[str]
+    shown: list[str]  # warnings printed before the run
 
 
 @contextmanager
@@ -265,8 +284,11 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
         fail(f"{' and '.join(sinks)}: give one of --save, --spawn, --connect")
     if save is not None and save.suffix != ".rrd":
         fail(f"--save {save}: a recording is a .rrd file")
+    if metrics_out is not None and metrics_out.suffix != ".json":
+        fail(f"--metrics {metrics_out}: the metrics are a .json file")
     metrics_out = metrics_out or (save.with_suffix(".metrics.json") if save else Path("metrics.json"))
     lost: list[str] = []  # a viewer that failed after the run
+    warned: list[str] = []
     with ExitStack() as stack:
         for out in (save, metrics_out):
             if out is not None and out.is_dir():
@@ -281,6 +303,9 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
 
         @contextmanager
         def watch(exp):
+            for warning in exp.rig.warnings:  # before the run: what it will cost
+                print(f"flexlink: warning: {exp.scenario.source}: {warning}", file=sys.stderr)
+                warned.append(warning)
             with ExitStack() as inner:
                 recorder = None
                 if sinks:
@@ -292,7 +317,7 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
                 shown = exp.scenario.simulation.duration if duration is None else duration
                 yield Watchers(recorder, inner.enter_context(_progress(shown)))
 
-        yield _RunOutputs(watch, json_tmp, metrics_out, save, lost)
+        yield _RunOutputs(watch, json_tmp, metrics_out, save, lost, warned)
 
 
 def _report_run(path: Path, record, outputs: _RunOutputs) -> None:
@@ -300,7 +325,8 @@ def _report_run(path: Path, record, outputs: _RunOutputs) -> None:
     from flexlink import metrics, report_text
 
     for warning in record.warnings:
-        print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
+        if warning not in outputs.shown:
+            print(f"flexlink: warning: {path}: {warning}", file=sys.stderr)
     for message in outputs.lost:
         print(f"flexlink: warning: {in_option_words(message, RUN_WORDS, SINKS)}; the metrics are kept", file=sys.stderr)
     rows = report_text.paper_table(metrics.paper_rows(record.metrics, record.paper))
@@ -384,6 +410,8 @@ def view(path: Annotated[Path, typer.Argument(help="Recording (.rrd) to open.")]
 
     if not path.is_file():
         fail(f"{path}: no such recording")
+    if path.suffix != ".rrd":
+        fail(f"{path}: not a recording: view opens the .rrd files of flexlink run --save")
     exe = viewer_executable()
     if exe is None:
         fail("no rerun viewer found (install rerun-sdk)")
@@ -437,14 +465,21 @@ def synthesize(path: ScenarioArg,
 
     if method not in synthesis.METHODS:
         fail(f"--method {method}: must be one of {', '.join(synthesis.METHODS)}")
-    if output.suffix != ".npz":
-        fail(f"-o {output}: a controller is an .npz file")
+    checked_output("-o", output, (".npz",))
+    for option, value in (("--rate", rate), ("--scale", scale)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            fail(f"{option} {value:g}: must be a finite number > 0")
+    for item in perturb or []:
+        if "=" not in item:
+            fail(f"--perturb {item}: expected key.path=value")
     nominal = _experiment(path, set_)
     given = _given(actuator=input_, sensor=sensor, scale=scale, perturb=perturb)
     words = {"method": "--method", "rate": "--rate", "actuator": "--input", "sensor": "--output-channel"}
+    perturbing = {"perturb = ": "--perturb " if perturb else "the default --perturb "}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        made = _checked(path, lambda: _as_options(words, lambda: synthesis.synthesize(nominal, method, rate, **given)))
+        made = _checked(path, lambda: _as_options(words, lambda: synthesis.synthesize(nominal, method, rate, **given)),
+                        perturbing)
     with _failing_on(OSError), files.atomic_output(output) as tmp:
         statespace.save(made.controller, tmp)
     report = _synthesis_report(made, str(output))
@@ -511,8 +546,8 @@ def identify(path: ScenarioArg,
     from flexlink import identification
     from flexlink.controllers import statespace
 
-    if duration is not None and not duration > 0:
-        fail(f"--duration {duration:g}: must be > 0")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        fail(f"--duration {duration:g}: must be a finite number > 0")
     try:
         targets = [float(f) for f in tune_pid.split(",")] if tune_pid else None
     except ValueError:
@@ -521,11 +556,23 @@ def identify(path: ScenarioArg,
         fail(f"--design {design}: the one design is lqg")
     if (design is None) != (controller is None):
         fail("--design and -o go together")
+    checked_output("-o", controller, (".npz",))
+    checked_output("--plot", plot, FIGURE)
     exp = _experiment(path, set_)
+    words = {"actuator": "--input", "channel": "--output", "na": "--na",
+             "duration": "simulation.duration" if duration is None else "--duration"}
+    period = _checked(path, lambda: _as_options(words, lambda: identification.sample_period(exp, input_, output)))
+    span = exp.scenario.simulation.duration if duration is None else duration
+    _checked(path, lambda: _as_options(words, lambda: identification.check_data(int(span / period + 1e-9) + 1, period,
+                                                                               na, nb, nk)))
     result = exp.run(duration)
-    words = {"actuator": "--input", "channel": "--output"}
     u, y, dt = _checked(path, lambda: _as_options(words, lambda: identification.from_result(result, input_, output)))
-    found = _checked(path, lambda: identification.identify(u, y, dt, na, nb, nk, band_hz=band))
+    found = _checked(path, lambda: _as_options(words, lambda: identification.identify(u, y, dt, na, nb, nk, band_hz=band)))
+    wrong, doubts = identification.plausibility(found)
+    if wrong:
+        fail(f"{path}: --na {na} --nb {nb}: {wrong}; lower --na / --nb")
+    for doubt in doubts:
+        print(f"flexlink: warning: {path}: --na {na} --nb {nb}: {doubt}; lower --na / --nb", file=sys.stderr)
     model = found.model
     hz, zeta = model.poles()
     report = {"scenario": exp.scenario.name, "input": input_, "output": output,
@@ -591,9 +638,13 @@ def lti(path: ScenarioArg,
             point[joint.strip()] = float(value)
         except ValueError:
             fail(f"--state {item}: expected JOINT=value")
+    checked_output("--plot", plot, FIGURE)
+    names = _names("--inputs", inputs), _names("--outputs", outputs)
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        fail(f"--rate {rate:g}: must be a finite number > 0 [Hz]")
     exp = _experiment(path, set_)
     try:
-        plant = lti_mod.model(exp, _names("--inputs", inputs), _names("--outputs", outputs), point or None, order, rate)
+        plant = lti_mod.model(exp, *names, point or None, order, rate)
     except lti_mod.LinearizationError as exc:
         fail(f"{path}: {exc}")
     report = {"scenario": exp.scenario.name, **lti_mod.summary(plant)}
@@ -693,8 +744,9 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
         if by is not None:
             fail("--by: goes with --plot")
         spec = sweep_mod.load(path)
-        sweep_mod.check(spec)
         out = output or Path(f"{path.stem}.parquet")
+        checked_output("-o", out, (".parquet",))
+        sweep_mod.check(spec)
         try:
             with _sweep_progress() as (on_start, on_row):
                 outcome = sweep_mod.run_sweep(spec, out, sweep_mod.backend_for(workers, dask), retry_failed,
@@ -712,6 +764,7 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
 def _plot_sweep(sweep_mod, path: Path, plot: str, by: str | None, output: Path | None) -> None:
     if output is None:
         fail("--plot: give the figure with -o FIG.png")
+    checked_output("-o", output, FIGURES)
     metric, sep, param = plot.rpartition(":")
     if not sep or not metric or not param:
         fail(f"--plot {plot}: expected METRIC:PARAM")
@@ -764,14 +817,19 @@ def compare_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML
 
     if plot is not None and len(paths) > 1:
         fail("--plot: one reproduction file at a time")
-    loaded = [_checked(path, lambda path=path: reproduction.load(path)) for path in paths]
+    checked_output("--plot", plot, FIGURE)
     if save is not None:
         if save.exists() and not save.is_dir():
             fail(f"--save {save}: not a folder")
-        save.mkdir(parents=True, exist_ok=True)
+        with _failing_on(OSError):
+            save.mkdir(parents=True, exist_ok=True)
+            files.check_writable(save / "comparison.json")
+    loaded = [_checked(path, lambda path=path: reproduction.load(path)) for path in paths]
+    for path, one in zip(paths, loaded):  # every file checked before the first run
+        _checked(path, lambda: compare.check(one))
     reports, failed = [], 0
     for path, one in zip(paths, loaded):
-        result = _checked(path, lambda: compare.compare(one, save, sensitivity=sensitivity))
+        result = _checked(path, lambda: compare.compare(one, save, sensitivity=sensitivity, checked=True))
         report = result.to_json()
         if plot is not None:
             with atomic_output(plot) as tmp:
@@ -861,11 +919,18 @@ def serve(path: ScenarioArg,
     from flexlink.divergence import DivergenceError
     from flexlink.runner import RunRecord
 
+    for option, value in (("--duration", duration), ("--timeout", timeout)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            fail(f"{option} {value:g}: must be a finite number > 0")
+    for option, out, suffix in (("--save", save, ".rrd"), ("--metrics", metrics_out, ".json")):
+        if out is not None and out.suffix != suffix:
+            fail(f"{option} {out}: give a {suffix} file")
     scenario = _checked(path, lambda: scenario_mod.load(path, set_))
     exp, standing = _checked(path, lambda: remote.experiment(scenario, replace or [], clock), SERVE_WORDS)
+    misspelt = metrics.paper_problems(exp)
+    if misspelt:
+        fail("\n".join(misspelt))
     duration = scenario.simulation.duration if duration is None else duration
-    if not duration > 0:
-        fail(f"--duration {duration:g}: must be > 0")
     try:
         server = _checked(path, lambda: remote.Server(exp, standing, observe=observe or [], host=host, port=port,
                                                       realtime=realtime, timeout=timeout), SERVE_WORDS)

@@ -53,12 +53,13 @@ class Experiment:
 
     ``reuse``: an experiment whose rig and instruments this one takes where its scenario
     differs only in controllers and seed (``assembly.same_rig``; ``reused`` says whether it
-    did), making only its controllers; that experiment must not run again."""
+    did), making only its controllers; that experiment must not run again. ``design`` False:
+    the controllers wired but not designed, to check the wiring, not to run."""
 
-    def __init__(self, scenario: Scenario, reuse: Experiment | None = None):
+    def __init__(self, scenario: Scenario, reuse: Experiment | None = None, design: bool = True):
         self._scenario = scenario
         self.reused = reuse is not None and same_rig(reuse.scenario, scenario)
-        self._parts = parts = assemble(scenario, reuse._parts if self.reused else None)
+        self._parts = parts = assemble(scenario, reuse._parts if self.reused else None, design)
         self._dt, self._data = parts.rig.model.opt.timestep, parts.rig.data
         channels = {name: sensor.channel_names() for name, sensor in parts.sensors.items()}
         wires = {name: Wires(c.inputs, c.config.outputs, c.output_names()) for name, c in parts.controllers.items()}

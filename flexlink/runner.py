@@ -153,6 +153,9 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
     from flexlink import budget, metrics
     from flexlink.divergence import DivergenceError
 
+    misspelt = metrics.paper_problems(exp)
+    if misspelt:
+        return _ended(record, "\n".join(misspelt), start)
     sim = exp.scenario.simulation
     record.scenario, record.paper = exp.scenario.name, exp.scenario.paper
     record.duration = sim.duration if duration is None else duration
@@ -167,7 +170,7 @@ def run_one(path: str | Path, overrides: Sequence[str] = (), duration: float | N
             record.result = exp.run(record.duration, seed=record.seed, **hooks)
             record.metrics = metrics.evaluate(exp, record.result)
             record.units = metrics.units(exp)
-            record.warnings = metrics.resolution_warnings(exp, record.duration)
+            record.warnings = exp.rig.warnings + metrics.resolution_warnings(exp, record.duration)
             if watcher is not None:
                 watcher.finish(record.result, record.metrics)
         if modes:

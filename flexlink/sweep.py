@@ -46,7 +46,6 @@ import json
 import logging
 import math
 import os
-import tomllib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import partial
@@ -54,16 +53,18 @@ from pathlib import Path
 from typing import Annotated, Any, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, model_validator
 
 from flexlink import evaluation, files
 from flexlink.provenance import code_version, git_commit
 from flexlink import scenario as scenario_mod
 from flexlink.errors import ScenarioError
 from flexlink.reproduction import load as load_reproduction
+from flexlink.validation import number_problems, validation_problems
 
 Scalar = Union[bool, int, float, str]
 FIXED_COLUMNS = ("index", "run_id", "variant", "scenario")
+MAX_POINTS = 1_000_000  # points a sweep file may expand to (each a row held in memory)
 TRAILING_COLUMNS = ("status", "error", "wall_s", "git_commit", "code_version", "duration", "seed")
 
 
@@ -87,7 +88,7 @@ class Grid(_Strict):
 
     start: float
     stop: float
-    num: Annotated[int, Field(ge=1)]
+    num: Annotated[int, Field(ge=1, le=MAX_POINTS)]
 
     def values(self) -> list:
         return [_decimal(v) for v in np.linspace(self.start, self.stop, self.num)]
@@ -105,6 +106,8 @@ class Range(_Strict):
         n = math.floor((self.stop - self.start) / self.step + 1e-9) + 1
         if n < 1:
             raise ValueError("stop must be >= start")
+        if n > MAX_POINTS:
+            raise ValueError(f"{n:.3g} values, beyond the {MAX_POINTS:.0e} points a sweep may have")
         if all(isinstance(v, int) for v in (self.start, self.stop, self.step)):
             return [self.start + k * self.step for k in range(n)]
         return [_decimal(self.start + k * self.step) for k in range(n)]
@@ -125,6 +128,16 @@ class Distribution(_Strict):
             raise ValueError("give exactly one of uniform, normal, loguniform")
         return self
 
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.normal is not None and self.normal[1] < 0:
+            raise ValueError(f"normal: [mean, std]: the standard deviation must be >= 0, got {self.normal[1]:g}")
+        for name in ("uniform", "loguniform"):
+            bounds = getattr(self, name)
+            if bounds is not None and bounds[0] > bounds[1]:
+                raise ValueError(f"{name}: [low, high]: low must be <= high, got {bounds[0]:g} > {bounds[1]:g}")
+        return self
+
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         if self.uniform is not None:
             return rng.uniform(*self.uniform, n)
@@ -134,7 +147,7 @@ class Distribution(_Strict):
 
 
 class RandomSpec(_Strict):
-    samples: Annotated[int, Field(ge=1)]
+    samples: Annotated[int, Field(ge=1, le=MAX_POINTS)]
     seed: Annotated[int, Field(ge=0)] = 0
     parameters: Annotated[dict[str, Distribution], Field(min_length=1)]
 
@@ -154,7 +167,17 @@ class Variant(_Strict):
         return self
 
 
-ParameterSpec = Union[Annotated[list[Any], Field(min_length=1)], Grid, Range]
+def _parameter_tag(value) -> str | None:
+    """Which form a parameter takes: a list, a grid (``num``) or a range (anything else)."""
+    if isinstance(value, list | Grid | Range):
+        return type(value).__name__.lower()
+    return ("grid" if "num" in value else "range") if isinstance(value, dict) else None
+
+
+ParameterSpec = Annotated[Union[Annotated[Annotated[list[Any], Field(min_length=1)], Tag("list")],
+                                Annotated[Grid, Tag("grid")], Annotated[Range, Tag("range")]],
+                          Discriminator(_parameter_tag, custom_error_type="parameter",
+                                        custom_error_message="a list of values, { start, stop, num } or { start, stop, step }")]
 
 
 class SweepSpec(_Strict):
@@ -241,26 +264,20 @@ def _column_value(value: Any) -> Scalar:
     return value if isinstance(value, bool | int | float | str) else toml_value(value)
 
 
-def _validation_message(source: Path, data: Any, exc: ValidationError) -> str:
-    err = exc.errors()[0]
-    key = ".".join(str(p) for p in err["loc"] if not str(p).startswith(("list[", "Grid", "Range", "function-"))) or "(top level)"
-    more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
-    return f"{source}: {key}: {err['msg'].removeprefix('Value error, ')}{more}"
-
-
 def load(path: str | Path) -> Sweep:
     """Read and expand a sweep file; errors name the file and the key."""
     source = Path(path)
-    if not source.is_file():
-        raise SweepError(f"{source}: no such sweep file")
     try:
-        data = tomllib.loads(source.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{source}: invalid TOML: {exc}") from None
+        data = scenario_mod.read_toml(source, "sweep")
+    except ScenarioError as exc:
+        raise SweepError(str(exc)) from None
+    problems = number_problems(str(source), data)
     try:
         spec = SweepSpec.model_validate(data)
     except ValidationError as exc:
-        raise SweepError(_validation_message(source, data, exc)) from None
+        problems += validation_problems(str(source), data, exc)
+    if problems:
+        raise SweepError("\n".join(problems))
     return Sweep(source, spec, _expand(source, spec))
 
 
@@ -288,17 +305,32 @@ def _random_points(spec: SweepSpec) -> list[dict]:
 
 
 def check(sweep: Sweep) -> None:
-    """Validate every point's scenario (no rig is built); a sweep none of whose points is a
-    valid scenario is an error of the sweep file, otherwise invalid points become rows."""
-    first = None
+    """Before any run: the points as scenarios (none valid: an error of the sweep file; an
+    invalid point becomes a row) and, on the first valid point of each variant, built (no
+    run), the kept metrics and the scenario's ``[paper]`` keys: every problem at once."""
+    from flexlink import metrics
+    from flexlink.loop import Experiment
+
+    first, built = None, {}
     for run in sweep.runs:
+        if run.variant in built:
+            continue
         try:
-            scenario_mod.load(run.path, list(run.overrides))
-            return
+            built[run.variant] = Experiment(scenario_mod.load(run.path, list(run.overrides)), design=False)
         except ScenarioError as exc:
             first = first or exc
-    if first is not None:
+        except (ValueError, ArithmeticError):  # a model MuJoCo cannot compile: its row says
+            pass
+    if not built and first is not None:
         raise SweepError(f"{sweep.source}: no point is a valid scenario; the first: {first}") from None
+    problems = []
+    for variant, exp in built.items():
+        where = f"variant {variant}" if sweep.spec.variants else "the run"
+        problems += [f"{sweep.source}: metrics[{j}]: {message}"
+                     for j, m in enumerate(sweep.spec.metrics) for message in evaluation.problems(m, exp, where)]
+        problems += [line for line in metrics.paper_problems(exp) if line not in problems]
+    if problems:
+        raise SweepError("\n".join(problems))
 
 
 def _expand(source: Path, spec: SweepSpec) -> list[Run]:
@@ -311,6 +343,9 @@ def _expand(source: Path, spec: SweepSpec) -> list[Run]:
     if reserved:
         raise SweepError(f"{source}: {sorted(reserved)[0]}: the name of one of the table's own columns")
     variants = spec.variants or [Variant(name="default")]
+    points = math.prod(len(values) for _, values in axes) * (spec.random.samples if spec.random else 1) * len(variants)
+    if points > MAX_POINTS:
+        raise SweepError(f"{source}: parameters: {points:.3g} points, beyond the {MAX_POINTS:.0e} a sweep may have")
     metrics, names = tuple(spec.metrics), tuple(spec.metric_names)
     tables = json.dumps([m if isinstance(m, str) else m.model_dump(mode="json") for m in metrics], sort_keys=True)
     reproduction = _reproduction(source, spec)
