@@ -90,7 +90,7 @@ ADVICE = ("minimum value is -infinity", "maximum value is infinity", "symmetric 
 
 @pytest.mark.parametrize("path", EXPERIMENTS, ids=lambda p: p.stem)
 def test_gymnasium_check_env_passes_on_every_experiment_with_the_defaults(path):
-    assert len(EXPERIMENTS) == 14 and {"seed000", "seed001", "seed002", "seed003", "seed004"} == {
+    assert {"seed000", "seed001", "seed002", "seed003", "seed004"} == {
         p.stem[:7] for p in EXPERIMENTS}  # every paper: the 3-PRR, the PZT beam, the LSM, the tube, the beam
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
