@@ -19,7 +19,7 @@ approximately so in other configurations or where the other links move too.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -123,12 +123,12 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
     config = scenario.arm or ARMS.get("bench").Config()
     arm = ARMS.get(config.kind)(config, scenario.links, name=scenario.name, gravity=scenario.simulation.gravity,
                                 source=scenario.source)
-    mj = arm.document()
+    spec = arm.document()
     links: dict[str, Link] = {}
     for name, ls in scenario.links.items():
         links[name] = DISCRETIZATIONS[ls.discretization].from_spec(name, ls, scenario.structure(name))
-        arm.place(mj, name, ls, links[name])
-    spec = mujoco.MjSpec.from_string(ET.tostring(mj, encoding="unicode"))
+        arm.place(spec, name, ls, links[name])
+    spec = _with_rods(spec, links)
     for link in links.values():
         link.finalize(spec)
     model = _compile(spec, links)
@@ -149,6 +149,25 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
     _choose_integration(rig)
     rig.recompile()
     return rig
+
+
+def _with_rods(spec: mujoco.MjSpec, links: dict[str, Link]) -> mujoco.MjSpec:
+    """The spec with the flex links' rods, which only MuJoCo's XML parser makes
+    (``FlexLink.flexcomp``): the model is written as MJCF, each rod put into its root body
+    before the root's child bodies (the order the parser gives the bodies), and read back.
+    The only place the rig is MJCF text; without flex links the spec is returned as it is."""
+    rods = {link.root_body: link.flexcomp() for link in links.values() if link.flexcomp() is not None}
+    if not rods:
+        return spec
+    spec.compiler.savecompiled = False  # every number as it is in the spec, exactly
+    xml = spec.to_xml()
+    for root, rod in rods.items():
+        opening = re.search(rf'<body name="{re.escape(root)}"[^>]*>', xml)
+        end = re.compile(r"\s*(<body\b|</body>)").search(xml, opening.end()).start()
+        xml = xml[:end] + rod + xml[end:]
+    spec = mujoco.MjSpec.from_string(xml)
+    spec.compiler.savecompiled = True
+    return spec
 
 
 def _still_air(rig: Rig) -> None:

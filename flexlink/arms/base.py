@@ -22,7 +22,6 @@ constraints (``flexlink.modal``).
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Annotated, ClassVar
 
@@ -31,7 +30,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from flexlink.links import Link
-from flexlink.links.base import fmt
+from flexlink.links.base import digits, set_inertial
 from flexlink.errors import ScenarioError, keyed
 from flexlink.scenario import LinkSpec
 
@@ -44,15 +43,15 @@ ROTOR_MASS = 1e-6  # kg: a rotor's mass sits on its axis; the arm's parts carry 
 PIN_SOLIMP = [0.9999, 0.9999, 0.001, 0.5, 2.0]
 
 
-def planar_inertial(mass: float, pos, izz: float) -> ET.Element:
-    """An ``<inertial>`` for a part that turns only about z (I_zz); the other two moments
-    never act and are set equal to it, which keeps the triangle inequality."""
-    return ET.Element("inertial", pos=fmt(pos), mass=f"{mass:.12g}", diaginertia=fmt([izz] * 3))
+def planar_inertial(body: mujoco.MjsBody, mass: float, pos, izz: float) -> None:
+    """The inertial of a part that turns only about z (I_zz); the other two moments never act
+    and are set equal to it, which keeps the triangle inequality."""
+    set_inertial(body, mass, pos, [izz] * 3)
 
 
-def quat_z(angle: float) -> str:
-    """MJCF quaternion of a rotation by ``angle`` [rad] about z."""
-    return fmt([math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2)])
+def quat_z(angle: float) -> list[float]:
+    """Quaternion of a rotation by ``angle`` [rad] about z."""
+    return digits([math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2)])
 
 
 class ArmConfig(BaseModel):
@@ -84,26 +83,19 @@ class Arm:
         return keyed(self.source, key, message)
 
     # ---- the rigid parts ------------------------------------------------------------------
-    def document(self) -> ET.Element:
-        """The ``<mujoco>`` document with the arm's parts, its parameters applied."""
-        mj = ET.Element("mujoco", model=self.name)
-        ET.SubElement(mj, "compiler", angle="radian", autolimits="true")
-        ET.SubElement(mj, "option", gravity=fmt(self.gravity))
-        world = ET.SubElement(mj, "worldbody")
-        if self.model is not None:
-            parts = ET.parse(MODELS / self.model).getroot()
-            for section in parts.findall("default"):
-                mj.insert(2, section)
-            world.extend(parts.find("worldbody"))
-        self.configure(mj)
-        return mj
+    def document(self) -> mujoco.MjSpec:
+        """The model with the arm's parts, its parameters applied."""
+        spec = mujoco.MjSpec.from_file(str(MODELS / self.model)) if self.model is not None else mujoco.MjSpec()
+        spec.modelname = self.name
+        spec.comment = ""  # the parts file's own, which would open an exported rig
+        spec.compiler.degree = False
+        spec.compiler.autolimits = True
+        spec.option.gravity = digits(self.gravity)
+        self.configure(spec)
+        return spec
 
-    def configure(self, mj: ET.Element) -> None:
+    def configure(self, spec: mujoco.MjSpec) -> None:
         """Apply the arm's parameters to its parts (default: none)."""
-
-    @staticmethod
-    def body(mj: ET.Element, name: str) -> ET.Element:
-        return mj.find(f".//body[@name='{name}']")
 
     # ---- links on mounts ------------------------------------------------------------------
     def carried(self) -> dict[str, str]:
@@ -121,33 +113,31 @@ class Arm:
             out[spec.mount] = name
         return out
 
-    def mount(self, mj: ET.Element, name: str, spec: LinkSpec) -> tuple[ET.Element, tuple]:
+    def mount(self, model: mujoco.MjSpec, name: str, spec: LinkSpec) -> tuple[mujoco.MjsBody, tuple]:
         """The mount body of link ``name`` and the root's origin in it."""
         self.carried()
-        return self.body(mj, spec.mount), (0.0, 0.0, 0.0)
+        return model.body(spec.mount), (0.0, 0.0, 0.0)
 
-    def place(self, mj: ET.Element, name: str, spec: LinkSpec, link: Link) -> None:
+    def place(self, model: mujoco.MjSpec, name: str, spec: LinkSpec, link: Link) -> None:
         """Put the link's root body on its mount (see the module docstring), with its payload."""
-        body, origin = self.mount(mj, name, spec)
+        body, origin = self.mount(model, name, spec)
         root = spec.root
-        joints = body.findall("joint")
+        joints = body.joints
+        payload = (spec.tip.mass, spec.tip.offset, spec.tip.inertia) if spec.tip.kind == "body" else None
         if root.kind == "clamped":
             if joints:
                 raise self.error(f"links.{name}.root", f"mount {spec.mount!r} turns on a joint; a clamped root "
                                  "needs a fixed mount (give the root as a hub)")
-            body.append(link.mjcf(pos=origin))
+            pos = origin
         else:
-            if len(joints) != 1 or joints[0].get("type") != "hinge":
+            if len(joints) != 1 or joints[0].type != mujoco.mjtJoint.mjJNT_HINGE:
                 raise self.error(f"links.{name}.root", f"a {root.kind} root needs a rotor mount (one hinge)")
             inertia = max(root.inertia if root.kind == "hub" else 0.0, TINY_INERTIA)
-            body.append(planar_inertial(ROTOR_MASS, (0.0, 0.0, 0.0), inertia))
+            planar_inertial(body, ROTOR_MASS, (0.0, 0.0, 0.0), inertia)
             if root.kind == "hub" and root.locked:
-                body.remove(joints[0])
-            offset = root.offset if root.kind == "hub" else 0.0
-            body.append(link.mjcf(pos=np.add(origin, (offset, 0.0, 0.0))))
-        if spec.tip.kind == "body":
-            link.attach_tip_body(body.find(f"body[@name='{link.root_body}']"), spec.tip.mass, spec.tip.offset,
-                                 spec.tip.inertia)
+                model.delete(joints[0])
+            pos = np.add(origin, (root.offset if root.kind == "hub" else 0.0, 0.0, 0.0))
+        link.build(model, body, pos, payload)
 
     def mount_joints(self, model: mujoco.MjModel, link: Link) -> list[str]:
         """Names of the joints between the world and the link's root body, world first, less

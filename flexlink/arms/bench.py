@@ -7,11 +7,12 @@ scenario without an ``[arm]`` table, and takes no ``mount`` keys.
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from typing import Literal
 
+import mujoco
+
 from flexlink.arms.base import Arm, ArmConfig
-from flexlink.links.base import fmt
+from flexlink.links.base import digits
 from flexlink.scenario import LinkSpec
 
 BENCH_SPACING = 0.3  # m between neighbouring benches along y
@@ -24,13 +25,12 @@ class BenchConfig(ArmConfig):
 class Bench(Arm):
     Config = BenchConfig
 
-    def mount(self, mj: ET.Element, name: str, spec: LinkSpec):
+    def mount(self, model: mujoco.MjSpec, name: str, spec: LinkSpec):
         if spec.mount is not None:
             raise self.error(f"links.{name}.mount", "the bench has no mounts (give an [arm] table)")
         y = list(self.links).index(name) * BENCH_SPACING
-        world = mj.find("worldbody")
         if spec.root.kind == "clamped":
-            return world, (0.0, y, 0.0)
-        hub = ET.SubElement(world, "body", name=f"{name}_hub", pos=fmt([0.0, y, 0.0]))
-        ET.SubElement(hub, "joint", name=f"{name}_hub_joint", type="hinge", axis="0 0 1")
+            return model.worldbody, (0.0, y, 0.0)
+        hub = model.worldbody.add_body(name=f"{name}_hub", pos=digits([0.0, y, 0.0]))
+        hub.add_joint(name=f"{name}_hub_joint", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0.0, 0.0, 1.0])
         return hub, (0.0, 0.0, 0.0)

@@ -16,7 +16,7 @@ from typing import Annotated, Literal
 from pydantic import Field
 
 from flexlink.arms.base import Arm, ArmConfig, planar_inertial, quat_z
-from flexlink.links.base import fmt
+from flexlink.links.base import digits
 
 Positive = Annotated[float, Field(gt=0)]
 
@@ -41,19 +41,19 @@ class LSM(Arm):
     model = "lsm.xml"
     mounts = ("elbow",)
 
-    def configure(self, mj):
+    def configure(self, spec):
         c = self.config
-        inner, elbow = self.body(mj, "inner"), self.body(mj, "elbow")
+        inner, elbow = spec.body("inner"), spec.body("elbow")
         L = c.inner_length
         mass = c.inner_mass + c.elbow_mass
         com = (c.inner_mass * L / 2 + c.elbow_mass * L) / mass
         izz = c.inner_inertia + c.inner_mass * (L / 2 - com) ** 2 + c.elbow_mass * (L - com) ** 2
-        inner.set("quat", quat_z(math.radians(c.shoulder_deg)))
-        inner.insert(0, planar_inertial(mass, (com, 0.0, 0.0), izz))
+        inner.quat = quat_z(math.radians(c.shoulder_deg))
+        planar_inertial(inner, mass, (com, 0.0, 0.0), izz)
         if c.shoulder_locked:
-            inner.remove(inner.find("joint"))
-        geom = inner.find("geom[@name='inner']")
-        geom.set("pos", fmt([L / 2, 0.0, 0.0]))
-        geom.set("size", fmt([L / 2, 0.03, 0.02]))
-        elbow.set("pos", fmt([L, 0.0, 0.0]))
-        elbow.set("quat", quat_z(math.radians(c.elbow_deg)))
+            spec.delete(inner.joints[0])
+        geom = spec.geom("inner")
+        geom.pos = digits([L / 2, 0.0, 0.0])
+        geom.size = digits([L / 2, 0.03, 0.02])
+        elbow.pos = digits([L, 0.0, 0.0])
+        elbow.quat = quat_z(math.radians(c.elbow_deg))

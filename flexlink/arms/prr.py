@@ -30,7 +30,7 @@ import numpy as np
 from pydantic import Field
 
 from flexlink.arms.base import Arm, ArmConfig, planar_inertial, quat_z
-from flexlink.links.base import fmt
+from flexlink.links.base import digits
 
 Positive = Annotated[float, Field(gt=0)]
 GUIDE_ANGLES = np.radians([-90.0, 30.0, 150.0])
@@ -106,7 +106,7 @@ class PRR(Arm):
                 raise self.error(f"links.{name}.tip", "a 3prr link's tip is pinned to the platform")
         return [on[m] for m in self.mounts]
 
-    def configure(self, mj):
+    def configure(self, model):
         c = self.config
         lengths = []
         for name in self._links_on_mounts():
@@ -124,17 +124,17 @@ class PRR(Arm):
         C = self.geometry.joints((0.0, 0.0), 0.0)
         for i in range(3):
             guide = math.atan2(*self.geometry.guide_dirs[i][::-1])
-            slider = self.body(mj, f"slider{i + 1}")
-            slider.set("pos", fmt([*A[i], 0.0]))
-            slider.set("quat", quat_z(guide))
+            slider = model.body(f"slider{i + 1}")
+            slider.pos = digits([*A[i], 0.0])
+            slider.quat = quat_z(guide)
             # a slider only translates: its rotary inertia never enters
-            slider.insert(0, planar_inertial(c.slider_mass, (0.0, 0.0, 0.0), 1e-4 * c.slider_mass))
+            planar_inertial(slider, c.slider_mass, (0.0, 0.0, 0.0), 1e-4 * c.slider_mass)
             d = C[i] - A[i]
-            self.body(mj, f"revolute{i + 1}").set("quat", quat_z(math.atan2(d[1], d[0]) - guide))
-            geom = mj.find(f"worldbody/geom[@name='guide{i + 1}']")
-            geom.set("pos", fmt([*self.geometry.guide_points[i], -0.035]))
-            geom.set("quat", quat_z(guide))
-        self.body(mj, "platform").insert(0, planar_inertial(c.platform_mass, (0.0, 0.0, 0.0), c.platform_inertia))
+            model.body(f"revolute{i + 1}").quat = quat_z(math.atan2(d[1], d[0]) - guide)
+            geom = model.geom(f"guide{i + 1}")
+            geom.pos = digits([*self.geometry.guide_points[i], -0.035])
+            geom.quat = quat_z(guide)
+        planar_inertial(model.body("platform"), c.platform_mass, (0.0, 0.0, 0.0), c.platform_inertia)
 
     def tip_anchor(self, name: str) -> str:
         return "platform"

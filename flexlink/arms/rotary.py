@@ -15,12 +15,13 @@ on the drive (joint ``hub`` turns the hub itself).
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from typing import Annotated, Literal
 
+import mujoco
 from pydantic import Field
 
 from flexlink.arms.base import ROTOR_MASS, TINY_INERTIA, Arm, ArmConfig, planar_inertial
+from flexlink.links.base import add_joint
 
 
 class RotaryConfig(ArmConfig):
@@ -34,20 +35,22 @@ class Rotary(Arm):
     model = "rotary.xml"
     mounts = ("hub",)
 
-    def configure(self, mj):
+    def configure(self, spec):
+        """With a compliant drive the hub of ``models/rotary.xml`` is made anew, with its geom,
+        on the ``drive`` body (MjSpec moves no body to another parent)."""
         c = self.config
         if c.drive_stiffness is None:
             if c.drive_damping:
                 raise self.error("arm.drive_damping", "needs a drive_stiffness")
             return
-        hub = self.body(mj, "hub")
-        world = mj.find("worldbody")
-        drive = ET.Element("body", name="drive")
-        world.insert(list(world).index(hub), drive)
-        world.remove(hub)
-        drive.append(hub.find("joint"))  # joint "hub": the drive's output, which the motor turns
-        hub.remove(hub.find("joint"))
-        drive.append(planar_inertial(ROTOR_MASS, (0.0, 0.0, 0.0), TINY_INERTIA))
-        ET.SubElement(hub, "joint", name="hub_twist", type="hinge", axis="0 0 1",
-                      stiffness=f"{c.drive_stiffness:.12g}", damping=f"{c.drive_damping:.12g}")
-        drive.append(hub)
+        hub = spec.body("hub")
+        geoms = [dict(name=g.name, type=g.type, size=list(g.size), rgba=list(g.rgba)) for g in hub.geoms]
+        axis = list(hub.joints[0].axis)
+        spec.delete(hub)
+        drive = spec.worldbody.add_body(name="drive")
+        drive.add_joint(name="hub", type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis)  # the drive's output, which the motor turns
+        planar_inertial(drive, ROTOR_MASS, (0.0, 0.0, 0.0), TINY_INERTIA)
+        hub = drive.add_body(name="hub")
+        add_joint(hub, "hub_twist", mujoco.mjtJoint.mjJNT_HINGE, (0, 0, 1), c.drive_stiffness, c.drive_damping)
+        for geom in geoms:
+            hub.add_geom(**geom)

@@ -9,7 +9,6 @@ joints or vertices directly.
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -70,29 +69,31 @@ class Link(ABC):
         slide = [f"{self.name}_root_slide"] if self.root_spring.translational_stiffness is not None else []
         return slide + [f"{self.name}_root_hinge"]
 
-    def add_root_spring(self, root: ET.Element) -> None:
+    def add_root_spring(self, root: mujoco.MjsBody) -> None:
         """The compliant clamp's spring-dampers as joints of the root body (joint stiffness
         and damping: k theta and c theta_t about x = 0, k_t y and c_t y_t across the link)."""
         spring = self.root_spring
         if spring is None:
             return
         if spring.translational_stiffness is not None:
-            ET.SubElement(root, "joint", name=f"{self.name}_root_slide", type="slide", axis="0 1 0",
-                          stiffness=f"{spring.translational_stiffness:.12g}",
-                          damping=f"{spring.translational_damping:.12g}")
-        ET.SubElement(root, "joint", name=f"{self.name}_root_hinge", type="hinge", axis="0 0 1",
-                      stiffness=f"{spring.stiffness:.12g}", damping=f"{spring.damping:.12g}")
+            add_joint(root, f"{self.name}_root_slide", mujoco.mjtJoint.mjJNT_SLIDE, (0, 1, 0),
+                      spring.translational_stiffness, spring.translational_damping)
+        add_joint(root, f"{self.name}_root_hinge", mujoco.mjtJoint.mjJNT_HINGE, (0, 0, 1), spring.stiffness,
+                  spring.damping)
 
     def root_spring_dofs(self, model: mujoco.MjModel) -> np.ndarray:
         return np.array([model.joint(j).dofadr[0] for j in self.root_spring_joints()], dtype=int)
 
     @abstractmethod
-    def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
-        """The ``<body name="<name>_root">`` element holding the link, to put in a mount body."""
+    def build(self, spec: mujoco.MjSpec, mount: mujoco.MjsBody, pos=(0.0, 0.0, 0.0), payload=None) -> None:
+        """Add the body ``<name>_root`` holding the link to the ``mount`` body of ``spec``, its
+        root at ``pos`` in the mount's frame; ``payload`` (mass m_t, centre offset a_t, inertia
+        I_t about the tip) rigidly attached at x = L, or None."""
 
-    def attach_tip_body(self, root: ET.Element, mass: float, offset: float, inertia: float) -> None:
-        """Rigidly attach a payload at x = L: mass m_t, centre offset a_t, inertia I_t about the tip."""
-        raise NotImplementedError(f"{self.discretization} links do not support tip bodies")
+    def flexcomp(self) -> str | None:
+        """MJCF of the link that MjSpec cannot make, which ``flexlink.rig`` puts into the root
+        body (a flex rod's ``<flexcomp>``); None: none."""
+        return None
 
     def attach_probe(self, spec: mujoco.MjSpec, x: float, name: str) -> list[Probe]:
         """Add sites (named ``<name>_<k>``) that follow the material point at x; its motion is
@@ -226,6 +227,24 @@ def linear_weights(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
     return W
 
 
-def fmt(v) -> str:
-    """Numbers as an MJCF attribute value (12 significant digits)."""
-    return " ".join(f"{float(a):.12g}" for a in np.atleast_1d(v))
+def digits(v) -> list[float]:
+    """Numbers at 12 significant digits: the model's values as its MJCF text gave them before
+    the rig was built through MjSpec, kept so that every result stays bit for bit the same."""
+    return [float(f"{float(a):.12g}") for a in np.atleast_1d(v)]
+
+
+def set_inertial(body: mujoco.MjsBody, mass: float, pos, diaginertia) -> None:
+    """The body's explicit inertial (MJCF ``<inertial pos mass diaginertia>``)."""
+    body.explicitinertial = True
+    body.mass = digits(mass)[0]
+    body.ipos = digits(pos)
+    body.inertia = digits(diaginertia)
+
+
+def add_joint(body: mujoco.MjsBody, name: str, kind, axis, stiffness: float = 0.0,
+              damping: float = 0.0) -> mujoco.MjsJoint:
+    """A joint of the body at its origin, with a spring (stiffness) and damper about its rest."""
+    joint = body.add_joint(name=name, type=kind, axis=list(map(float, axis)))
+    joint.stiffness[0] = digits(stiffness)[0]
+    joint.damping[0] = digits(damping)[0]
+    return joint

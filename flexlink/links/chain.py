@@ -27,15 +27,13 @@ statics, so curvature is read from hinge moments, w''(x_j) = k_j q_j / EI.
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
-
 from functools import cache
 
 import mujoco
 import numpy as np
 import scipy.optimize
 
-from flexlink.links.base import Link, Probe, fmt
+from flexlink.links.base import Link, Probe, add_joint, digits, set_inertial
 
 
 def _clamped_pinned_mode1(n: int, gamma: float) -> float:
@@ -122,7 +120,7 @@ class ChainLink(Link):
         centre = self.beam.integrate(start, end, 1, start) / m
         return m, centre, self.beam.integrate(start, end, 2, start + centre)
 
-    def _inertial(self, body: ET.Element, start: float, end: float) -> None:
+    def _inertial(self, body: mujoco.MjsBody, start: float, end: float) -> None:
         """The piece's mass at its centre with its Euler–Bernoulli rotary inertia about the
         bending axis (no section rotary inertia). Only I_zz enters planar bending; I_xx, I_yy
         are bounded so the compiler's triangle inequality holds, or in air carry the piece's
@@ -131,11 +129,10 @@ class ChainLink(Link):
         m, centre, izz = self._piece_inertia(start, end)
         h = 2.0 * self.beam.section.half_depth
         ixx, iyy = (min(m * h**2 / 6.0, izz), izz) if self.drag_coefficient is None else self._drag_box(m, izz, length)
-        ET.SubElement(body, "inertial", pos=fmt([centre, 0, 0]), mass=f"{m:.12g}",
-                      diaginertia=fmt([ixx, iyy, izz]))
-        ET.SubElement(body, "geom", type="capsule", fromto=fmt([0, 0, 0, length, 0, 0]),
-                      size=f"{h / 2:.6g}", mass="0", contype="0", conaffinity="0", group="1",
-                      rgba="0.75 0.6 0.3 1")
+        set_inertial(body, m, [centre, 0, 0], [ixx, iyy, izz])
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=digits([0, 0, 0, length, 0, 0]),
+                      size=[float(f"{h / 2:.6g}"), 0, 0], mass=0, contype=0, conaffinity=0, group=1,
+                      rgba=[0.75, 0.6, 0.3, 1])
 
     def _drag_box(self, m: float, izz: float, length: float) -> tuple[float, float]:
         """(I_xx, I_yy) that give the piece the strip's quadratic air drag in MuJoCo's
@@ -162,30 +159,29 @@ class ChainLink(Link):
         """The body of rigid piece j (0: the root piece, n: the tip piece)."""
         return self.root_body if j == 0 else f"{self.name}_seg{j}"
 
-    def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
+    def build(self, spec, mount, pos=(0.0, 0.0, 0.0), payload=None):
         n, x, L = self.elements, self.hinge_x, self.beam.length
-        root = ET.Element("body", name=self.root_body, pos=fmt(pos), quat=fmt(quat))
+        root = mount.add_body(name=self.root_body, pos=digits(pos), quat=[1.0, 0.0, 0.0, 0.0])
         self.add_root_spring(root)
         self._inertial(root, 0.0, x[0])
         pieces, parent, start = [root], root, 0.0
         for j in range(n):
-            seg = ET.SubElement(parent, "body", name=self.piece_body(j + 1), pos=fmt([x[j] - start, 0, 0]))
-            ET.SubElement(seg, "joint", name=f"{self.name}_hinge{j}", type="hinge", axis="0 0 1",
-                          stiffness=f"{self.hinge_stiffness[j]:.12g}")
+            seg = parent.add_body(name=self.piece_body(j + 1), pos=digits([x[j] - start, 0, 0]))
+            add_joint(seg, f"{self.name}_hinge{j}", mujoco.mjtJoint.mjJNT_HINGE, (0, 0, 1), self.hinge_stiffness[j])
             self._inertial(seg, x[j], x[j + 1] if j < n - 1 else L)
             pieces.append(seg)
             parent, start = seg, x[j]
-        ET.SubElement(parent, "site", name=f"{self.name}_tip", pos=fmt([L - x[-1], 0, 0]))
+        parent.add_site(name=f"{self.name}_tip", pos=digits([L - x[-1], 0, 0]))
         starts = np.concatenate([[0.0], x])
         for k, b in enumerate(self.beam.bodies):
             carrier = int(np.clip(np.searchsorted(starts, b.x, side="right") - 1, 0, n))
             for j, share in self._inertia_shares(b.x):
                 mass, inertia = (b.mass, share * b.inertia - b.mass * b.offset**2) if j == carrier \
                     else (0.0, share * b.inertia)
-                child = ET.SubElement(pieces[j], "body", name=f"{self.name}_mass{k}_{j}", pos=fmt([b.x - starts[j], 0, 0]))
-                ET.SubElement(child, "inertial", pos=fmt([0, b.offset, 0]), mass=f"{max(mass, 1e-12):.12g}",
-                              diaginertia=fmt([max(inertia, 1e-12)] * 3))
-        return root
+                child = pieces[j].add_body(name=f"{self.name}_mass{k}_{j}", pos=digits([b.x - starts[j], 0, 0]))
+                set_inertial(child, max(mass, 1e-12), [0, b.offset, 0], [max(inertia, 1e-12)] * 3)
+        if payload is not None:
+            self._attach_payload(parent, *payload)
 
     def _inertia_shares(self, x: float) -> list[tuple[int, float]]:
         """(piece, share) of a point body's rotary inertia J at x. A rigid piece turns with the
@@ -210,11 +206,11 @@ class ChainLink(Link):
             joint.damping[0] = beta * joint.stiffness[0]
         return beta
 
-    def attach_tip_body(self, root: ET.Element, mass: float, offset: float, inertia: float) -> None:
-        tip_seg = root.find(f".//body[@name='{self.piece_body(self.elements)}']")
-        body = ET.SubElement(tip_seg, "body", name=f"{self.name}_payload", pos=fmt([self.beam.length - self.hinge_x[-1], 0, 0]))
-        icm = max(inertia - mass * offset**2, 1e-12)
-        ET.SubElement(body, "inertial", pos=fmt([offset, 0, 0]), mass=f"{mass:.12g}", diaginertia=fmt([icm] * 3))
+    def _attach_payload(self, tip_piece: mujoco.MjsBody, mass: float, offset: float, inertia: float) -> None:
+        """The payload body at x = L on the tip piece: mass m_t at the offset a_t, with
+        I_t - m_t a_t^2 about its centre."""
+        body = tip_piece.add_body(name=f"{self.name}_payload", pos=digits([self.beam.length - self.hinge_x[-1], 0, 0]))
+        set_inertial(body, mass, [offset, 0, 0], [max(inertia - mass * offset**2, 1e-12)] * 3)
 
     def attach_probe(self, spec, x, name):
         """One site on the rigid piece that carries x."""

@@ -31,19 +31,28 @@ stay, and the timestep grows 10-25x.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 
 import mujoco
 import numpy as np
 
 from flexlink.beam import Beam, Rectangle
-from flexlink.links.base import Link, Probe, fmt, linear_weights
+from flexlink.links.base import Link, Probe, digits, linear_weights, set_inertial
 
 GHOST = 1e-3  # ghost edge length / element length
 # Edge equality time constant, below any usable step: MuJoCo's refsafe raises it to 2 dt, the
 # stiffest stable edge. The default (0.02 s) puts axial modes at a few Hz, where foreshortening
 # of the bending motion turns into a spurious amplitude-dependent frequency shift.
 EDGE_SOLREF = "1e-9 1"
+JOINT_TYPES = {"slide": mujoco.mjtJoint.mjJNT_SLIDE, "hinge": mujoco.mjtJoint.mjJNT_HINGE}
+
+
+def fmt(v) -> str:
+    """Numbers as an MJCF attribute value (12 significant digits)."""
+    return " ".join(f"{a:.12g}" for a in digits(v))
+
+
+def _attributes(attrs: dict[str, str]) -> str:
+    return " ".join(f'{k}="{v}"' for k, v in attrs.items())
 
 
 class FlexLink(Link):
@@ -126,32 +135,35 @@ class FlexLink(Link):
         return comp, {"young": f"{self.beam.EI / i_model:.12g}", "shear": f"{material.shear * scale:.12g}",
                       "poisson": f"{material.poisson:.12g}", **shape}
 
-    def _write_rod(self, flexcomp: ET.Element) -> None:
-        x = self._points()
-        pins = [0, 1] + ([len(x) - 2, len(x) - 1] if self.has_payload else [])
-        flexcomp.set("point", " ".join(f"{xi:.12g} 0 0" for xi in x))
-        flexcomp.set("element", " ".join(f"{k} {k + 1}" for k in range(len(x) - 1)))
-        flexcomp.find("pin").set("id", " ".join(map(str, pins)))
-
-    def mjcf(self, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)) -> ET.Element:
-        root = ET.Element("body", name=self.root_body, pos=fmt(pos), quat=fmt(quat))
+    def build(self, spec, mount, pos=(0.0, 0.0, 0.0), payload=None):
+        """The root body; the rod itself is MJCF (``flexcomp``), which ``flexlink.rig`` puts
+        into it."""
+        self.has_payload = payload is not None
+        root = mount.add_body(name=self.root_body, pos=digits(pos), quat=[1.0, 0.0, 0.0, 0.0])
         self.add_root_spring(root)
         # the root vertex's half element moves with the root body; on a compliant clamp it
         # turns about x = 0 with the half element's rotary inertia, mu (l/2)^3 / 3
         half = self.element_length / 2
         inertia = self.beam.integrate(0.0, half, 2) if self.root_spring is not None else 0.0
-        ET.SubElement(root, "inertial", pos="0 0 0", mass=f"{self.vertex_masses()[0]:.12g}",
-                      diaginertia=fmt([inertia] * 3))
-        comp_attrs, elastic_attrs = self._elasticity()
-        flexcomp = ET.SubElement(root, "flexcomp", name=self.rod, type="direct", dim="1",
-                                 dof="2d" if self.planar else "full",
-                                 mass=f"{self.beam.mass:.12g}", rgba="0.75 0.6 0.3 1", **comp_attrs)
-        ET.SubElement(flexcomp, "elasticity", **elastic_attrs)
-        ET.SubElement(flexcomp, "edge", equality="true", solref=EDGE_SOLREF)
-        ET.SubElement(flexcomp, "contact", contype="0", conaffinity="0")
-        ET.SubElement(flexcomp, "pin")
-        self._write_rod(flexcomp)
-        return root
+        set_inertial(root, self.vertex_masses()[0], [0, 0, 0], [inertia] * 3)
+        if payload is not None:
+            self._attach_payload(root, *payload)
+
+    def flexcomp(self) -> str:
+        """The rod as an MJCF ``<flexcomp>`` of the root body. MuJoCo expands a flexcomp in its
+        XML parser only: MjSpec's ``make_flex`` has no ``point``, ``element`` or ``pin`` for a
+        ``direct`` one, and a flexcomp parsed apart and attached moves the twist bodies, which
+        MuJoCo puts under the world, into the attachment's body."""
+        x = self._points()
+        pins = [0, 1] + ([len(x) - 2, len(x) - 1] if self.has_payload else [])
+        comp, elastic = self._elasticity()
+        attrs = {"name": self.rod, "type": "direct", "dim": "1", "dof": "2d" if self.planar else "full",
+                 "mass": f"{self.beam.mass:.12g}", "rgba": "0.75 0.6 0.3 1", **comp,
+                 "point": " ".join(f"{xi:.12g} 0 0" for xi in x),
+                 "element": " ".join(f"{k} {k + 1}" for k in range(len(x) - 1))}
+        return (f"<flexcomp {_attributes(attrs)}><elasticity {_attributes(elastic)}/>"
+                f'<edge equality="true" solref="{EDGE_SOLREF}"/><contact contype="0" conaffinity="0"/>'
+                f'<pin id="{" ".join(map(str, pins))}"/></flexcomp>')
 
     def set_stiffness_damping(self, spec, beta):
         """MuJoCo's rod elasticity has Rayleigh damping built in: ``elasticity/damping`` [s]
@@ -159,22 +171,20 @@ class FlexLink(Link):
         spec.flex(self.rod).damping = beta
         return beta
 
-    def attach_tip_body(self, root: ET.Element, mass: float, offset: float, inertia: float) -> None:
+    def _attach_payload(self, root: mujoco.MjsBody, mass: float, offset: float, inertia: float) -> None:
         """The payload body carries the tip vertex (mass mu l / 2) and the tip ghost edge; it
         moves on three slides and three hinges at the tip point (slides x, y and hinge z when
         planar)."""
-        self.has_payload = True
-        self._write_rod(root.find(f"flexcomp[@name='{self.rod}']"))
         half = self.vertex_masses()[-1]
         m = mass + half
         c = mass * offset / m
         # a point payload (I_t = 0) still needs rotary inertia for its hinges: at least that of
         # the half element it carries, about the tip
         icm = max(inertia, half * self.element_length**2 / 12) - m * c**2
-        body = ET.SubElement(root, "body", name=self._payload_body, pos=fmt([self.beam.length, 0, 0]))
+        body = root.add_body(name=self._payload_body, pos=digits([self.beam.length, 0, 0]))
         for name, (kind, axis) in zip(self._payload_joints(), self._payload_axes()):
-            ET.SubElement(body, "joint", name=name, type=kind, axis=fmt(np.eye(3)[axis]))
-        ET.SubElement(body, "inertial", pos=fmt([c, 0, 0]), mass=f"{m:.12g}", diaginertia=fmt([icm] * 3))
+            body.add_joint(name=name, type=JOINT_TYPES[kind], axis=list(np.eye(3)[axis]))
+        set_inertial(body, m, [c, 0, 0], [icm] * 3)
 
     @property
     def _payload_body(self) -> str:
