@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 import scipy.linalg
 
-from flexlink import modal
+from flexlink import cache, modal
 from flexlink.arms import Arm
 from flexlink.links import DISCRETIZATIONS, Link
 from flexlink.registry import ARMS
@@ -51,8 +51,8 @@ class Rig:
     scenario: Scenario
     arm: Arm
     spec: mujoco.MjSpec
-    model: mujoco.MjModel
-    data: mujoco.MjData
+    model: mujoco.MjModel | None  # None while instruments attach (they edit the spec)
+    data: mujoco.MjData | None
     links: dict[str, Link]
     mount_joints: dict[str, list[str]] = field(default_factory=dict)
     # what is derived from the compiled model, computed once and shared (the analytic modes of
@@ -119,7 +119,11 @@ def _compile(spec: mujoco.MjSpec, links: dict[str, Link]) -> mujoco.MjModel:
 def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Rig:
     """Compile the scenario's arm and links. ``attach(rig)`` may edit ``rig.spec`` once the
     structure stands (instruments: motors' reflected inertia and friction, probe sites), so that
-    the dampers and the timestep are designed for the rig as it will run."""
+    the dampers and the timestep are designed for the rig as it will run.
+
+    What the design adds (dampers, integrator, timestep) depends only on the model as it then
+    stands and the design inputs: it is kept per model (``flexlink.cache``, keyed by the
+    model's MJCF), so a rig built before compiles once, and a pinned tip's anchor once more."""
     config = scenario.arm or ARMS.get("bench").Config()
     arm = ARMS.get(config.kind)(config, scenario.links, name=scenario.name, gravity=scenario.simulation.gravity,
                                 source=scenario.source)
@@ -131,24 +135,74 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
     spec = _with_rods(spec, links)
     for link in links.values():
         link.finalize(spec)
-    model = _compile(spec, links)
-    arm.pin_tips(spec, model, links)
-    model = _compile(spec, links)
-    mount_joints = {name: arm.mount_joints(model, link) for name, link in links.items()}
-    rig = Rig(scenario, arm, spec, model, mujoco.MjData(model), links, mount_joints)
+    if any(ls.tip.kind == "pinned" for ls in scenario.links.values()):
+        arm.pin_tips(spec, _compile(spec, links), links)
+    rig = Rig(scenario, arm, spec, None, None, links)
     if attach is not None:
         attach(rig)
-        rig.model = _compile(spec, links)
     if scenario.simulation.air is not None:
         _still_air(rig)
+    digest = _design_key(rig)
+    design = cache.lookup("dampers", digest)
+    if design is None:
+        design = _design(rig)
+        cache.store("dampers", digest, design)
+    else:
+        _apply_design(spec, design)
+    rig.recompile()
+    rig.mount_joints = {name: arm.mount_joints(rig.model, link) for name, link in links.items()}
+    return rig
 
+
+def _design_key(rig: Rig) -> str:
+    """The model's exact MJCF and the design's inputs, with the code that designs."""
+    spec, sim = rig.spec, rig.scenario.simulation
+    spec.compiler.savecompiled = False
+    xml = spec.to_xml()
+    spec.compiler.savecompiled = True
+    inputs = {"ratios": {name: ls.damping_ratios for name, ls in rig.scenario.links.items()},
+              "integrator": sim.integrator, "dt": sim.dt, "period": sample_period(rig.scenario),
+              "timestep_limit": rig.arm.timestep_limit}
+    return cache.key(xml, inputs, cache.code_version(__name__, modal.__name__, "flexlink.lti"))
+
+
+def _design(rig: Rig) -> dict:
+    """Design the dampers and the integration on the compiled model; return what they changed
+    in the spec (``_apply_design`` makes the same edits)."""
+    spec, scenario = rig.spec, rig.scenario
+    rig.recompile()
+    rig.mount_joints = {name: rig.arm.mount_joints(rig.model, link) for name, link in rig.links.items()}
+    joints = [j.damping[0] for j in spec.joints]
+    flexes = [f.damping for f in spec.flexes]
+    tendons = len(spec.tendons)
     for name, ls in scenario.links.items():
         if ls.damping_ratios:
             _add_modal_dampers(rig, name, ls.damping_ratios)
-    rig.model = _compile(spec, links)
+    rig.model = _compile(spec, rig.links)
     _choose_integration(rig)
-    rig.recompile()
-    return rig
+    opt = spec.option
+    return {"joints": [[i, j.damping[0]] for i, j in enumerate(spec.joints) if j.damping[0] != joints[i]],
+            "flexes": [[i, f.damping] for i, f in enumerate(spec.flexes) if f.damping != flexes[i]],
+            "tendons": [{"name": t.name, "damping": t.damping[0],
+                         "wraps": [[w.target.name, w.coef] for w in t.path]} for t in spec.tendons[tendons:]],
+            "option": {"integrator": int(opt.integrator), "solver": int(opt.solver),
+                       "disableflags": int(opt.disableflags), "timestep": opt.timestep}}
+
+
+def _apply_design(spec: mujoco.MjSpec, design: dict) -> None:
+    joints, flexes = spec.joints, spec.flexes
+    for i, damping in design["joints"]:
+        joints[i].damping[0] = damping
+    for i, damping in design["flexes"]:
+        flexes[i].damping = damping
+    for t in design["tendons"]:
+        tendon = spec.add_tendon(name=t["name"])
+        tendon.damping = [t["damping"], 0.0, 0.0]
+        for joint, coef in t["wraps"]:
+            tendon.wrap_joint(joint, coef)
+    opt = design["option"]
+    spec.option.integrator, spec.option.solver = opt["integrator"], opt["solver"]
+    spec.option.disableflags, spec.option.timestep = opt["disableflags"], opt["timestep"]
 
 
 def _with_rods(spec: mujoco.MjSpec, links: dict[str, Link]) -> mujoco.MjSpec:
@@ -185,7 +239,6 @@ def _still_air(rig: Rig) -> None:
         if body.name not in dragged:
             body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1e-9, 0, 0], mass=0.0, contype=0,
                           conaffinity=0, group=4, fluid_ellipsoid=1, fluid_coefs=[0.0] * 5)
-    rig.model = _compile(spec, rig.links)
 
 
 def _add_modal_dampers(rig: Rig, name: str, ratios: list[float]) -> None:

@@ -1,10 +1,15 @@
+import os
+import tempfile
 from pathlib import Path
 
-import mujoco
-import pytest
+# derived numerics go to a cache of this session's own (flexlink.cache), never the user's
+os.environ["FLEXLINK_CACHE"] = tempfile.mkdtemp(prefix="flexlink-test-cache-")
 
-from flexlink import rig, scenario
-from flexlink.loop import Experiment
+import mujoco  # noqa: E402
+import pytest  # noqa: E402
+
+from flexlink import rig, scenario  # noqa: E402
+from flexlink.loop import Experiment  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"

@@ -85,6 +85,13 @@ class PiezoLayerConfig(InstrumentConfig):
         return dataclasses.replace(PIEZO_PRESETS[self.material], **given)
 
 
+def _model_joint(model, name: str):
+    try:
+        return model.joint(name)
+    except KeyError:
+        return None
+
+
 class Instrument:
     Config: ClassVar[type[InstrumentConfig]] = InstrumentConfig
     kind: ClassVar[str] = ""
@@ -108,11 +115,14 @@ class Instrument:
 
     @staticmethod
     def joint_of(rig, joint: str) -> Any:
-        try:
-            return rig.model.joint(joint)
-        except KeyError:
-            names = [rig.model.joint(j).name for j in range(rig.model.njnt) if rig.model.joint(j).name]
-            raise InstrumentError("joint", f"no joint {joint!r} (named joints: {', '.join(names[:12])}...)") from None
+        """The compiled model's joint (the spec's while instruments attach)."""
+        found = rig.spec.joint(joint) if rig.model is None else _model_joint(rig.model, joint)
+        if found is None:
+            m = rig.model
+            names = [j.name for j in rig.spec.joints] if m is None else [m.joint(j).name for j in range(m.njnt)]
+            names = [n for n in names if n]
+            raise InstrumentError("joint", f"no joint {joint!r} (named joints: {', '.join(names[:12])}...)")
+        return found
 
     @staticmethod
     def check_on_link(link, key: str, *xs: float) -> None:

@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 import scipy.optimize
 
+from flexlink import cache as derived
 from flexlink.links.base import Link, Probe, add_joint, digits, set_inertial
 
 
@@ -72,8 +73,14 @@ def _clamped_pinned_mode1(n: int, gamma: float) -> float:
 
 @cache
 def clamp_gamma(n: int) -> float:
-    """The clamp closure's first-hinge position, in hinge spacings from the clamp."""
-    return scipy.optimize.brentq(lambda g: _clamped_pinned_mode1(n, g) - 1.0, 0.2, 0.6, xtol=1e-12)
+    """The clamp closure's first-hinge position, in hinge spacings from the clamp; solved once
+    per element count (``flexlink.cache``)."""
+    digest = derived.key(n, derived.code_version(__name__))
+    gamma = derived.lookup("clamp_gamma", digest)
+    if gamma is None:
+        gamma = scipy.optimize.brentq(lambda g: _clamped_pinned_mode1(n, g) - 1.0, 0.2, 0.6, xtol=1e-12)
+        derived.store("clamp_gamma", digest, gamma)
+    return gamma
 
 
 class ChainLink(Link):
@@ -92,6 +99,8 @@ class ChainLink(Link):
         # cell j = [bounds_j, bounds_j+1] holds the flexibility of hinge j: on a non-uniform
         # beam the series compliance of the cell, k_j = 1 / int_cell dx / EI(x)
         self.cell_bounds = np.concatenate([[0.0], self.hinge_x[:-1] + l / 2, [beam.length]])
+        # piece j spans [start_j, end_j]; its frame origin is at start_j
+        self._piece_start = np.concatenate([[0.0], self.hinge_x])
         if beam.uniform:
             self.hinge_stiffness = beam.EI / np.diff(self.cell_bounds)
         else:
@@ -228,8 +237,6 @@ class ChainLink(Link):
         self._dofs = np.concatenate([self.root_spring_dofs(model), self._hinge_dof])
         self._hinge_qpos = np.array([model.joint(f"{self.name}_hinge{j}").qposadr[0] for j in range(n)])
         self._bodies = np.array([model.body(self.piece_body(j)).id for j in range(n + 1)])
-        # piece j spans [start_j, end_j]; its frame origin is at start_j
-        self._piece_start = np.concatenate([[0.0], self.hinge_x])
 
     @property
     def dofs(self) -> np.ndarray:
