@@ -163,7 +163,11 @@ def _design_key(rig: Rig) -> str:
     inputs = {"ratios": {name: ls.damping_ratios for name, ls in rig.scenario.links.items()},
               "integrator": sim.integrator, "dt": sim.dt, "period": sample_period(rig.scenario),
               "timestep_limit": rig.arm.timestep_limit}
-    return cache.key(xml, inputs, cache.code_version(__name__, modal.__name__, "flexlink.lti"))
+    # the designing code: this module, the linearisation, and the links' and the arm's own
+    # (dofs, in-plane masks, stiffness damping, mount joints, pins)
+    code = {__name__, modal.__name__, "flexlink.lti", "flexlink.links.base", "flexlink.arms.base",
+            type(rig.arm).__module__, *(type(link).__module__ for link in rig.links.values())}
+    return cache.key(xml, inputs, cache.code_version(*sorted(code)))
 
 
 def _design(rig: Rig) -> dict:
