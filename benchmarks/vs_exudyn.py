@@ -85,8 +85,9 @@ def errors(model_hz, error_pct, dt, shift) -> dict:
 
 
 # ---- flexlink ---------------------------------------------------------------------------------
-def chain_rig(n: int, closure: bool) -> rig_mod.Rig:
-    return rig_mod.build(scenario.load(BENCH, [f"links.beam.elements={n}", f"links.beam.clamp_closure={str(closure).lower()}"]))
+def chain_rig(n: int, closure: bool, overrides=()) -> rig_mod.Rig:
+    return rig_mod.build(scenario.load(BENCH, [f"links.beam.elements={n}", f"links.beam.clamp_closure={str(closure).lower()}",
+                                               *overrides]))
 
 
 def release_from_tip_load(r: rig_mod.Rig) -> mujoco.MjData:
@@ -134,25 +135,66 @@ def flexlink_experiment(n, duration):
 
 # ---- Exudyn -----------------------------------------------------------------------------------
 def exudyn_cantilever(n: int, dt: float, duration: float):
+    _, _, hz, solve = exudyn_released(n, dt, duration)
+    exact = _clamped_free_hz()
+    row = {"elements": n, "dt": dt} | errors(hz, 100 * (hz / exact - 1), dt, alpha_shift)
+    return row, solve
+
+
+def exudyn_released(n: int, dt: float, duration: float, ratios=(), sensors=None):
+    """The clamped cable of n elements at rest in the static deflection under the tip load, the
+    load removed, set up for ``duration`` s at dt: (mbs, elements, first three Hz, solve), where
+    solve() runs ``SolveDynamic`` and returns its wall time. ``sensors(mbs, elements)`` adds
+    sensors before assembly. ``ratios`` (modal damping ratios of the first modes) damp it as
+    flexlink's chain is damped (``rig._add_modal_dampers``): every mode stiffness-proportionally
+    with beta = 2 zeta_k / omega_k, as the cable's bending damping beta EI (no axial damping),
+    and the listed modes exactly by a damping matrix sum_i c_i (M v_i) (M v_i)^T
+    (``ObjectGenericODE2`` on the cable's nodes; v_i M-normalised, c_i = 2 zeta_i omega_i -
+    beta omega_i^2), the cable's own modes at the reference configuration."""
     import exudyn as exu
     import exudyn.beams as beams
-    from exudyn.itemInterface import LoadForceVector, MarkerNodePosition, ObjectANCFCable2D
+    from exudyn.itemInterface import LoadForceVector, MarkerNodePosition, ObjectANCFCable2D, ObjectGenericODE2
 
     beam = scenario.load(BENCH).links["beam"].beam()
     EI, mu, L = beam.EI, beam.mu, beam.length
     EA = beam.material.young * beam.section.area
-    SC = exu.SystemContainer()
-    mbs = SC.AddSystem()
-    cable = ObjectANCFCable2D(physicsMassPerLength=mu, physicsBendingStiffness=EI, physicsAxialStiffness=EA)
-    nodes = beams.GenerateBeamElementsAlongLine(mbs, [0, 0, 0], [L, 0, 0], n, cable, groundConstraintsStart=[1, 1, 1, 1])["nodes"]
-    tip = mbs.AddMarker(MarkerNodePosition(nodeNumber=nodes[-1]))
-    load = mbs.AddLoad(LoadForceVector(markerNumber=tip, loadVector=[0, 3 * EI * TIP_DEFLECTION / L**3, 0]))
-    mbs.Assemble()
     settings = exu.SimulationSettings()
-    ev, _ = mbs.ComputeODE2Eigenvalues(simulationSettings=settings, useSparseSolver=False,
-                                      ignoreAlgebraicEquations=False, computeComplexEigenvalues=False)
-    hz = np.sort(np.sqrt(np.abs(ev[np.abs(ev) > 1e-6])) / (2 * np.pi))[:3]
-    exact = _clamped_free_hz()
+
+    def system(bending_damping=0.0, damper=None):
+        SC = exu.SystemContainer()
+        mbs = SC.AddSystem()
+        cable = ObjectANCFCable2D(physicsMassPerLength=mu, physicsBendingStiffness=EI, physicsAxialStiffness=EA,
+                                  physicsBendingDamping=bending_damping)
+        items = beams.GenerateBeamElementsAlongLine(mbs, [0, 0, 0], [L, 0, 0], n, cable, groundConstraintsStart=[1, 1, 1, 1])
+        if damper is not None:
+            zero = np.zeros_like(damper)
+            mbs.AddObject(ObjectGenericODE2(nodeNumbers=items["nodes"], massMatrix=zero, stiffnessMatrix=zero,
+                                            dampingMatrix=damper))
+        tip = mbs.AddMarker(MarkerNodePosition(nodeNumber=items["nodes"][-1]))
+        load = mbs.AddLoad(LoadForceVector(markerNumber=tip, loadVector=[0, 3 * EI * TIP_DEFLECTION / L**3, 0]))
+        if sensors is not None:
+            sensors(mbs, items["elements"])
+        mbs.Assemble()
+        return SC, mbs, items, load
+
+    def eigen(mbs):
+        ev, vectors = mbs.ComputeODE2Eigenvalues(simulationSettings=settings, useSparseSolver=False,
+                                                 ignoreAlgebraicEquations=False, computeComplexEigenvalues=False)
+        keep = np.abs(ev) > 1e-6
+        order = np.argsort(np.abs(ev[keep]))
+        return np.sqrt(np.abs(ev[keep][order])), vectors[:, keep][:, order]
+
+    SC, mbs, items, load = system()
+    omega, vectors = eigen(mbs)
+    hz = omega[:3] / (2 * np.pi)
+    if len(ratios):
+        k = len(ratios)
+        beta = 2 * ratios[-1] / omega[k - 1]
+        M = mbs.ComputeLinearizedSystem(settings)[0]
+        Mv = M @ vectors[:, :k]
+        Mv /= np.sqrt(np.einsum("ik,ik->k", vectors[:, :k], Mv))
+        c = 2 * np.asarray(ratios) * omega[:k] - beta * omega[:k] ** 2
+        SC, mbs, items, load = system(beta * EI, (Mv * c) @ Mv.T)
     settings.solution.file.write = False
     settings.show.computationTime = False
     settings.show.statistics = False
@@ -168,14 +210,14 @@ def exudyn_cantilever(n: int, dt: float, duration: float):
     # the axial stiffness (EA / EI = 2.4e8) never meets them and the step size collapses to 1e-7 s
     settings.timeIntegration.newton.relativeTolerance = 1e-6
     settings.timeIntegration.newton.absoluteTolerance = 1e-8
-    row = {"elements": n, "dt": dt} | errors(hz, 100 * (hz / exact - 1), dt, alpha_shift)
 
-    def timed():
+    def solve():
         start = time.perf_counter()
         mbs.SolveDynamic(settings)
         return time.perf_counter() - start
 
-    return row, timed
+    solve.system, solve.settings = SC, settings  # the container keeps mbs alive
+    return mbs, items["elements"], hz, solve
 
 
 def _clamped_free_hz() -> np.ndarray:

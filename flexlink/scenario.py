@@ -212,6 +212,9 @@ class LinkSpec(Strict):
     # chain only: the clamp closure at a clamped or hub root (flexlink/links/chain.py); false:
     # uniform hinges with a half piece at each end
     clamp_closure: bool = True
+    # chain only: how many modes of the clamped-pinned model problem the closure makes exact: 1
+    # (the first hinge's position) or 3 (with the first two hinges' stiffness; opt-in, issue 19)
+    clamp_closure_modes: Literal[1, 3] = 1
     elements: Annotated[int, Field(ge=2, le=400)] | None = None
     root: Root = ClampedRoot(kind="clamped")
     tip: Tip = FreeTip(kind="free")
@@ -232,6 +235,8 @@ class LinkSpec(Strict):
             raise ValueError("planar applies to the flex discretization (the chain is planar)")
         if not self.clamp_closure and self.discretization != "chain":
             raise ValueError("clamp_closure applies to the chain discretization")
+        if self.clamp_closure_modes != 1 and (self.discretization != "chain" or not self.clamp_closure):
+            raise ValueError("clamp_closure_modes applies to the chain discretization with clamp_closure")
         if self.root_spring is not None and self.root.kind != "clamped":
             raise ValueError("root_spring needs a clamped root (a hub's compliance is the arm's drive_stiffness)")
         stretches = sorted((s.start, s.end) for s in self.segments)

@@ -108,3 +108,35 @@ def test_seed004_pd_signals_within_one_percent_rms_of_a_finer_uniform_chain():
                                             "simulation.dt=2e-5"]).run(duration=0.3)
     for key in ("sensors/hub_angle", "sensors/gauge_045", "sensors/gauge_180", "sensors/gauge_320"):
         assert _rms_error_pct(result, reference, key) < 1.0, (key, _rms_error_pct(result, reference, key))
+
+
+def test_three_mode_closure_makes_the_clamped_pinned_chain_exact_on_modes_1_to_3():
+    """Through MuJoCo, as for gamma_n: ``clamp_closure3`` was solved on the closure's own small
+    model of the clamped-pinned chain; built and linearised here, modes 1-3 are Euler-Bernoulli's
+    (beta L = 3.9266, 7.0686, 10.2102)."""
+    for n in (7, 12):
+        table = mode_table(build("seed004_clamped_chain", 'links.beam.tip={ kind = "pinned" }', f"links.beam.elements={n}",
+                                 "links.beam.clamp_closure_modes=3"), "beam", 3)
+        assert np.all(np.abs(table["error_pct"]) < 1e-4), (n, table["error_pct"])
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_three_mode_closure_on_ends_it_was_not_derived_on(case):
+    """Modes 1-5 at 20 elements against the analytic ones: the three-mode closure cuts the
+    largest error at least 4x on the clamped root and the hubs with the seed's offset (Mohamed
+    2005 clamped: 0.068 -> 0.0033 %), and is no worse on the light hub, whose error is not the
+    clamp's (there mode 5: -0.065 -> -0.039 %)."""
+    scenario, link, overrides = CASES[case]
+    one, three = (np.abs(mode_table(build(scenario, *overrides, f"links.{link}.elements=20", *extra), link, 5)["error_pct"]).max()
+                  for extra in ((), (f"links.{link}.clamp_closure_modes=3",)))
+    assert three <= (1.0 if case == "light hub, small offset" else 0.25) * one, (one, three)
+
+
+def test_three_mode_closure_keeps_the_static_curvature_exact():
+    """The closure changes the first two hinges' stiffness; their moments still carry the load."""
+    r = build("seed004_clamped_chain", "links.beam.elements=12", "links.beam.clamp_closure_modes=3")
+    P = 0.01
+    link = _static_tip_load(r, P)
+    L, EI = link.beam.length, link.beam.EI
+    x = np.linspace(0.0, L, 201)
+    assert np.allclose(link.curvature(r.data, x), P * (L - x) / EI, rtol=1e-4, atol=1e-6 * P * L / EI)

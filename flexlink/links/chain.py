@@ -33,6 +33,7 @@ from functools import cache
 
 import mujoco
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 
 from flexlink.links.base import Link, Probe, fmt
@@ -46,12 +47,7 @@ def _clamped_pinned_mode1(n: int, gamma: float) -> float:
     rotary inertia), K = diag(k), and the pin w(1) = c . q = 0 leaves q = N r, N = [I; v].
     Mode 1 by inverse iteration on r (the next mode is (omega_2 / omega_1)^2 ~ 10x weaker per
     step), K_r^-1 = (D + k_n v v^T)^-1 by Sherman-Morrison: matrix-vector products only."""
-    l = 1.0 / (n - 0.5 + gamma)
-    x = gamma * l + l * np.arange(n)
-    k = 1.0 / np.diff(np.concatenate([[0.0], x[:-1] + l / 2, [1.0]]))
-    a = np.maximum.outer(x, x)
-    u, da, db = 1.0 - a, a - x[:, None], a - x[None, :]  # written without cancellation
-    M = u**3 / 3 + (da + db) * u**2 / 2 + da * db * u
+    x, k, M = _unit_chain(n, gamma)
     c = 1.0 - x
     v, d = -c[:-1] / c[-1], k[:-1]
 
@@ -72,10 +68,52 @@ def _clamped_pinned_mode1(n: int, gamma: float) -> float:
     return float(np.sqrt(stiffness / (r @ mass(r))) / beta_l**2)
 
 
+def _unit_chain(n: int, gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hinge positions x, stiffnesses k and mass matrix M (``_clamped_pinned_mode1``) of the
+    n-element chain on unit EI, mu, L."""
+    l = 1.0 / (n - 0.5 + gamma)
+    x = gamma * l + l * np.arange(n)
+    k = 1.0 / np.diff(np.concatenate([[0.0], x[:-1] + l / 2, [1.0]]))
+    a = np.maximum.outer(x, x)
+    u, da, db = 1.0 - a, a - x[:, None], a - x[None, :]  # written without cancellation
+    return x, k, u**3 / 3 + (da + db) * u**2 / 2 + da * db * u
+
+
+def _clamped_pinned_modes(n: int, gamma: float, s1: float, s2: float, count: int = 3) -> np.ndarray:
+    """omega_i / omega_i(Euler-Bernoulli), i = 1..count, of the clamped-pinned chain of
+    ``_clamped_pinned_mode1`` with the first two hinges' stiffness scaled by s1, s2: the
+    generalised eigenproblem on the pin's null space q = N r, dense."""
+    x, k, M = _unit_chain(n, gamma)
+    k = k * np.concatenate([[s1, s2], np.ones(n - 2)])
+    N = scipy.linalg.null_space((1.0 - x)[None, :])
+    w2 = scipy.linalg.eigh(N.T @ (k[:, None] * N), N.T @ M @ N, eigvals_only=True)[:count]
+    beta_l = [scipy.optimize.brentq(lambda b: np.tan(b) - np.tanh(b), (i + 1.25) * np.pi - 0.3, (i + 1.25) * np.pi + 0.3)
+              for i in range(count)]
+    return np.sqrt(w2) / np.square(beta_l)
+
+
 @cache
 def clamp_gamma(n: int) -> float:
     """The clamp closure's first-hinge position, in hinge spacings from the clamp."""
     return scipy.optimize.brentq(lambda g: _clamped_pinned_mode1(n, g) - 1.0, 0.2, 0.6, xtol=1e-12)
+
+
+@cache
+def clamp_closure3(n: int) -> tuple[float, float, float]:
+    """The three-mode clamp closure (gamma, s1, s2): the first hinge at gamma l and the first two
+    hinges' stiffness times s1, s2, so that modes 1-3 of the n-element clamped-pinned chain equal
+    the Euler-Bernoulli ones (three equations, three unknowns, by least squares from the one-mode
+    closure). It removes the clamp's next error terms too: Mohamed 2005 clamped-free at 20
+    elements, modes 3-5 +0.0002 / +0.0001 / -0.0033 % against +0.017 / +0.040 / +0.068 %
+    (gamma_20 = 0.3739, s1 = 1.0145, s2 = 0.9879; tests/test_chain.py)."""
+    def residual(p):  # scaled: the frequencies' sensitivity to (gamma, s1, s2) falls as 1 / n^2
+        return (_clamped_pinned_modes(n, *p) - 1.0) * n**2
+
+    fit = scipy.optimize.root(residual, [clamp_gamma(n), 1.0, 1.0], method="hybr", options={"xtol": 1e-13, "maxfev": 50})
+    worst = float(np.max(np.abs(_clamped_pinned_modes(n, *fit.x) - 1.0)))
+    if worst > 1e-7:
+        raise ValueError(f"{n} elements: no three-mode clamp closure (modes 1-3 within {worst:.1e} at best)")
+    return tuple(float(p) for p in fit.x)
 
 
 class ChainLink(Link):
@@ -83,11 +121,15 @@ class ChainLink(Link):
     default_elements = 20
 
     def __init__(self, name, beam, elements=None, clamped_root: bool = False, root_spring=None,
-                 drag_coefficient: float | None = None):
+                 drag_coefficient: float | None = None, closure_modes: int = 1):
         super().__init__(name, beam, elements, root_spring)
         self.drag_coefficient = drag_coefficient
         n = self.elements
-        gamma = clamp_gamma(n) if clamped_root else 0.5
+        gamma, scale = 0.5, np.ones(n)
+        if clamped_root and closure_modes == 3:
+            gamma, scale[0], scale[1] = clamp_closure3(n)
+        elif clamped_root:
+            gamma = clamp_gamma(n)
         l = beam.length / (n - 0.5 + gamma)
         self.spacing = l
         self.hinge_x = gamma * l + l * np.arange(n)
@@ -99,6 +141,8 @@ class ChainLink(Link):
         else:
             bounds = self.cell_bounds
             self.hinge_stiffness = np.array([1.0 / beam.compliance(a, b) for a, b in zip(bounds[:-1], bounds[1:])])
+        if closure_modes == 3 and clamped_root:
+            self.hinge_stiffness = self.hinge_stiffness * scale
 
     @classmethod
     def from_spec(cls, name, spec, beam=None):
@@ -106,7 +150,7 @@ class ChainLink(Link):
         compliant clamp."""
         return cls(name, beam or spec.beam(), spec.elements,
                    spec.clamp_closure and spec.root.kind in ("clamped", "hub"), spec.root_spring,
-                   spec.drag_coefficient)
+                   spec.drag_coefficient, spec.clamp_closure_modes)
 
     def panel_breaks(self):
         return np.unique(np.concatenate([self.hinge_x, self.cell_bounds]))
