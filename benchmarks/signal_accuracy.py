@@ -15,12 +15,15 @@ the static moment P (L - x) / EI (tests/test_signal_reference.py). Three variant
 * ``undamped``: zeta_i = 0 (the scenario's damping_ratios emptied), the full band;
 * ``damped``: the seed's ratios (0.005, 0.0036, 0.003) on modes 1-3 and above them the
   stiffness-proportional continuation zeta_3 omega_i / omega_3 that flexlink realises (README,
-  "Damping and timestep"); Exudyn gets the cable's bending damping (stiffness-proportional,
-  the same continuation) plus Rayleigh mass-proportional damping of its nodes so that modes 1 and
-  3 have the seed's ratios (mode 2 then 0.0021 against 0.0036: the cable has no modal damping);
-* ``band150``: undamped, model and reference through the same ideal zero-phase low-pass at
-  150 Hz (the DCT of the 2 s record zeroed above 150 Hz: the even extension, no wrap-around
-  jump), what a 1 kHz rig with an anti-alias filter sees.
+  "Damping and timestep"); Exudyn's cable is damped the same way (``vs_exudyn.exudyn_released``:
+  bending damping beta EI and a modal damping matrix on its nodes for modes 1-3);
+* ``band150``: undamped, model and reference recorded at every step through the same ideal
+  zero-phase low-pass at 150 Hz (``band_limited``), then sampled at 1 kHz: what a 1 kHz rig
+  with an anti-alias filter sees.
+
+flexlink's chain runs in three forms at each element count: the default (one-mode clamp
+closure), ``clamp_closure_modes = 3`` (``links.chain.clamp_closure3``) and that with
+``simulation.phase_correction`` (``rig._correct_phase``), the opt-in levers of issue 19.
 
 Error: the largest over the three gauges of the RMS error over the record relative to the
 reference's RMS. Speed: real-time factor (simulated s per wall s) of the run that produces the
@@ -56,10 +59,15 @@ RATE = 1000.0
 BAND_HZ = 150.0
 TARGETS = {"5%": 5.0, "2%": 2.0, "1%": 1.0}
 VARIANTS = ("undamped", "damped", "band150")
+# (clamp closure modes, phase correction): the default, then the opt-in levers of issue 19
+FLEXLINK_OPTIONS = ((1, False), (3, False), (3, True))
 CHAIN = (10, 14, 20, 28, 40, 56, 80)
-CHAIN_QUICK = (10, 14, 20, 28, 40)
+CHAIN_QUICK = (10, 14, 20, 28)
 EXUDYN = [(6, 5e-4), (8, 2.5e-4), (8, 1.25e-4), (12, 1.25e-4), (16, 6.25e-5), (24, 3.125e-5), (32, 1.5625e-5)]
-EXUDYN_QUICK = [(8, 2.5e-4), (8, 1.25e-4), (12, 1.25e-4), (16, 6.25e-5), (24, 3.125e-5)]
+# Exudyn's modal damping matrix (ObjectGenericODE2) stalls its solver beyond 8 elements (16
+# elements at 62.5 us: no 2 s run within 40 min on this machine), so damped runs stop there
+EXUDYN_DAMPED_MAX = 8
+EXUDYN_QUICK = [(8, 2.5e-4), (8, 1.25e-4), (12, 1.25e-4), (16, 6.25e-5)]
 
 
 def beam():
@@ -146,11 +154,13 @@ def rms_error_pct(model: np.ndarray, ref: np.ndarray) -> list[float]:
 
 
 # ---- flexlink ---------------------------------------------------------------------------------
-def flexlink_chain(n: int, damped: bool, duration: float, closure_modes: int = 1, dt: float | None = None):
-    """The clamped chain (the clamp closure on ``closure_modes`` modes) at its automatic
-    timestep (or ``dt``, a whole fraction of the sample period): (row, run) where
-    run(every_step) -> (curvature at the gauges, at 1 kHz or every step, wall s)."""
-    overrides = [f"links.beam.clamp_closure_modes={closure_modes}"] + ([] if damped else ["links.beam.damping_ratios=[]"])
+def flexlink_chain(n: int, damped: bool, duration: float, closure_modes: int = 1, phase: bool = False,
+                   dt: float | None = None):
+    """The clamped chain (the clamp closure on ``closure_modes`` modes, Euler's phase correction
+    or not) at its automatic timestep (or ``dt``, a whole fraction of the sample period):
+    (row, run) where run(every_step) -> (curvature at the gauges, at 1 kHz or every step, wall s)."""
+    overrides = [f"links.beam.clamp_closure_modes={closure_modes}", f"simulation.phase_correction={str(phase).lower()}"]
+    overrides += [] if damped else ["links.beam.damping_ratios=[]"]
     if dt is not None:
         overrides.append(f"simulation.dt={dt!r}")
     r = chain_rig(n, True, overrides)
@@ -171,7 +181,7 @@ def flexlink_chain(n: int, damped: bool, duration: float, closure_modes: int = 1
             out[k] = read(d)
         return out, time.perf_counter() - start
 
-    model = f"chain {n}" + (f" closure{closure_modes}" if closure_modes != 1 else "")
+    model = f"chain {n}" + (f" closure{closure_modes}" if closure_modes != 1 else "") + (" phase" if phase else "")
     return {"code": "flexlink", "model": model, "elements": n, "dt": m.opt.timestep, "nv": m.nv}, run
 
 
@@ -212,8 +222,9 @@ def study(chain, exudyn, duration: float, repeat: int, modes: int) -> dict:
     refs = {False: reference(times, (), modes), True: reference(times, damping_ratios(), modes)}
     configs = []
     for damped in (False, True):
-        configs += [(damped, *flexlink_chain(n, damped, duration, c)) for n in chain for c in (1, 3)]
-        configs += [(damped, *exudyn_cable(n, dt, damped, duration)) for n, dt in exudyn]
+        configs += [(damped, *flexlink_chain(n, damped, duration, *c)) for n in chain for c in FLEXLINK_OPTIONS]
+        configs += [(damped, *exudyn_cable(n, dt, damped, duration)) for n, dt in exudyn
+                    if not damped or n <= EXUDYN_DAMPED_MAX]
     walls = [[] for _ in configs]
     signals = [None] * len(configs)
     for _ in range(repeat):  # interleaved: a change of machine load hits every configuration

@@ -351,3 +351,22 @@ def _choose_integration(rig: Rig) -> None:
             raise rig.arm.error("simulation.dt", f"{dt:g} s softens the pinned tips: at most "
                                 f"arm.constraint_timeconst / 2 = {rig.arm.timestep_limit:g} s")
     rig.spec.option.timestep = dt
+    if sim.phase_correction:
+        _correct_phase(rig, integrator, dt)
+
+
+def _correct_phase(rig: Rig, integrator: str, h: float) -> None:
+    """Armature h^2 / 12 k_j on every chain hinge: M' = M + (h^2 / 12) K has the modes of (K, M)
+    with omega'^2 = omega^2 / (1 + (omega h)^2 / 12), and semi-implicit Euler turns omega' into
+    (2 / h) asin(omega' h / 2) = omega (1 + O((omega h)^4)): its frequency error (omega h)^2 / 24,
+    which drifts a mode's phase over many cycles, cancels: cos(omega_d h) = 1 - (omega' h)^2 / 2
+    agrees with cos(omega h) to O((omega h)^6) (backward error analysis of the Stoermer-Verlet
+    step: Hairer, Lubich & Wanner, *Geometric Numerical Integration*, 2006, ch. IX). The step's stability limit rises (omega h < 2 sqrt(1.5)); the dampers, designed
+    on M, realise their ratios to (omega h)^2 / 24."""
+    if integrator != "Euler":
+        raise rig.arm.error("simulation.phase_correction", f"needs the Euler integrator, not {integrator}")
+    for name, link in rig.links.items():
+        if link.discretization != "chain":
+            raise rig.arm.error("simulation.phase_correction", f"link {name!r}: applies to chain links only")
+        for j, k in enumerate(link.hinge_stiffness):
+            rig.spec.joint(f"{name}_hinge{j}").armature += h**2 / 12.0 * k

@@ -278,6 +278,9 @@ class AirSpec(Strict):
 class SimulationSpec(Strict):
     dt: Positive | Literal["auto"] = "auto"
     integrator: Literal["auto", "Euler", "RK4", "discrete"] = "auto"
+    # Euler, chain links only (opt-in, issue 19): hinge armature dt^2 / 12 k_j, which cancels
+    # semi-implicit Euler's frequency error (omega dt)^2 / 24 (flexlink.rig._correct_phase)
+    phase_correction: bool = False
     duration: Positive = 1.0
     seed: Annotated[int, Field(ge=0)] = 0
     record_rate: Positive = 1000.0  # Hz, for sensors that no controller reads

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from flexlink import analytic
 
@@ -61,3 +62,24 @@ def test_three_mode_closure_meets_one_percent_band_limited_at_20_elements():
         row, run = sa.flexlink_chain(20, False, 2.0, closure)
         errors.append(max(sa.band_error_pct(run(True)[0], row["dt"], 2000)))
     assert errors[1] < 1.0 < errors[0], errors
+
+
+def test_phase_correction_lowers_the_band_limited_error_of_a_coarse_chain():
+    """14 elements (three-mode closure) at dt = 1/6 ms: Euler's frequency error
+    (omega_3 dt)^2 / 24 = +0.016 % on mode 3 drifts its phase as much as the chain's own error
+    does; the hinge armature dt^2 k / 12 takes it out (measured 2.1 -> 1.3 %)."""
+    errors = []
+    for phase in (False, True):
+        row, run = sa.flexlink_chain(14, False, 2.0, 3, phase)
+        errors.append(max(sa.band_error_pct(run(True)[0], row["dt"], 2000)))
+    assert errors[1] < 0.75 * errors[0], errors
+
+
+def test_phase_correction_outside_euler_is_one_keyed_error():
+    """The correction is Euler's; under RK4 it would detune the modes instead."""
+    from conftest import build
+
+    from flexlink.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"seed004_clamped_chain\.toml: simulation\.phase_correction: needs the Euler"):
+        build("seed004_clamped_chain", "simulation.phase_correction=true", "simulation.integrator=RK4")
