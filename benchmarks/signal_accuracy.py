@@ -61,8 +61,8 @@ TARGETS = {"5%": 5.0, "2%": 2.0, "1%": 1.0}
 VARIANTS = ("undamped", "damped", "band150")
 # (clamp closure modes, phase correction): the default, then the opt-in levers of issue 19
 FLEXLINK_OPTIONS = ((1, False), (3, False), (3, True))
-CHAIN = (10, 14, 20, 28, 40, 56, 80)
-CHAIN_QUICK = (10, 14, 20, 28)
+CHAIN = (10, 14, 16, 20, 28, 40, 56, 80)
+CHAIN_QUICK = (10, 14, 16, 20, 28)
 EXUDYN = [(6, 5e-4), (8, 2.5e-4), (8, 1.25e-4), (12, 1.25e-4), (16, 6.25e-5), (24, 3.125e-5), (32, 1.5625e-5)]
 # Exudyn's modal damping matrix (ObjectGenericODE2) stalls its solver beyond 8 elements (16
 # elements at 62.5 us: no 2 s run within 40 min on this machine), so damped runs stop there
@@ -182,7 +182,7 @@ def flexlink_chain(n: int, damped: bool, duration: float, closure_modes: int = 1
         return out, time.perf_counter() - start
 
     model = f"chain {n}" + (f" closure{closure_modes}" if closure_modes != 1 else "") + (" phase" if phase else "")
-    return {"code": "flexlink", "model": model, "elements": n, "dt": m.opt.timestep, "nv": m.nv}, run
+    return {"code": "flexlink", "default": closure_modes == 1 and not phase, "model": model, "elements": n, "dt": m.opt.timestep, "nv": m.nv}, run
 
 
 # ---- Exudyn -----------------------------------------------------------------------------------
@@ -213,7 +213,7 @@ def exudyn_cable(n: int, dt: float, damped: bool, duration: float):
         keep = np.searchsorted(data[0][:, 0], t - 0.5 * period)
         return np.stack([d[keep, 1] for d in data], axis=1), wall
 
-    return {"code": "Exudyn", "model": f"ANCF cable {n}", "elements": n, "dt": dt}, run
+    return {"code": "Exudyn", "default": True, "model": f"ANCF cable {n}", "elements": n, "dt": dt}, run
 
 
 # ---- the study --------------------------------------------------------------------------------
@@ -237,9 +237,10 @@ def study(chain, exudyn, duration: float, repeat: int, modes: int) -> dict:
         if damped:
             errors = {"damped": rms_error_pct(sig, refs[True])}
         else:
-            errors = {"undamped": rms_error_pct(sig, refs[False]), "band150": band_error_pct(run()[0], row["dt"], modes)}
+            errors = {"undamped": rms_error_pct(sig, refs[False]), "band150": band_error_pct(run(True)[0], row["dt"], modes)}
         rows += [row | {"variant": v, "gauge_error_pct": e, "error_pct": max(e)} | speed for v, e in errors.items()]
-    return {"rows": rows, "best": best(rows), "ratios": ratios(best(rows))}
+    return {"rows": rows, "best": best(rows), "ratios": ratios(best(rows)),
+            "ratios_default": ratios(best(rows), "flexlink default")}
 
 
 def band_error_pct(every_step: np.ndarray, dt: float, modes: int) -> list[float]:
@@ -254,25 +255,30 @@ def band_error_pct(every_step: np.ndarray, dt: float, modes: int) -> list[float]
     return rms_error_pct(band_limited(every_step, rate), band_limited(ref, rate))
 
 
+CODES = {"flexlink": lambda r: r["code"] == "flexlink", "flexlink default": lambda r: r["code"] == "flexlink" and r["default"],
+         "Exudyn": lambda r: r["code"] == "Exudyn"}
+
+
 def best(rows) -> dict:
-    """{variant: {target: {code: fastest row within it, or None}}}."""
+    """{variant: {target: {code: fastest row within it, or None}}}; "flexlink" with the opt-in
+    levers, "flexlink default" without."""
     out = {}
     for variant in VARIANTS:
         out[variant] = {}
         for name, pct in TARGETS.items():
             within = [r for r in rows if r["variant"] == variant and r["error_pct"] <= pct]
-            out[variant][name] = {code: max((r for r in within if r["code"] == code), key=lambda r: r["rtf"], default=None)
-                                  for code in ("flexlink", "Exudyn")}
+            out[variant][name] = {code: max(filter(pick, within), key=lambda r: r["rtf"], default=None)
+                                  for code, pick in CODES.items()}
     return out
 
 
-def ratios(best_rows) -> dict:
+def ratios(best_rows, code: str = "flexlink") -> dict:
     """{"variant target": flexlink RTF / Exudyn RTF} where both reach the target."""
     out = {}
     for variant, targets in best_rows.items():
         for name, pair in targets.items():
-            if pair["flexlink"] and pair["Exudyn"]:
-                out[f"{variant} {name}"] = pair["flexlink"]["rtf"] / pair["Exudyn"]["rtf"]
+            if pair[code] and pair["Exudyn"]:
+                out[f"{variant} {name}"] = pair[code]["rtf"] / pair["Exudyn"]["rtf"]
     return out
 
 
@@ -308,8 +314,9 @@ def _print(res: dict) -> None:
         for name, pair in targets.items():
             cells = [f"{code} {r['model']} dt {r['dt']:.3g} RTF {r['rtf']:.3f}" if r else f"{code} none"
                      for code, r in pair.items()]
-            ratio = res["ratios"].get(f"{variant} {name}")
-            print(f"  {variant:9s} <= {name:3s}: {'; '.join(cells)}" + (f"; ratio {ratio:.2f}" if ratio else ""))
+            key = f"{variant} {name}"
+            both = [f"{label} {res[k][key]:.2f}" for label, k in (("ratio", "ratios"), ("default", "ratios_default")) if key in res[k]]
+            print(f"  {variant:9s} <= {name:3s}: {'; '.join(cells + both)}")
     print(f"(run {res['date']}, MuJoCo {res['mujoco']}, Exudyn {res['exudyn']}, reference {res['modes']} modes)")
 
 

@@ -340,11 +340,11 @@ def _choose_integration(rig: Rig) -> None:
     rig.spec.option.solver = mujoco.mjtSolver.mjSOL_PGS if rig.model.neq == 0 else mujoco.mjtSolver.mjSOL_NEWTON
     rig.spec.option.disableflags |= idle_stages(rig.model)
     if sim.dt == "auto":
-        rig.model.opt.integrator = INTEGRATORS[integrator]
-        limit = min(link_stability_limit(rig, n) for n in rig.links)
-        dt_max = min(DT_MAX, DT_MARGIN * limit, rig.arm.timestep_limit or DT_MAX)
-        period = sample_period(rig.scenario)
-        dt = period / math.ceil(period / dt_max * (1 - 1e-12))
+        dt = _auto_dt(rig, integrator)
+        if sim.phase_correction:  # the armature lowers the top mode: choose again with it
+            _correct_phase(rig, integrator, dt)
+            rig.model = _compile(rig.spec, rig.links)
+            dt = _auto_dt(rig, integrator)
     else:
         dt = sim.dt
         if rig.arm.timestep_limit and dt > rig.arm.timestep_limit * (1 + 1e-9):
@@ -353,6 +353,15 @@ def _choose_integration(rig: Rig) -> None:
     rig.spec.option.timestep = dt
     if sim.phase_correction:
         _correct_phase(rig, integrator, dt)
+
+
+def _auto_dt(rig: Rig, integrator: str) -> float:
+    """The largest T / n within DT_MARGIN of the links' stability limits (``_choose_integration``)."""
+    rig.model.opt.integrator = INTEGRATORS[integrator]
+    limit = min(link_stability_limit(rig, n) for n in rig.links)
+    dt_max = min(DT_MAX, DT_MARGIN * limit, rig.arm.timestep_limit or DT_MAX)
+    period = sample_period(rig.scenario)
+    return period / math.ceil(period / dt_max * (1 - 1e-12))
 
 
 def _correct_phase(rig: Rig, integrator: str, h: float) -> None:
@@ -369,4 +378,4 @@ def _correct_phase(rig: Rig, integrator: str, h: float) -> None:
         if link.discretization != "chain":
             raise rig.arm.error("simulation.phase_correction", f"link {name!r}: applies to chain links only")
         for j, k in enumerate(link.hinge_stiffness):
-            rig.spec.joint(f"{name}_hinge{j}").armature += h**2 / 12.0 * k
+            rig.spec.joint(f"{name}_hinge{j}").armature = h**2 / 12.0 * k
