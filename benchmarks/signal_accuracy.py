@@ -63,11 +63,12 @@ VARIANTS = ("undamped", "damped", "band150")
 FLEXLINK_OPTIONS = ((1, False), (3, False), (3, True))
 CHAIN = (10, 14, 16, 20, 28, 40, 56, 80)
 CHAIN_QUICK = (10, 14, 16, 20, 28)
-EXUDYN = [(6, 5e-4), (8, 2.5e-4), (8, 1.25e-4), (12, 1.25e-4), (16, 6.25e-5), (24, 3.125e-5), (32, 1.5625e-5)]
+EXUDYN = [(6, 5e-4), (8, 2.5e-4), (8, 1.25e-4), (12, 2.5e-4), (12, 1.25e-4), (16, 1.25e-4), (16, 6.25e-5), (24, 6.25e-5),
+          (24, 3.125e-5), (32, 1.5625e-5)]
 # Exudyn's modal damping matrix (ObjectGenericODE2) stalls its solver beyond 8 elements (16
 # elements at 62.5 us: no 2 s run within 40 min on this machine), so damped runs stop there
 EXUDYN_DAMPED_MAX = 8
-EXUDYN_QUICK = [(8, 2.5e-4), (8, 1.25e-4), (12, 1.25e-4), (16, 6.25e-5)]
+EXUDYN_QUICK = [(8, 2.5e-4), (8, 1.25e-4), (12, 2.5e-4), (12, 1.25e-4), (16, 1.25e-4), (16, 6.25e-5)]
 
 
 def beam():
