@@ -150,6 +150,7 @@ def build(scenario: Scenario, attach: Callable[[Rig], None] | None = None) -> Ri
         cache.store("dampers", digest, design)
     else:
         _apply_design(spec, design)
+        rig.warnings = list(design["warnings"])
     rig.recompile()
     rig.mount_joints = {name: arm.mount_joints(rig.model, link) for name, link in links.items()}
     return rig
@@ -163,7 +164,7 @@ def _design_key(rig: Rig) -> str:
     spec.compiler.savecompiled = True
     inputs = {"ratios": {name: ls.damping_ratios for name, ls in rig.scenario.links.items()},
               "integrator": sim.integrator, "dt": sim.dt, "period": sample_period(rig.scenario),
-              "timestep_limit": rig.arm.timestep_limit}
+              "timestep_limit": rig.arm.timestep_limit, "phase_correction": sim.phase_correction}
     # the designing code: this module, the linearisation, and the links' and the arm's own
     # (dofs, in-plane masks, stiffness damping, mount joints, pins)
     code = {__name__, modal.__name__, "flexlink.lti", "flexlink.links.base", "flexlink.arms.base",
@@ -178,6 +179,7 @@ def _design(rig: Rig) -> dict:
     rig.recompile()
     rig.mount_joints = {name: rig.arm.mount_joints(rig.model, link) for name, link in rig.links.items()}
     joints = [j.damping[0] for j in spec.joints]
+    armatures = [j.armature for j in spec.joints]
     flexes = [f.damping for f in spec.flexes]
     tendons = len(spec.tendons)
     for name, ls in scenario.links.items():
@@ -187,6 +189,8 @@ def _design(rig: Rig) -> dict:
     _choose_integration(rig)
     opt = spec.option
     return {"joints": [[i, j.damping[0]] for i, j in enumerate(spec.joints) if j.damping[0] != joints[i]],
+            "armatures": [[i, j.armature] for i, j in enumerate(spec.joints) if j.armature != armatures[i]],
+            "warnings": list(rig.warnings),
             "flexes": [[i, f.damping] for i, f in enumerate(spec.flexes) if f.damping != flexes[i]],
             "tendons": [{"name": t.name, "damping": t.damping[0],
                          "wraps": [[w.target.name, w.coef] for w in t.path]} for t in spec.tendons[tendons:]],
@@ -198,6 +202,8 @@ def _apply_design(spec: mujoco.MjSpec, design: dict) -> None:
     joints, flexes = spec.joints, spec.flexes
     for i, damping in design["joints"]:
         joints[i].damping[0] = damping
+    for i, armature in design["armatures"]:
+        joints[i].armature = armature
     for i, damping in design["flexes"]:
         flexes[i].damping = damping
     for t in design["tendons"]:
@@ -419,21 +425,50 @@ def _choose_integration(rig: Rig) -> None:
     rig.spec.option.solver = mujoco.mjtSolver.mjSOL_PGS if rig.model.neq == 0 else mujoco.mjtSolver.mjSOL_NEWTON
     rig.spec.option.disableflags |= idle_stages(rig.model)
     if sim.dt == "auto":
-        rig.model.opt.integrator = INTEGRATORS[integrator]
-        limit = min(link_stability_limit(rig, n) for n in rig.links)
-        dt_max = min(DT_MAX, DT_MARGIN * limit, rig.arm.timestep_limit or DT_MAX)
-        period = sample_period(rig.scenario)
-        dt = period / math.ceil(period / dt_max * (1 - 1e-12))
+        dt, dt_max = _auto_dt(rig, integrator)
+        if sim.phase_correction:  # the armature lowers the top mode: choose again with it
+            _correct_phase(rig, integrator, dt)
+            rig.model = _compile(rig.spec, rig.links)
+            dt, dt_max = _auto_dt(rig, integrator)
         if dt < dt_max / SLOW_CLOCKS:  # only when the clocks' common period is itself that short
             rates = [f"controllers.{name}.rate = {c.rate:g} Hz" for name, c in rig.scenario.controllers.items()]
             rig.warnings.append(
                 f"simulation.dt: the sample clocks ({', '.join(rates + [f'simulation.record_rate = {sim.record_rate:g} Hz'])}) "
-                f"share a period of only {period:.3g} s, so the timestep is {dt:.3g} s, {dt_max / dt:.0f}x below the "
-                f"{dt_max:.3g} s the links allow: about {dt_max / dt:.0f}x the steps and wall time; rates whose periods "
-                "are whole multiples of one step keep it")
+                f"share a period of only {sample_period(rig.scenario):.3g} s, so the timestep is {dt:.3g} s, "
+                f"{dt_max / dt:.0f}x below the {dt_max:.3g} s the links allow: about {dt_max / dt:.0f}x the steps "
+                "and wall time; rates whose periods are whole multiples of one step keep it")
     else:
         dt = sim.dt
         if rig.arm.timestep_limit and dt > rig.arm.timestep_limit * (1 + 1e-9):
             raise rig.arm.error("simulation.dt", f"{dt:g} s softens the pinned tips: at most "
                                 f"arm.constraint_timeconst / 2 = {rig.arm.timestep_limit:g} s")
     rig.spec.option.timestep = dt
+    if sim.phase_correction:
+        _correct_phase(rig, integrator, dt)
+
+
+def _auto_dt(rig: Rig, integrator: str) -> tuple[float, float]:
+    """The largest T / n within DT_MARGIN of the links' stability limits, and that bound
+    (``_choose_integration``)."""
+    rig.model.opt.integrator = INTEGRATORS[integrator]
+    limit = min(link_stability_limit(rig, n) for n in rig.links)
+    dt_max = min(DT_MAX, DT_MARGIN * limit, rig.arm.timestep_limit or DT_MAX)
+    period = sample_period(rig.scenario)
+    return period / math.ceil(period / dt_max * (1 - 1e-12)), dt_max
+
+
+def _correct_phase(rig: Rig, integrator: str, h: float) -> None:
+    """Armature h^2 / 12 k_j on every chain hinge: M' = M + (h^2 / 12) K has the modes of (K, M)
+    with omega'^2 = omega^2 / (1 + (omega h)^2 / 12), and semi-implicit Euler turns omega' into
+    (2 / h) asin(omega' h / 2) = omega (1 + O((omega h)^4)): its frequency error (omega h)^2 / 24,
+    which drifts a mode's phase over many cycles, cancels: cos(omega_d h) = 1 - (omega' h)^2 / 2
+    agrees with cos(omega h) to O((omega h)^6) (backward error analysis of the Stoermer-Verlet
+    step: Hairer, Lubich & Wanner, *Geometric Numerical Integration*, 2006, ch. IX). The step's stability limit rises (omega h < 2 sqrt(1.5)); the dampers, designed
+    on M, realise their ratios to (omega h)^2 / 24."""
+    if integrator != "Euler":
+        raise rig.arm.error("simulation.phase_correction", f"needs the Euler integrator, not {integrator}")
+    for name, link in rig.links.items():
+        if link.discretization != "chain":
+            raise rig.arm.error("simulation.phase_correction", f"link {name!r}: applies to chain links only")
+        for j, k in enumerate(link.hinge_stiffness):
+            rig.spec.joint(f"{name}_hinge{j}").armature = h**2 / 12.0 * k
