@@ -5,6 +5,7 @@ import json
 
 import mujoco
 import numpy as np
+import pytest
 from conftest import load
 
 from flexlink import cache, rig
@@ -35,18 +36,22 @@ def fresh(monkeypatch, tmp_path, value=None):
     cache.clear_memory()
 
 
-def test_a_rig_from_the_cache_is_the_rig_designed_anew_and_compiles_once(monkeypatch, tmp_path):
+@pytest.mark.parametrize("overrides", [(), ("simulation.phase_correction=true",), ("controllers.hub_pd.rate=1234.5",)],
+                         ids=["as shipped", "phase-corrected (armature)", "clock-forced timestep (warning)"])
+def test_a_rig_from_the_cache_is_the_rig_designed_anew_and_compiles_once(monkeypatch, tmp_path, overrides):
     fresh(monkeypatch, tmp_path)
     count = compiles(monkeypatch)
-    designed = rig.build(load(SCENARIO))
+    designed = rig.build(load(SCENARIO, *overrides))
     assert count["n"] > 1 and len(list((tmp_path / "dampers").glob("*.json"))) == 1
     cache.clear_memory()  # as in a new process: only the disk holds it
     count["n"] = 0
-    kept = rig.build(load(SCENARIO))
+    kept = rig.build(load(SCENARIO, *overrides))
     assert count["n"] == 1
     a, b = arrays(designed.model), arrays(kept.model)
     assert a.keys() == b.keys()
     assert [k for k in a if not np.array_equal(a[k], b[k], equal_nan=True)] == []
+    assert kept.warnings == designed.warnings
+    assert bool(designed.warnings) == ("controllers.hub_pd.rate=1234.5" in overrides)
 
 
 def test_a_changed_input_or_an_unreadable_entry_is_designed_anew(monkeypatch, tmp_path):
