@@ -156,6 +156,18 @@ def export(path: ScenarioArg,
     print(f"wrote {output}")
 
 
+def distinct_outputs(outputs: dict[str, Path | None]) -> None:
+    """A one-line error when two outputs of one command (option -> path; None: not given) are
+    the same file: the second write would replace the first."""
+    seen: dict[Path, str] = {}
+    for option, path in outputs.items():
+        if path is None:
+            continue
+        same = seen.setdefault(path.resolve(), option)
+        if same != option:
+            fail(f"{same} and {option}: both write {path}; give each its own file")
+
+
 def write_atomic(path: Path, text: str) -> None:
     """``files.write_atomic``, a failure turned into a one-line error."""
     try:
@@ -238,19 +250,24 @@ ConnectOpt = Annotated[Optional[str], typer.Option(
     "--connect", help="Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")]
 DurationOpt = Annotated[Optional[float], typer.Option("--duration", help="Seconds (default: the scenario's).")]
 MetricsOpt = Annotated[Optional[Path], typer.Option(
-    "--metrics", help="Metrics JSON (default: <stem>.metrics.json beside the recording, else metrics.json here).")]
+    "--metrics", help="Metrics JSON (default: <stem>.metrics.json beside the recording; without --save, none).")]
 
 
 @dataclass
 class _RunOutputs:
     """Where a run's outputs go: ``watch(exp)`` opens its recorder and progress bar, ``json``
-    is the metrics' temporary, ``lost`` collects viewers that failed after the run."""
+    is the metrics' temporary (None: no metrics file), ``lost`` collects viewers that failed
+    after the run."""
 
     watch: object
-    json: Path
-    metrics: Path
+    json: Path | None
+    metrics: Path | None
     save: Path | None
     lost: list[str]
+
+    def write_metrics(self, report: dict) -> None:
+        if self.json is not None:
+            self.json.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
 
 
 @contextmanager
@@ -266,7 +283,13 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
         fail(f"{' and '.join(sinks)}: give one of --save, --spawn, --connect")
     if save is not None and save.suffix != ".rrd":
         fail(f"--save {save}: a recording is a .rrd file")
-    metrics_out = metrics_out or (save.with_suffix(".metrics.json") if save else Path("metrics.json"))
+    metrics_out = metrics_out or (save.with_suffix(".metrics.json") if save else None)
+    distinct_outputs({"--save": save, "--metrics": metrics_out})
+    if connect is not None:  # before the run: rerun's client would retry in the background
+        try:
+            recording.check_listening(connect)
+        except recording.RecordingError as exc:
+            fail(f"--connect {in_option_words(str(exc), RUN_WORDS)}")
     lost: list[str] = []  # a viewer that failed after the run
     with ExitStack() as stack:
         for out in (save, metrics_out):
@@ -278,7 +301,7 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
             except OSError as exc:
                 fail(f"{out}: cannot create its folder: {exc.strerror}")
         rrd_tmp = stack.enter_context(atomic_output(save)) if save else None
-        json_tmp = stack.enter_context(atomic_output(metrics_out))
+        json_tmp = stack.enter_context(atomic_output(metrics_out)) if metrics_out else None
 
         @contextmanager
         def watch(exp):
@@ -307,8 +330,10 @@ def _report_run(path: Path, record, outputs: _RunOutputs) -> None:
         _print_metrics(rows)
     else:
         print("no metrics: the scenario has no link sensors, actuators, step references or [paper] figures")
-    save = outputs.save
-    print(f"wrote {outputs.metrics}" + (f" and {save} ({save.stat().st_size / 1e3:.0f} kB)" if save else ""))
+    written = [str(outputs.metrics)] if outputs.metrics else []
+    if outputs.save:
+        written.append(f"{outputs.save} ({outputs.save.stat().st_size / 1e3:.0f} kB)")
+    print(f"wrote {' and '.join(written)}" if written else "wrote no file (keep the metrics with --metrics FILE.json)")
 
 
 @app.command()
@@ -317,7 +342,8 @@ def run(path: ScenarioArg, save: SaveOpt = None, spawn: SpawnOpt = False, connec
         force: Annotated[bool, typer.Option(
             "--force", help="Run even if the estimated wall time is beyond the limit (10 min).")] = False,
         set_: SetOpt = None) -> None:
-    """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON.
+    """Run a scenario headless (or streamed to rerun) and print its metrics; --metrics (or --save)
+    writes them as JSON, without either nothing is written.
     Exit status: 0 done, 2 bad input, 3 the simulation diverged, 130/143 interrupted."""
     from flexlink import budget
     from flexlink.runner import run_one
@@ -327,7 +353,7 @@ def run(path: ScenarioArg, save: SaveOpt = None, spawn: SpawnOpt = False, connec
                          wall_limit_s=None if force else budget.WALL_LIMIT_S)
         if not record.ok:
             fail(in_option_words(record.error, RUN_WORDS), 3 if record.status == "diverged" else 2)
-        outputs.json.write_text(json.dumps(record.report(), indent=2, allow_nan=False) + "\n")
+        outputs.write_metrics(record.report())
     _report_run(path, record, outputs)
 
 
@@ -834,7 +860,7 @@ def serve(path: ScenarioArg,
                            metrics=values, paper=scenario.paper, result=result,
                            warnings=metrics.resolution_warnings(exp, duration))
         report = {**record.report(), "serve": remote.summary(server, outcome, duration)}
-        outputs.json.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
+        outputs.write_metrics(report)
     _report_run(path, record, outputs)
     late = report["serve"]["lateness_s"]
     print(f"served {outcome.instants} instants, {outcome.missed} missed deadlines"

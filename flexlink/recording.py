@@ -27,9 +27,11 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import socket
 import sys
 from contextlib import contextmanager
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import mujoco
 import numpy as np
@@ -47,6 +49,8 @@ CAMERA_DISTANCE = 2.6  # radii of the framed disc: it fills the 3D view (rerun's
 VISIBLE_GROUPS = 3  # MuJoCo's viewer shows geom groups 0, 1, 2 by default
 LINE_RADIUS = rr.Radius.ui_points(3.0)
 LINK_COLOR = (191, 153, 77)  # the chain's geom colour
+CONNECT_TIMEOUT_S = 3.0  # a running viewer answers a TCP connect at once
+FLUSH_TIMEOUT_S = 10.0  # rerun's flush waits forever for a viewer that never connects (rerun issue #12620)
 G = mujoco.mjtGeom
 
 
@@ -75,6 +79,25 @@ def check_display(who: str) -> None:
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise RecordingError(f"{who}: no display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset): save the "
                              "recording to a file and open it where there is a screen, or run under xvfb-run")
+
+
+def check_listening(url: str) -> None:
+    """Raise ``RecordingError`` (one line naming ``url``) unless something accepts a TCP
+    connection at the viewer address of ``url`` (``rerun+http://host:port/proxy``) within
+    CONNECT_TIMEOUT_S: rerun's own client retries in the background and its flush blocks."""
+    parts = urlsplit(url)
+    try:
+        port = parts.port or (443 if parts.scheme.endswith("https") else 80)
+    except ValueError as exc:
+        raise RecordingError(f"{url}: not a viewer address ({exc}), e.g. rerun+http://127.0.0.1:9876/proxy") from None
+    if not parts.scheme.startswith("rerun") or not parts.hostname:
+        raise RecordingError(f"{url}: not a viewer address, e.g. rerun+http://127.0.0.1:9876/proxy")
+    try:
+        socket.create_connection((parts.hostname, port), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        reason = "timed out" if isinstance(exc, TimeoutError) else exc.strerror or str(exc)
+        raise RecordingError(f"{url}: no viewer listening at {parts.hostname}:{port} ({reason}): start one "
+                             "with `rerun`, or save the recording to a file") from None
 
 
 def _part(name: str) -> str:
@@ -291,6 +314,8 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
     instead of raising, so that a finished simulation keeps its metrics."""
     if spawn:
         check_display("spawn")
+    if connect is not None:
+        check_listening(connect)
     stream = rr.RecordingStream("flexlink")
     stream.set_log_time_enabled(False)
     sink = str(save) if save is not None else "spawn" if spawn else connect
@@ -312,8 +337,8 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
     try:
         yield Recorder(exp, stream)
         try:
-            stream.flush()
-        except RuntimeError as exc:  # e.g. no viewer at the gRPC address
+            stream.flush(timeout_sec=FLUSH_TIMEOUT_S if save is None else 1e38)  # a file: as long as it takes
+        except RuntimeError as exc:  # e.g. the viewer went away, or stopped reading
             message = f"{sink}: cannot send the recording: {exc}"
             if save is not None or lost is None:
                 raise RecordingError(message) from None

@@ -16,7 +16,7 @@ from conftest import SCENARIOS
 from rerun.chunk import RrdReader
 from typer.testing import CliRunner
 
-from flexlink import budget, cli
+from flexlink import budget, cli, recording
 from flexlink.loop import Experiment
 
 FLEXLINK = str(Path(sys.executable).with_name("flexlink"))
@@ -46,7 +46,7 @@ def test_divergence_exits_3_with_one_line_and_leaves_nothing(flexlink, tmp_path,
 
 
 def test_at_the_auto_dt_it_runs(flexlink, tmp_path):
-    out = flexlink("run", PD, "--duration", "0.3")
+    out = flexlink("run", PD, "--duration", "0.3", "--metrics", "metrics.json")
     assert out.exit_code == 0, out.output
     assert json.loads((tmp_path / "metrics.json").read_text())["metrics"]["vibration.gauge_045.rms"] > 0
 
@@ -99,7 +99,8 @@ def test_stale_temporaries_of_dead_processes_are_removed(flexlink, tmp_path):
     alive = tmp_path / f".metrics.json.{os.getpid()}.abcd1234.tmp"  # a run still going
     dead.write_text("")
     alive.write_text("")
-    assert flexlink("run", SCENARIOS / "seed004_clamped_chain.toml", "--duration", "0.01").exit_code == 0
+    assert flexlink("run", SCENARIOS / "seed004_clamped_chain.toml", "--duration", "0.01",
+                    "--metrics", "metrics.json").exit_code == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive.name, "metrics.json"])
 
 
@@ -114,10 +115,11 @@ def test_viewer_failing_after_the_run_keeps_the_metrics(flexlink, tmp_path, monk
     def unreachable(self, *args, **kwargs):
         raise RuntimeError("gRPC has been unable to connect")
 
+    monkeypatch.setattr(recording, "check_listening", lambda url: None)  # a viewer there at the start
     monkeypatch.setattr(rr.RecordingStream, "connect_grpc", lambda self, *a, **k: None)
     monkeypatch.setattr(rr.RecordingStream, "flush", unreachable)
     out = flexlink("run", SCENARIOS / "seed004_clamped_chain.toml", "--duration", "0.01", "--connect",
-                   "rerun+http://127.0.0.1:1/proxy")
+                   "rerun+http://127.0.0.1:1/proxy", "--metrics", "metrics.json")
     assert out.exit_code == 0, out.output
     assert "flexlink: warning: rerun+http://127.0.0.1:1/proxy: cannot send the recording" in out.stderr
     assert (tmp_path / "metrics.json").is_file()

@@ -42,11 +42,12 @@ def test_every_shipped_scenario_runs_and_writes_metrics(flexlink, tmp_path, scen
     assert sorted(os.listdir(tmp_path)) == ["run.metrics.json", "run.rrd"]  # no temporary files left
 
 
-def test_installed_script_runs_headless_and_writes_metrics_in_the_current_folder(tmp_path):
+def test_installed_script_runs_headless_and_writes_nothing_unless_asked(tmp_path):
+    """Issue 23: without --save or --metrics a run writes no file (a stray metrics.json was committed once)."""
     out = subprocess.run([FLEXLINK, "run", str(SCENARIO), "--duration", "0.01"], capture_output=True, text=True,
                          timeout=120, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    assert os.listdir(tmp_path) == ["metrics.json"]
+    assert os.listdir(tmp_path) == [] and "wrote no file (keep the metrics with --metrics FILE.json)" in out.stdout
 
 
 # case: tmp folder -> (arguments, text the error must name, path that must not exist afterwards)
