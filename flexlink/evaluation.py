@@ -36,7 +36,11 @@ Runs are made by one worker (``run``: a ``Task`` in, ``RunData`` out) on one pro
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+import itertools
+import os
+import select
+import time
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -349,28 +353,114 @@ class WorkerDied:
     reason: str
 
 
-def warm() -> None:
-    """Worker start: import the loop once, not in the first run."""
+class Stopped(BaseException):
+    """A worker's SIGTERM (``in_processes`` stopping its pool): the run unwinds, removing its
+    temporaries, and the worker exits instead of taking the next item."""
+
+
+def _stop(signum, frame) -> None:
+    raise Stopped
+
+
+def warm(parent: int | None = None) -> None:
+    """Worker start: import the loop once, not in the first run; with ``parent``, end with that
+    process (``ends_with``), leave SIGINT to it (a ^C reaches the whole process group; the
+    parent decides) and unwind on SIGTERM (``Stopped``)."""
+    import signal
+
     import flexlink.loop  # noqa: F401
 
+    if parent is not None:
+        ends_with(parent)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, _stop)
 
-def in_processes(work: Callable[[Item], Any], items: list[Item], workers: int) -> Iterator[tuple[Item, Any]]:
+
+def ends_with(parent: int) -> None:
+    """End this process (SIGKILL) as soon as the process ``parent`` ends, however it ends: a
+    pool's workers are the forkserver's children, so a parent-death signal would not reach
+    them, and a worker blocked on its task queue never sees the parent go (the forkserver, in
+    turn, ends when its last worker has). A daemon thread waits on a pidfd (Linux), else polls."""
+    import signal
+    import threading
+
+    def watch():
+        try:
+            fd = os.pidfd_open(parent)
+        except ProcessLookupError:  # already gone
+            fd = None
+        except (AttributeError, OSError):  # no pidfd here: poll
+            while files.running(parent):
+                time.sleep(1.0)
+            fd = None
+        if fd is not None:
+            select.select([fd], [], [])
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="flexlink-parent-watch", daemon=True).start()
+
+
+def _stoppable(work: Callable[[Item], Any], item: Item) -> Any:
+    """``work(item)`` on a worker; a ``Stopped`` worker exits once the run has unwound."""
+    try:
+        return work(item)
+    except Stopped:
+        os._exit(143)
+
+
+STOP_WAIT_S = 10.0  # how long a stopped worker may take to unwind before it is killed
+
+
+def in_processes(work: Callable[[Item], Any], items: Iterable[Item], workers: int) -> Iterator[tuple[Item, Any]]:
     """(item, ``work(item)``) for each item as it finishes, on a pool of ``workers`` processes
     (forkserver, the loop and ``work``'s module imported once per worker); an item whose process
-    died comes with ``WorkerDied``. Leaving early (an error, ^C) drops the items not started."""
+    died comes with ``WorkerDied``. Items are taken from ``items`` as workers free up (a few
+    ahead), never all at once. Leaving early (an error, ^C, SIGTERM, ``close()``) starts no
+    further item and stops the runs under way (SIGTERM: each unwinds, removing its temporaries,
+    then SIGKILL after STOP_WAIT_S); a worker also ends when this process does (``ends_with``)."""
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["flexlink.loop", work.__module__])
-    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=warm)
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=warm, initargs=(os.getpid(),))
+    pending = iter(items)
+    running: dict = {}
+    finished = False
     try:
-        futures = {pool.submit(work, item): item for item in items}
-        for future in as_completed(futures):
-            try:
-                yield futures[future], future.result()
-            except BrokenProcessPool as exc:
-                yield futures[future], WorkerDied(f"worker process died: {exc}")
+        while True:
+            for item in itertools.islice(pending, max(0, 2 * workers - len(running))):
+                try:
+                    running[pool.submit(_stoppable, work, item)] = item
+                except BrokenProcessPool as exc:  # a worker died under an earlier item
+                    yield item, WorkerDied(f"worker process died: {exc}")
+            if not running:
+                break
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                item = running.pop(future)
+                try:
+                    result = future.result()
+                except BrokenProcessPool as exc:
+                    result = WorkerDied(f"worker process died: {exc}")
+                yield item, result
+        finished = True
     finally:
+        processes = list((pool._processes or {}).values())  # noqa: SLF001  (3.11 cannot terminate a pool's workers)
         pool.shutdown(wait=False, cancel_futures=True)
+        if not finished:
+            _stop_workers(processes)
+
+
+def _stop_workers(processes) -> None:
+    """SIGTERM each live worker (it unwinds: ``Stopped``), SIGKILL those still there after STOP_WAIT_S."""
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    deadline = time.monotonic() + STOP_WAIT_S
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()
+            process.join(1.0)

@@ -22,11 +22,12 @@ def remove_stale(path: Path) -> None:
     pattern = re.compile(rf"\.{re.escape(path.name)}\.(\d+)\.[^.]+\.tmp")
     for old in path.parent.iterdir():
         found = pattern.fullmatch(old.name)
-        if found and not _running(int(found.group(1))):
+        if found and not running(int(found.group(1))):
             old.unlink(missing_ok=True)
 
 
-def _running(pid: int) -> bool:
+def running(pid: int) -> bool:
+    """Whether a process ``pid`` exists."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

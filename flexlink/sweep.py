@@ -46,8 +46,10 @@ import logging
 import math
 import os
 import subprocess
+import time
 import tomllib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import closing
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -206,16 +208,71 @@ class Run:
     metric_names: tuple[str, ...]
 
 
+@dataclass(frozen=True)
+class Case:
+    """One variant's scenario: as written, its absolute path, the overrides of all its points
+    (the run's, the sweep's, the variant's), duration, seed and the SHA-256 of its text (part of
+    each ``run_id``)."""
+
+    variant: str
+    written: str
+    path: Path
+    overrides: tuple[str, ...]
+    duration: float | None
+    seed: int | None
+    digest: str
+
+
 @dataclass
 class Sweep:
+    """A loaded sweep: its cases (variants), the grid's axes and the random samples; the points
+    are made one at a time (``points``), so a large grid costs no memory before it runs."""
+
     source: Path
     spec: SweepSpec
-    runs: list[Run]
+    cases: list[Case]
+    axes: list[tuple[str, list]]
+    samples: list[dict]
 
     @property
     def parameter_names(self) -> list[str]:
         names = list(self.spec.parameters)
         return names + (list(self.spec.random.parameters) if self.spec.random else [])
+
+    @property
+    def size(self) -> int:
+        """How many points: variants x the grid's axes x random samples."""
+        return len(self.cases) * math.prod(len(values) for _, values in self.axes) * len(self.samples)
+
+    def shape(self) -> str:
+        """The size as its factors, e.g. "2 variants x 7 x 20 samples"."""
+        parts = [f"{len(self.cases)} variants"] if len(self.cases) > 1 else []
+        parts += [str(len(values)) for _, values in self.axes]
+        parts += [f"{len(self.samples)} samples"] if self.spec.random else []
+        return " x ".join(parts) or "1"
+
+    def points(self) -> Iterator[Run]:
+        """Every point, in index order: each case across the grid and the samples."""
+        spec = self.spec
+        metrics, names = tuple(spec.metrics), tuple(spec.metric_names)
+        tables = json.dumps([m if isinstance(m, str) else m.model_dump(mode="json") for m in metrics], sort_keys=True)
+        index = 0
+        for case in self.cases:
+            for grid in itertools.product(*(values for _, values in self.axes)):
+                for sample in self.samples:
+                    params = dict(zip((k for k, _ in self.axes), grid)) | sample
+                    overrides = (*case.overrides, *(f"{k}={toml_value(v)}" for k, v in params.items()))
+                    identity = {"scenario": case.digest, "overrides": overrides, "duration": case.duration,
+                                "seed": case.seed, "metrics": tables, "code": code_version()}
+                    run_id = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:20]
+                    yield Run(index, run_id, case.variant, case.written, str(case.path), overrides,
+                              {k: _column_value(v) for k, v in params.items()}, case.duration, case.seed, metrics, names)
+                    index += 1
+
+    @property
+    def runs(self) -> list[Run]:
+        """Every point as a list (``points``): for a sweep small enough to hold."""
+        return list(self.points())
 
 
 def toml_value(value: Any) -> str:
@@ -288,7 +345,8 @@ def load(path: str | Path) -> Sweep:
         spec = SweepSpec.model_validate(data)
     except ValidationError as exc:
         raise SweepError(_validation_message(source, data, exc)) from None
-    return Sweep(source, spec, _expand(source, spec))
+    axes = _axes(source, spec)
+    return Sweep(source, spec, _cases(source, spec), axes, _random_points(spec))
 
 
 def _axes(source: Path, spec: SweepSpec) -> list[tuple[str, list]]:
@@ -318,7 +376,7 @@ def check(sweep: Sweep) -> None:
     """Validate every point's scenario (no rig is built); a sweep none of whose points is a
     valid scenario is an error of the sweep file, otherwise invalid points become rows."""
     first = None
-    for run in sweep.runs:
+    for run in sweep.points():
         try:
             scenario_mod.load(run.path, list(run.overrides))
             return
@@ -328,39 +386,28 @@ def check(sweep: Sweep) -> None:
         raise SweepError(f"{sweep.source}: no point is a valid scenario; the first: {first}") from None
 
 
-def _expand(source: Path, spec: SweepSpec) -> list[Run]:
-    axes = _axes(source, spec)
+def _cases(source: Path, spec: SweepSpec) -> list[Case]:
+    """The sweep's cases, checked: columns that clash, scenario files that are missing."""
     clash = set(spec.parameters) & set(spec.random.parameters if spec.random else ())
     if clash:
         raise SweepError(f"{source}: random.parameters.{sorted(clash)[0]}: already a grid parameter")
-    columns = set(spec.metric_names) | {k for k, _ in axes} | set(spec.random.parameters if spec.random else ())
+    columns = set(spec.metric_names) | set(spec.parameters) | set(spec.random.parameters if spec.random else ())
     reserved = columns & set(FIXED_COLUMNS + TRAILING_COLUMNS)
     if reserved:
         raise SweepError(f"{source}: {sorted(reserved)[0]}: the name of one of the table's own columns")
-    variants = spec.variants or [Variant(name="default")]
-    metrics, names = tuple(spec.metrics), tuple(spec.metric_names)
-    tables = json.dumps([m if isinstance(m, str) else m.model_dump(mode="json") for m in metrics], sort_keys=True)
     reproduction = _reproduction(source, spec)
-    runs = []
-    texts: dict[Path, str] = {}
-    for k, variant in enumerate(variants):
+    cases = []
+    digests: dict[Path, str] = {}
+    for k, variant in enumerate(spec.variants or [Variant(name="default")]):
         key = f"variants[{k}]" if spec.variants else ""
         written, path, base, duration, seed = _case(source, spec, reproduction, variant, key)
-        if path not in texts:
+        if path not in digests:
             if not path.is_file():
                 where = f"{key}.scenario" if variant.scenario else "scenario" if spec.scenario else f"{key}.run" if variant.run else "run"
                 raise SweepError(f"{source}: {where.lstrip('.')}: no such scenario file {written!r}")
-            texts[path] = path.read_text()
-        for grid in itertools.product(*(values for _, values in axes)):
-            for sample in _random_points(spec):
-                params = dict(zip((k for k, _ in axes), grid)) | sample
-                overrides = (*base, *spec.set, *variant.set, *(f"{k}={toml_value(v)}" for k, v in params.items()))
-                identity = {"scenario": hashlib.sha256(texts[path].encode()).hexdigest(), "overrides": overrides,
-                            "duration": duration, "seed": seed, "metrics": tables, "code": code_version()}
-                run_id = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:20]
-                runs.append(Run(len(runs), run_id, variant.name, written, str(path), overrides,
-                                {k: _column_value(v) for k, v in params.items()}, duration, seed, metrics, names))
-    return runs
+            digests[path] = hashlib.sha256(path.read_text().encode()).hexdigest()
+        cases.append(Case(variant.name, written, path, (*base, *spec.set, *variant.set), duration, seed, digests[path]))
+    return cases
 
 
 def _reproduction(source: Path, spec: SweepSpec):
@@ -421,24 +468,25 @@ def row(run: Run, metrics: dict, status: str, error: str | None, wall_s: float) 
 
 
 # ---- backends: run points, yield rows as they finish ----------------------------------------------
-def local_pool(workers: int) -> Callable[[list[Run]], Iterator[dict]]:
+def local_pool(workers: int) -> Callable[[Iterable[Run]], Iterator[dict]]:
     """A process pool of ``workers`` processes (``evaluation.in_processes``); a point whose
     worker died is an error row."""
 
-    def backend(runs: list[Run]) -> Iterator[dict]:
-        for run, done in evaluation.in_processes(execute, runs, workers):
-            if isinstance(done, evaluation.WorkerDied):
-                done = row(run, dict.fromkeys(run.metric_names), "error", done.reason, float("nan"))
-            yield done
+    def backend(runs: Iterable[Run]) -> Iterator[dict]:
+        with closing(evaluation.in_processes(execute, runs, workers)) as finished:
+            for run, done in finished:
+                if isinstance(done, evaluation.WorkerDied):
+                    done = row(run, dict.fromkeys(run.metric_names), "error", done.reason, float("nan"))
+                yield done
     return backend
 
 
-def dask_cluster(address: str, workers: int) -> Callable[[list[Run]], Iterator[dict]]:
+def dask_cluster(address: str, workers: int) -> Callable[[Iterable[Run]], Iterator[dict]]:
     """dask.distributed: a ``LocalCluster`` of ``workers`` single-threaded processes for
     ``address == "local"``, else the scheduler at ``address`` (its workers need flexlink
     installed and the scenario files at the same absolute paths)."""
 
-    def backend(runs: list[Run]) -> Iterator[dict]:
+    def backend(runs: Iterable[Run]) -> Iterator[dict]:
         from dask.distributed import Client, LocalCluster, as_completed
 
         if address == "local":
@@ -448,9 +496,12 @@ def dask_cluster(address: str, workers: int) -> Callable[[list[Run]], Iterator[d
             cluster = address
         try:
             with Client(cluster) as client:
-                client.run(evaluation.warm)
-                futures = client.map(execute, runs, pure=False)
-                for future in as_completed(futures):
+                client.run(evaluation.warm)  # a LocalCluster's workers end with this process (distributed's own watch)
+                pending = iter(runs)  # a few runs ahead of the workers, never all at once
+                futures = as_completed(client.map(execute, list(itertools.islice(pending, 2 * workers)), pure=False))
+                for future in futures:
+                    for run in itertools.islice(pending, 1):
+                        futures.add(client.submit(execute, run, pure=False))
                     yield future.result()
         finally:
             if address == "local":
@@ -471,18 +522,50 @@ def read_table(path: Path) -> list[dict]:
         raise SweepError(f"{path}: not a results table: {exc}") from None
 
 
-def write_table(path: Path, rows: list[dict], columns: list[str]) -> None:
-    """Write ``rows`` (ordered by ``index``) atomically: a temporary file renamed over ``path``."""
+TYPES = {"index": "int64", "run_id": "string", "variant": "string", "scenario": "string", "status": "string",
+         "error": "string", "wall_s": "float64", "git_commit": "string", "code_version": "string",
+         "duration": "float64", "seed": "int64"}
+WRITE_SPACING = 10.0  # the table is rewritten at most once per this many times its last write's duration
+
+
+def _arrow(rows: list[dict], columns: list[str]):
     import pyarrow as pa
+
+    return pa.table({c: pa.array([r.get(c) for r in rows], type=TYPES.get(c)) for c in columns})
+
+
+def _write_arrow(path: Path, table) -> None:
     import pyarrow.parquet as pq
 
-    rows = sorted(rows, key=lambda r: r["index"])
-    known = {"index": pa.int64(), "run_id": pa.string(), "variant": pa.string(), "scenario": pa.string(),
-             "status": pa.string(), "error": pa.string(), "wall_s": pa.float64(), "git_commit": pa.string(),
-             "code_version": pa.string(), "duration": pa.float64(), "seed": pa.int64()}
-    table = pa.table({c: pa.array([r.get(c) for r in rows], type=known.get(c)) for c in columns})
     with files.atomic_output(path) as tmp:  # OSError naming the path on failure
         pq.write_table(table, tmp)
+
+
+class Table:
+    """The results table at ``path`` as a sweep fills it: the rows so far, columnar (pyarrow,
+    sorted by ``index``), and the finished rows not yet written. ``add`` writes the table (a
+    temporary renamed over ``path``, so a sweep stopped in any way keeps what was written) when
+    WRITE_SPACING times the last write's duration has passed: every row while runs are slow, at
+    most a tenth of the time on writing when the table is large; ``close`` writes the rest."""
+
+    def __init__(self, path: Path, table):
+        self.path, self.table, self.pending, self.next_write = path, table, [], 0.0
+
+    def add(self, row: dict) -> None:
+        self.pending.append(row)
+        if time.monotonic() >= self.next_write:
+            self.write()
+
+    def write(self) -> None:
+        import pyarrow as pa
+
+        start = time.monotonic()
+        if self.pending:
+            new = _arrow(self.pending, self.table.column_names)
+            self.table = pa.concat_tables([self.table, new], promote_options="permissive").sort_by("index")
+            self.pending = []
+        _write_arrow(self.path, self.table)
+        self.next_write = time.monotonic() + WRITE_SPACING * (time.monotonic() - start)
 
 
 @dataclass
@@ -494,40 +577,66 @@ class Outcome:
     empty: list[str]  # kept metrics that no successful row has a value for (misspelt?)
 
 
-def run_sweep(sweep: Sweep, out: Path, backend: Callable[[list[Run]], Iterator[dict]],
+def _kept(sweep: Sweep, out: Path, retry_failed: bool, columns: list[str]):
+    """The rows of ``out`` this sweep keeps (its points', re-indexed; failed ones unless
+    ``retry_failed``) as a pyarrow table, and how many rows ``out`` had."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    empty = _arrow([], columns)
+    if not out.exists():
+        return empty, 0
+    try:
+        old = pq.read_table(out)
+        ids, status = old.column("run_id").to_pylist(), old.column("status").to_pylist()
+    except Exception as exc:  # noqa: BLE001  (pyarrow raises several kinds for a bad file)
+        raise SweepError(f"{out}: not a results table: {exc}") from None
+    usable = {i for i, st in zip(ids, status) if st == "ok" or not retry_failed}
+    index = {r.run_id: r.index for r in sweep.points() if r.run_id in usable}  # one pass, no list of points
+    rows = [k for k, i in enumerate(ids) if i in index]
+    kept = old.take(rows).select([c for c in columns if c in old.column_names])
+    kept = kept.set_column(kept.column_names.index("index"), "index", pa.array([index[ids[k]] for k in rows], pa.int64()))
+    missing = [c for c in columns if c not in kept.column_names]
+    for c in missing:
+        kept = kept.append_column(c, pa.nulls(len(kept), TYPES.get(c)))
+    table = pa.concat_tables([empty, kept.select(columns)], promote_options="permissive").sort_by("index")
+    return table, len(old)
+
+
+def run_sweep(sweep: Sweep, out: Path, backend: Callable[[Iterable[Run]], Iterator[dict]],
               retry_failed: bool = False, on_start: Callable[[int], None] | None = None,
               on_row: Callable[[dict], None] | None = None) -> Outcome:
-    """Run the sweep's points that ``out`` lacks on ``backend``, rewriting ``out`` after each
-    finished row (so an interrupted sweep keeps what it finished). ``on_start(n)`` is told how
-    many runs are to go, ``on_row(row)`` gets each finished row."""
+    """Run the sweep's points that ``out`` lacks on ``backend``, the points made as the backend
+    takes them and each finished row written to ``out`` (``Table``; so an interrupted sweep
+    keeps what it finished). ``on_start(n)`` is told how many runs are to go, ``on_row(row)``
+    gets each finished row."""
+    import pyarrow.compute as pc
+
     if not out.parent.is_dir():
         raise SweepError(f"{out}: output folder does not exist")
-    wanted = {r.run_id: r for r in sweep.runs}
-    old = read_table(out)
-    kept = {}
-    for r in old:
-        if r.get("run_id") in wanted and (r.get("status") == "ok" or not retry_failed):
-            kept[r["run_id"]] = {**r, "index": wanted[r["run_id"]].index}
-    todo = [r for r in sweep.runs if r.run_id not in kept]
     columns = list(FIXED_COLUMNS) + sweep.parameter_names + sweep.spec.metric_names + list(TRAILING_COLUMNS)
-    rows = dict(kept)
-    if len(rows) != len(old):
-        write_table(out, list(rows.values()), columns)
-    done = 0
+    kept, had = _kept(sweep, out, retry_failed, columns)
+    done_ids = set(kept.column("run_id").to_pylist())
+    table = Table(out, kept)
+    if len(kept) != had or not out.exists():
+        table.write()
     if on_start is not None:
-        on_start(len(todo))
-    if todo:
-        for finished in backend(todo):
-            rows[finished["run_id"]] = finished
-            done += 1
-            write_table(out, list(rows.values()), columns)
-            if on_row is not None:
-                on_row(finished)
-    elif not out.exists():
-        write_table(out, [], columns)
-    ok = [r for r in rows.values() if r["status"] == "ok"]
-    empty = [m for m in sweep.spec.metric_names if ok and all(r.get(m) is None for r in ok)]
-    return Outcome(done, len(kept), len(rows) - len(ok), len(old) - len(kept), empty)
+        on_start(sweep.size - len(kept))
+    done = 0
+    try:  # leaving early closes the backend first: it starts no further run and stops those under way
+        with closing(backend(r for r in sweep.points() if r.run_id not in done_ids)) as finished_rows:
+            for finished in finished_rows:
+                table.add(finished)
+                done += 1
+                if on_row is not None:
+                    on_row(finished)
+    finally:
+        if table.pending:
+            table.write()
+    rows = table.table
+    ok = rows.filter(pc.equal(rows.column("status"), "ok"))
+    empty = [m for m in sweep.spec.metric_names if len(ok) and ok.column(m).null_count == len(ok)]
+    return Outcome(done, len(kept), len(rows) - len(ok), had - len(kept), empty)
 
 
 # ---- plots ------------------------------------------------------------------------------------
@@ -577,7 +686,7 @@ def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, t
         plt.close(fig)
 
 
-def backend_for(workers: int | None, dask: str | None) -> Callable[[list[Run]], Iterator[dict]]:
+def backend_for(workers: int | None, dask: str | None) -> Callable[[Iterable[Run]], Iterator[dict]]:
     """The process pool, or Dask for ``dask`` ("local" or a scheduler address); ``workers``
     defaults to the number of CPUs."""
     workers = workers or os.cpu_count() or 1

@@ -213,7 +213,8 @@ def test_an_interrupted_sweep_reruns_only_the_missing_rows(tmp_path, tiny_rows):
     assert [r["index"] for r in pq.read_table(out).to_pylist()] == [0, 1]  # what finished is kept
     ran = []
 
-    def counting(runs):
+    def counting(runs):  # the points come one at a time (an iterator)
+        runs = list(runs)
         ran.extend(r.index for r in runs)
         return in_process(runs)
 
