@@ -26,9 +26,13 @@ class Budget:
     wall_s: float  # estimated wall time
 
     def describe(self) -> str:
-        minutes = self.wall_s / 60
-        took = f"{self.wall_s:.0f} s" if minutes < 2 else f"{minutes:.0f} min" if minutes < 120 else f"{minutes / 60:.3g} h"
-        return f"{self.steps:.3g} steps, about {took} of wall time here"
+        return f"{self.steps:.3g} steps, about {wall_text(self.wall_s)} of wall time here"
+
+
+def wall_text(seconds: float) -> str:
+    """A wall time as people say it: 40 s, 7 min, 3.5 h."""
+    minutes = seconds / 60
+    return f"{seconds:.0f} s" if minutes < 2 else f"{minutes:.0f} min" if minutes < 120 else f"{minutes / 60:.3g} h"
 
 
 def estimate(exp, duration: float) -> Budget:

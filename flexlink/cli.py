@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -650,8 +651,13 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
               "--dask", help="Run on dask.distributed: 'local' (a LocalCluster) or a scheduler address.")] = None,
           retry_failed: Annotated[bool, typer.Option("--retry-failed", help="Rerun the rows that failed.")] = False,
           plot: Annotated[Optional[str], typer.Option("--plot", help="Plot METRIC:PARAM from the results table.")] = None,
-          by: Annotated[Optional[str], typer.Option("--by", help="With --plot: one line per value of this column.")] = None) -> None:
-    """Run a parameter sweep of a scenario into a Parquet table (resumable), or plot one."""
+          by: Annotated[Optional[str], typer.Option("--by", help="With --plot: one line per value of this column.")] = None,
+          force: Annotated[bool, typer.Option(
+              "--force", help="Run even if the estimated wall time is beyond the limit (1 h).")] = False) -> None:
+    """Run a parameter sweep of a scenario into a Parquet table (resumable), or plot one. The
+    number of runs and the estimated wall time are printed first; rows are written as they finish.
+    Exit status: 0 done, 2 bad input, 130/143 interrupted (the finished rows are kept)."""
+    from flexlink import budget
     from flexlink import sweep as sweep_mod
 
     with _failing_on(ScenarioError), _failing_on(OSError):
@@ -663,13 +669,31 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
         spec = sweep_mod.load(path)
         sweep_mod.check(spec)
         out = output or Path(f"{path.stem}.parquet")
+        n = workers or os.cpu_count() or 1
+        wall = spec.estimate_s(n)
+        shape = f" ({spec.shape()})" if " x " in spec.shape() else ""
+        size = f"{spec.size} runs{shape}, about {budget.wall_text(wall)} on {n} workers here"
+        if wall > sweep_mod.WALL_LIMIT_S and not force:
+            fail(f"{path}: {size}: beyond the limit of {budget.wall_text(sweep_mod.WALL_LIMIT_S)}; give --force to run it")
+        print(f"{size}{' (rows already in the table are kept)' if out.exists() else ''}", flush=True)
+        done = 0
         try:
             with _sweep_progress() as (on_start, on_row):
+                def counted(row):
+                    nonlocal done
+                    done += 1
+                    if on_row is not None:
+                        on_row(row)
+
                 outcome = sweep_mod.run_sweep(spec, out, sweep_mod.backend_for(workers, dask), retry_failed,
-                                              on_start, on_row)
-        except KeyboardInterrupt:
-            print(f"flexlink: interrupted: {out} holds the finished runs; run again to complete it", file=sys.stderr)
-            raise typer.Exit(130) from None
+                                              on_start, counted)
+        except Interrupted as stop:
+            if out.exists():
+                import pyarrow.parquet as pq
+
+                held = pq.ParquetFile(out).metadata.num_rows
+                stop.kept = f"{out} holds {held} finished runs ({done} of them run now); run again to complete it"
+            raise
     print(f"{outcome.done} runs done, {outcome.reused} already in the table, {outcome.failed} failed"
           + (f", {outcome.dropped} rows of other points or code versions dropped" if outcome.dropped else "")
           + f"; wrote {out}")
@@ -737,8 +761,13 @@ def compare_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML
             fail(f"--save {save}: not a folder")
         save.mkdir(parents=True, exist_ok=True)
     reports, failed = [], 0
+    started = time.time()
     for path, one in zip(paths, loaded):
-        result = _checked(path, lambda: compare.compare(one, save, sensitivity=sensitivity))
+        try:
+            result = _checked(path, lambda: compare.compare(one, save, sensitivity=sensitivity))
+        except Interrupted as stop:  # the runs under way were stopped, none started after the signal
+            stop.kept = _kept_recordings(save, loaded, started)
+            raise
         report = result.to_json()
         if plot is not None:
             with atomic_output(plot) as tmp:
@@ -753,6 +782,16 @@ def compare_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML
         print(json.dumps(reports[0] if len(reports) == 1 else {"reproductions": reports}, indent=2, allow_nan=False))
     if strict and failed:
         raise typer.Exit(1)
+
+
+def _kept_recordings(save: Path | None, loaded, since: float) -> str | None:
+    """What an interrupted ``compare --save`` leaves: the recordings its runs finished."""
+    if save is None:
+        return None
+    names = [f"{name}.rrd" for one in loaded for name in one.reproduction.runs]
+    kept = [n for n in names if (save / n).is_file() and (save / n).stat().st_mtime >= since]
+    return (f"kept the recordings of the finished runs in {save}: {', '.join(kept)}; no comparison written"
+            if kept else None)
 
 
 def _print_comparison(report: dict) -> None:
@@ -893,18 +932,35 @@ def calibrate(path: ScenarioArg,
     print(f"wrote {output}")
 
 
+class Interrupted(SystemExit):
+    """SIGTERM or SIGINT (``_interrupted``), unwinding the command: the outputs' temporaries are
+    removed and runs under way stopped on the way; a command that keeps something written says
+    what in ``kept``."""
+
+    def __init__(self, signum: int):
+        super().__init__(128 + signum)
+        self.signum, self.kept = signum, None
+
+
 def _interrupted(signum, frame) -> None:
-    """SIGTERM and SIGINT: unwind (the outputs' temporaries are removed on the way) and exit
-    128 + the signal's number with one line."""
-    name = signal.Signals(signum).name
-    print(f"flexlink: interrupted by {name}: nothing written under the requested names", file=sys.stderr)
-    raise SystemExit(128 + signum)
+    """The first SIGTERM or SIGINT: unwind (``Interrupted``); later ones are ignored so that the
+    unwinding (stopping workers, removing temporaries) finishes."""
+    for other in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(other, signal.SIG_IGN)
+    raise Interrupted(signum)
 
 
 def main() -> None:
+    """The command line, with SIGTERM and SIGINT unwinding it: exit 128 + the signal's number
+    and one line saying what was kept."""
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, _interrupted)
-    app()
+    try:
+        app()
+    except Interrupted as stop:
+        print(f"flexlink: interrupted by {signal.Signals(stop.signum).name}: "
+              f"{stop.kept or 'nothing written under the requested names'}", file=sys.stderr)
+        sys.exit(stop.code)
 
 
 if __name__ == "__main__":

@@ -316,10 +316,10 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
         check_display("spawn")
     if connect is not None:
         check_listening(connect)
+    bp = blueprint(exp)  # before the stream: a stream dropped before its sink is set warns of lost data
     stream = rr.RecordingStream("flexlink")
     stream.set_log_time_enabled(False)
     sink = str(save) if save is not None else "spawn" if spawn else connect
-    bp = blueprint(exp)
     try:
         if save is not None:
             stream.save(save, default_blueprint=bp)

@@ -253,21 +253,44 @@ class Sweep:
 
     def points(self) -> Iterator[Run]:
         """Every point, in index order: each case across the grid and the samples."""
-        spec = self.spec
+        for k in range(len(self.cases)):
+            yield from self._points(k)
+
+    def _points(self, k: int) -> Iterator[Run]:
+        spec, case = self.spec, self.cases[k]
         metrics, names = tuple(spec.metrics), tuple(spec.metric_names)
         tables = json.dumps([m if isinstance(m, str) else m.model_dump(mode="json") for m in metrics], sort_keys=True)
-        index = 0
-        for case in self.cases:
-            for grid in itertools.product(*(values for _, values in self.axes)):
-                for sample in self.samples:
-                    params = dict(zip((k for k, _ in self.axes), grid)) | sample
-                    overrides = (*case.overrides, *(f"{k}={toml_value(v)}" for k, v in params.items()))
-                    identity = {"scenario": case.digest, "overrides": overrides, "duration": case.duration,
-                                "seed": case.seed, "metrics": tables, "code": code_version()}
-                    run_id = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:20]
-                    yield Run(index, run_id, case.variant, case.written, str(case.path), overrides,
-                              {k: _column_value(v) for k, v in params.items()}, case.duration, case.seed, metrics, names)
-                    index += 1
+        index = k * (self.size // len(self.cases))
+        for grid in itertools.product(*(values for _, values in self.axes)):
+            for sample in self.samples:
+                params = dict(zip((k for k, _ in self.axes), grid)) | sample
+                overrides = (*case.overrides, *(f"{k}={toml_value(v)}" for k, v in params.items()))
+                identity = {"scenario": case.digest, "overrides": overrides, "duration": case.duration,
+                            "seed": case.seed, "metrics": tables, "code": code_version()}
+                run_id = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:20]
+                yield Run(index, run_id, case.variant, case.written, str(case.path), overrides,
+                          {k: _column_value(v) for k, v in params.items()}, case.duration, case.seed, metrics, names)
+                index += 1
+
+    def estimate_s(self, workers: int) -> float:
+        """The sweep's estimated wall time [s] on ``workers`` processes: per case, building its
+        first point's rig and timing its loop (``budget.estimate``), times the case's points,
+        shared among the workers (metrics and process start not counted)."""
+        from flexlink import budget
+        from flexlink.loop import Experiment
+
+        total = 0.0
+        for k in range(len(self.cases)):
+            first = next(self._points(k))
+            start = time.perf_counter()
+            try:
+                exp = Experiment.from_file(first.path, list(first.overrides))
+            except (ScenarioError, ValueError):  # an invalid point is a row of its own, quickly
+                continue
+            built = time.perf_counter() - start
+            duration = exp.scenario.simulation.duration if first.duration is None else first.duration
+            total += (built + budget.estimate(exp, duration).wall_s) * (self.size // len(self.cases))
+        return total / workers
 
     @property
     def runs(self) -> list[Run]:
@@ -684,6 +707,9 @@ def plot(rows: list[dict], metric: str, param: str, by: str | None, out: Path, t
             fig.savefig(tmp, dpi=120, format=out.suffix.lstrip(".") or "png")
     finally:
         plt.close(fig)
+
+
+WALL_LIMIT_S = 3600.0  # a sweep estimated beyond this is refused unless forced (``flexlink sweep --force``)
 
 
 def backend_for(workers: int | None, dask: str | None) -> Callable[[Iterable[Run]], Iterator[dict]]:
