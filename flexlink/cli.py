@@ -157,16 +157,15 @@ def export(path: ScenarioArg,
     print(f"wrote {output}")
 
 
-def distinct_outputs(outputs: dict[str, Path | None]) -> None:
-    """A one-line error when two outputs of one command (option -> path; None: not given) are
-    the same file: the second write would replace the first."""
+def distinct_outputs(outputs: dict[str, Path | None] | list[tuple[str, Path | None]]) -> None:
+    """A one-line error when two outputs of one command (what writes it, its path; None: not
+    given) are the same file: the second write would replace the first."""
     seen: dict[Path, str] = {}
-    for option, path in outputs.items():
-        if path is None:
-            continue
-        same = seen.setdefault(path.resolve(), option)
-        if same != option:
-            fail(f"{same} and {option}: both write {path}; give each its own file")
+    for what, path in outputs.items() if isinstance(outputs, dict) else outputs:
+        if path is not None and path.resolve() in seen:
+            fail(f"{seen[path.resolve()]} and {what}: both write {path}; give each its own file")
+        if path is not None:
+            seen[path.resolve()] = what
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -538,6 +537,7 @@ def identify(path: ScenarioArg,
         fail(f"--design {design}: the one design is lqg")
     if (design is None) != (controller is None):
         fail("--design and -o go together")
+    distinct_outputs({"--plot": plot, "-o": controller})
     exp = _experiment(path, set_)
     result = exp.run(duration)
     words = {"actuator": "--input", "channel": "--output"}
@@ -756,6 +756,11 @@ def compare_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML
     if plot is not None and len(paths) > 1:
         fail("--plot: one reproduction file at a time")
     loaded = [_checked(path, lambda path=path: reproduction.load(path)) for path in paths]
+    if save is not None:  # each run's recording and each comparison go into --save
+        distinct_outputs([("--plot", plot)] + [
+            (f"--save (the {what} of {path})", save / name) for path, one in zip(paths, loaded)
+            for what, name in [("comparison", f"{one.reproduction.name}.json"),
+                               *((f"run {run}", f"{run}.rrd") for run in one.reproduction.runs)]])
     if save is not None:
         if save.exists() and not save.is_dir():
             fail(f"--save {save}: not a folder")
@@ -919,6 +924,7 @@ def calibrate(path: ScenarioArg,
     model's modes) and write the calibrated rig with the fit's record in its comments."""
     from flexlink import calibration
 
+    distinct_outputs({"-o": output, "--plot": plot})
     fit = _checked(target, lambda: calibration.calibrate(path, target))
     text = calibration.overlay(fit, path, target, output, output.stem)
     if plot is not None:

@@ -70,13 +70,13 @@ def alive(seen) -> list[str]:
     return out
 
 
-def killed_leaves_nothing(args, cwd, processes: int) -> None:
-    """SIGKILL of ``flexlink ARGS`` once ``processes`` processes run under it (a pool: the
-    resource tracker, the forkserver, the workers) leaves none of them 10 s later."""
+def killed_leaves_nothing(args, cwd, processes: int, settle: float = 1.0) -> None:
+    """SIGKILL of ``flexlink ARGS`` ``settle`` s after ``processes`` processes run under it (a
+    pool: the resource tracker, the forkserver, the workers) leaves none of them 10 s later."""
     with started(args, cwd) as (proc, tree, seen):
         wait_for(lambda: descendants(tree, seen) >= processes or proc.poll() is not None, what="the workers")
+        time.sleep(settle)
         assert proc.poll() is None, proc.communicate()
-        time.sleep(1.0)
         descendants(tree, seen)
         proc.kill()
         proc.wait()
@@ -141,13 +141,7 @@ def test_a_viewer_that_never_answers_neither_hangs_run_nor_leaves_a_process(tmp_
             assert proc.returncode == 143, err
             assert "flexlink: interrupted by SIGTERM: nothing written under the requested names" in err
         assert os.listdir(tmp_path) == []
-        with started(args, tmp_path) as (proc, tree, seen):
-            time.sleep(5.0)
-            descendants(tree, seen)
-            proc.kill()
-            proc.wait()
-            time.sleep(10.0)
-            assert alive(seen) == []
+        killed_leaves_nothing(args, tmp_path, 0, settle=5.0)
 
 
 BIG = f"""
@@ -213,3 +207,19 @@ def test_sigint_in_compare_save_starts_no_run_and_says_which_recordings_it_kept(
             "no comparison written"], err
         time.sleep(3.0)
         assert alive(seen) == [] and os.listdir(save) == ["quick.rrd"]
+
+
+def test_outputs_of_one_command_may_not_be_one_file(tmp_path):
+    """compare --plot into a recording --save writes, and the same reproduction twice into one
+    --save folder (its comparison JSON): one line before any run, nothing written."""
+    from typer.testing import CliRunner
+
+    from flexlink import cli
+
+    rep = ROOT / "reproductions" / "seed004.toml"
+    for args, named in ((["--plot", tmp_path / "out" / "pd.rrd"], "--plot and --save (the run pd of "),
+                        ([rep], "--save (the comparison of ")):
+        out = CliRunner().invoke(cli.app, ["compare", str(rep), *map(str, args), "--save", str(tmp_path / "out")])
+        (line,) = out.stderr.splitlines()
+        assert out.exit_code == 2 and line.startswith(f"flexlink: error: {named}") and "both write" in line
+    assert list(tmp_path.rglob("*")) == []
