@@ -963,10 +963,25 @@ def main() -> None:
         signal.signal(signum, _interrupted)
     try:
         app()
-    except Interrupted as stop:
+    except BaseException as exc:
+        stop = _interruption(exc)
+        if stop is None:
+            raise
         print(f"flexlink: interrupted by {signal.Signals(stop.signum).name}: "
               f"{stop.kept or 'nothing written under the requested names'}", file=sys.stderr)
         sys.exit(stop.code)
+
+
+def _interruption(exc: BaseException | None) -> Interrupted | None:
+    """The ``Interrupted`` that ``exc`` is or comes from: a library may turn the signal's
+    exception into one of its own (an extension module checking for signals)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, Interrupted):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 if __name__ == "__main__":

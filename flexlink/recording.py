@@ -29,6 +29,7 @@ import os
 import shutil
 import socket
 import sys
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 from urllib.parse import urlsplit
@@ -51,6 +52,7 @@ LINE_RADIUS = rr.Radius.ui_points(3.0)
 LINK_COLOR = (191, 153, 77)  # the chain's geom colour
 CONNECT_TIMEOUT_S = 3.0  # a running viewer answers a TCP connect at once
 FLUSH_TIMEOUT_S = 10.0  # rerun's flush waits forever for a viewer that never connects (rerun issue #12620)
+DISCONNECT_TIMEOUT_S = 8.0  # rerun's own last connection attempt on disconnect takes 5 s
 G = mujoco.mjtGeom
 
 
@@ -331,7 +333,7 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
         else:
             stream.connect_grpc(connect, default_blueprint=bp)
     except (RuntimeError, ValueError, OSError) as exc:
-        stream.disconnect()
+        _disconnect(stream, save is None)
         raise RecordingError(f"{sink}: cannot open the recording: {exc}") from None
     stream.send_recording_name(exp.scenario.name)
     try:
@@ -344,4 +346,19 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
                 raise RecordingError(message) from None
             lost.append(message)
     finally:
+        _disconnect(stream, save is None)
+
+
+def _disconnect(stream: rr.RecordingStream, network: bool) -> None:
+    """Close the stream's sink. A viewer that accepted the connection and then fell silent
+    makes rerun's disconnect, and its exit handler, wait forever: a network sink is closed in a
+    daemon thread given DISCONNECT_TIMEOUT_S, after which the stream is abandoned (what it had
+    not sent is lost) and rerun's exit handler unregistered, so that the process can end."""
+    if not network:
         stream.disconnect()
+        return
+    closing = threading.Thread(target=stream.disconnect, name="rerun-disconnect", daemon=True)
+    closing.start()
+    closing.join(DISCONNECT_TIMEOUT_S)
+    if closing.is_alive():
+        rr.unregister_shutdown()

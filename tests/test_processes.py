@@ -129,9 +129,14 @@ def test_connect_to_nothing_listening_is_one_line_at_once(tmp_path):
 
 
 def test_a_viewer_that_never_answers_neither_hangs_run_nor_leaves_a_process(tmp_path):
-    """SIGTERM mid-run to a silent viewer unwinds (rerun's flush is bounded), writes nothing;
-    SIGKILL of another leaves no process of ours."""
+    """A viewer that accepts and falls silent: rerun's flush, disconnect and exit handler would
+    wait forever. The run ends with the metrics and a warning; SIGTERM mid-run unwinds and writes
+    nothing; SIGKILL leaves no process of ours."""
     with listener() as url:
+        out = subprocess.run([FLEXLINK, "run", str(CLAMPED), "--duration", "0.3", "--connect", url], capture_output=True,
+                             text=True, timeout=120, cwd=tmp_path)
+        assert out.returncode == 0, out.stderr
+        assert f"flexlink: warning: {url}: cannot send the recording: " in out.stderr
         args = ["run", PD, "--duration", "60", "--connect", url, "--metrics", "m.json"]
         with started(args, tmp_path) as (proc, tree, seen):
             time.sleep(8.0)  # under way
