@@ -433,8 +433,9 @@ def in_processes(work: Callable[[Item], Any], items: Iterable[Item], workers: in
             for item in itertools.islice(pending, max(0, 2 * workers - len(running))):
                 try:
                     running[pool.submit(_stoppable, work, item)] = item
-                except BrokenProcessPool as exc:  # a worker died under an earlier item
-                    yield item, WorkerDied(f"worker process died: {exc}")
+                except BrokenProcessPool as exc:  # a worker died under an earlier item: so do the rest
+                    for lost in itertools.chain([item], pending):
+                        yield lost, WorkerDied(f"worker process died: {exc}")
             if not running:
                 break
             done, _ = wait(running, return_when=FIRST_COMPLETED)
