@@ -228,3 +228,12 @@ def test_outputs_of_one_command_may_not_be_one_file(tmp_path):
         (line,) = out.stderr.splitlines()
         assert out.exit_code == 2 and line.startswith(f"flexlink: error: {named}") and "both write" in line
     assert list(tmp_path.rglob("*")) == []
+
+
+def test_after_a_worker_dies_every_item_comes_back():
+    """The pool takes items a few ahead of its workers: those not yet submitted when the pool
+    broke come back as ``WorkerDied`` too, none silently dropped (``os._exit``: a crash in MuJoCo)."""
+    from flexlink import evaluation
+
+    got = list(evaluation.in_processes(os._exit, [3] * 6, 1))
+    assert len(got) == 6 and all(isinstance(done, evaluation.WorkerDied) for _, done in got)
