@@ -157,6 +157,17 @@ def export(path: ScenarioArg,
     print(f"wrote {output}")
 
 
+def distinct_outputs(outputs: dict[str, Path | None] | list[tuple[str, Path | None]]) -> None:
+    """A one-line error when two outputs of one command (what writes it, its path; None: not
+    given) are the same file: the second write would replace the first."""
+    seen: dict[Path, str] = {}
+    for what, path in outputs.items() if isinstance(outputs, dict) else outputs:
+        if path is not None and path.resolve() in seen:
+            fail(f"{seen[path.resolve()]} and {what}: both write {path}; give each its own file")
+        if path is not None:
+            seen[path.resolve()] = what
+
+
 def write_atomic(path: Path, text: str) -> None:
     """``files.write_atomic``, a failure turned into a one-line error."""
     try:
@@ -256,20 +267,25 @@ ConnectOpt = Annotated[Optional[str], typer.Option(
     "--connect", help="Stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")]
 DurationOpt = Annotated[Optional[float], typer.Option("--duration", help="Seconds (default: the scenario's).")]
 MetricsOpt = Annotated[Optional[Path], typer.Option(
-    "--metrics", help="Metrics JSON (default: <stem>.metrics.json beside the recording, else metrics.json here).")]
+    "--metrics", help="Metrics JSON (default: <stem>.metrics.json beside the recording; without --save, none).")]
 
 
 @dataclass
 class _RunOutputs:
     """Where a run's outputs go: ``watch(exp)`` opens its recorder and progress bar, ``json``
-    is the metrics' temporary, ``lost`` collects viewers that failed after the run."""
+    is the metrics' temporary (None: no metrics file), ``lost`` collects viewers that failed
+    after the run."""
 
     watch: object
-    json: Path
-    metrics: Path
+    json: Path | None
+    metrics: Path | None
     save: Path | None
     lost: list[str]
     shown: list[str]  # warnings printed before the run
+
+    def write_metrics(self, report: dict) -> None:
+        if self.json is not None:
+            self.json.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
 
 
 @contextmanager
@@ -286,7 +302,15 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
         fail(f"--save {save}: a recording is a .rrd file")
     if metrics_out is not None and metrics_out.suffix != ".json":
         fail(f"--metrics {metrics_out}: the metrics are a .json file")
-    metrics_out = metrics_out or (save.with_suffix(".metrics.json") if save else Path("metrics.json"))
+    metrics_out = metrics_out or (save.with_suffix(".metrics.json") if save else None)
+    distinct_outputs({"--save": save, "--metrics": metrics_out})
+    if connect is not None:  # before the run: rerun's client would retry in the background
+        from flexlink import recording
+
+        try:
+            recording.check_listening(connect)
+        except recording.RecordingError as exc:
+            fail(f"--connect {in_option_words(str(exc), RUN_WORDS)}")
     lost: list[str] = []  # a viewer that failed after the run
     warned: list[str] = []
     with ExitStack() as stack:
@@ -299,7 +323,7 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
             except OSError as exc:
                 fail(f"{out}: cannot create its folder: {exc.strerror}")
         rrd_tmp = stack.enter_context(atomic_output(save)) if save else None
-        json_tmp = stack.enter_context(atomic_output(metrics_out))
+        json_tmp = stack.enter_context(atomic_output(metrics_out)) if metrics_out else None
 
         @contextmanager
         def watch(exp):
@@ -334,8 +358,10 @@ def _report_run(path: Path, record, outputs: _RunOutputs) -> None:
         _print_metrics(rows)
     else:
         print("no metrics: the scenario has no link sensors, actuators, step references or [paper] figures")
-    save = outputs.save
-    print(f"wrote {outputs.metrics}" + (f" and {save} ({save.stat().st_size / 1e3:.0f} kB)" if save else ""))
+    written = [str(outputs.metrics)] if outputs.metrics else []
+    if outputs.save:
+        written.append(f"{outputs.save} ({outputs.save.stat().st_size / 1e3:.0f} kB)")
+    print(f"wrote {' and '.join(written)}" if written else "wrote no file (keep the metrics with --metrics FILE.json)")
 
 
 def _units(exp) -> dict[str, str]:
@@ -351,7 +377,8 @@ def run(path: ScenarioArg, save: SaveOpt = None, spawn: SpawnOpt = False, connec
         force: Annotated[bool, typer.Option(
             "--force", help="Run even if the estimated wall time is beyond the limit (10 min).")] = False,
         set_: SetOpt = None) -> None:
-    """Run a scenario headless (or streamed to rerun), print its metrics and write them as JSON.
+    """Run a scenario headless (or streamed to rerun) and print its metrics; --metrics (or --save)
+    writes them as JSON, without either nothing is written.
     Exit status: 0 done, 2 bad input, 3 the simulation diverged, 130/143 interrupted."""
     from flexlink import budget
     from flexlink.runner import run_one
@@ -361,7 +388,7 @@ def run(path: ScenarioArg, save: SaveOpt = None, spawn: SpawnOpt = False, connec
                          wall_limit_s=None if force else budget.WALL_LIMIT_S)
         if not record.ok:
             fail(in_option_words(record.error, RUN_WORDS), 3 if record.status == "diverged" else 2)
-        outputs.json.write_text(json.dumps(record.report(), indent=2, allow_nan=False) + "\n")
+        outputs.write_metrics(record.report())
     _report_run(path, record, outputs)
 
 
@@ -558,6 +585,7 @@ def identify(path: ScenarioArg,
         fail("--design and -o go together")
     checked_output("-o", controller, (".npz",))
     checked_output("--plot", plot, FIGURE)
+    distinct_outputs({"--plot": plot, "-o": controller})
     exp = _experiment(path, set_)
     words = {"actuator": "--input", "channel": "--output", "na": "--na",
              "duration": "simulation.duration" if duration is None else "--duration"}
@@ -733,8 +761,13 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
               "--dask", help="Run on dask.distributed: 'local' (a LocalCluster) or a scheduler address.")] = None,
           retry_failed: Annotated[bool, typer.Option("--retry-failed", help="Rerun the rows that failed.")] = False,
           plot: Annotated[Optional[str], typer.Option("--plot", help="Plot METRIC:PARAM from the results table.")] = None,
-          by: Annotated[Optional[str], typer.Option("--by", help="With --plot: one line per value of this column.")] = None) -> None:
-    """Run a parameter sweep of a scenario into a Parquet table (resumable), or plot one."""
+          by: Annotated[Optional[str], typer.Option("--by", help="With --plot: one line per value of this column.")] = None,
+          force: Annotated[bool, typer.Option(
+              "--force", help="Run even if the estimated wall time is beyond the limit (1 h).")] = False) -> None:
+    """Run a parameter sweep of a scenario into a Parquet table (resumable), or plot one. The
+    number of runs and the estimated wall time are printed first; rows are written as they finish.
+    Exit status: 0 done, 2 bad input, 130/143 interrupted (the finished rows are kept)."""
+    from flexlink import budget
     from flexlink import sweep as sweep_mod
 
     with _failing_on(ScenarioError), _failing_on(OSError):
@@ -747,13 +780,31 @@ def sweep(path: Annotated[Path, typer.Argument(help="Sweep TOML file (or, with -
         out = output or Path(f"{path.stem}.parquet")
         checked_output("-o", out, (".parquet",))
         sweep_mod.check(spec)
+        n = workers or os.cpu_count() or 1
+        wall = spec.estimate_s(n)
+        shape = f" ({spec.shape()})" if " x " in spec.shape() else ""
+        size = f"{spec.size} runs{shape}, about {budget.wall_text(wall)} on {n} workers here"
+        if wall > sweep_mod.WALL_LIMIT_S and not force:
+            fail(f"{path}: {size}: beyond the limit of {budget.wall_text(sweep_mod.WALL_LIMIT_S)}; give --force to run it")
+        print(f"{size}{' (rows already in the table are kept)' if out.exists() else ''}", flush=True)
+        done = 0
         try:
             with _sweep_progress() as (on_start, on_row):
+                def counted(row):
+                    nonlocal done
+                    done += 1
+                    if on_row is not None:
+                        on_row(row)
+
                 outcome = sweep_mod.run_sweep(spec, out, sweep_mod.backend_for(workers, dask), retry_failed,
-                                              on_start, on_row)
-        except KeyboardInterrupt:
-            print(f"flexlink: interrupted: {out} holds the finished runs; run again to complete it", file=sys.stderr)
-            raise typer.Exit(130) from None
+                                              on_start, counted)
+        except Interrupted as stop:
+            if out.exists():
+                import pyarrow.parquet as pq
+
+                held = pq.ParquetFile(out).metadata.num_rows
+                stop.kept = f"{out} holds {held} finished runs ({done} of them run now); run again to complete it"
+            raise
     print(f"{outcome.done} runs done, {outcome.reused} already in the table, {outcome.failed} failed"
           + (f", {outcome.dropped} rows of other points or code versions dropped" if outcome.dropped else "")
           + f"; wrote {out}")
@@ -818,18 +869,28 @@ def compare_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML
     if plot is not None and len(paths) > 1:
         fail("--plot: one reproduction file at a time")
     checked_output("--plot", plot, FIGURE)
+    loaded = [_checked(path, lambda path=path: reproduction.load(path)) for path in paths]
+    if save is not None:  # each run's recording and each comparison go into --save
+        distinct_outputs([("--plot", plot)] + [
+            (f"--save (the {what} of {path})", save / name) for path, one in zip(paths, loaded)
+            for what, name in [("comparison", f"{one.reproduction.name}.json"),
+                               *((f"run {run}", f"{run}.rrd") for run in one.reproduction.runs)]])
     if save is not None:
         if save.exists() and not save.is_dir():
             fail(f"--save {save}: not a folder")
         with _failing_on(OSError):
             save.mkdir(parents=True, exist_ok=True)
             files.check_writable(save / "comparison.json")
-    loaded = [_checked(path, lambda path=path: reproduction.load(path)) for path in paths]
     for path, one in zip(paths, loaded):  # every file checked before the first run
         _checked(path, lambda: compare.check(one))
     reports, failed = [], 0
+    started = time.time()
     for path, one in zip(paths, loaded):
-        result = _checked(path, lambda: compare.compare(one, save, sensitivity=sensitivity, checked=True))
+        try:
+            result = _checked(path, lambda: compare.compare(one, save, sensitivity=sensitivity, checked=True))
+        except Interrupted as stop:  # the runs under way were stopped, none started after the signal
+            stop.kept = _kept_recordings(save, loaded, started)
+            raise
         report = result.to_json()
         if plot is not None:
             with atomic_output(plot) as tmp:
@@ -844,6 +905,16 @@ def compare_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML
         print(json.dumps(reports[0] if len(reports) == 1 else {"reproductions": reports}, indent=2, allow_nan=False))
     if strict and failed:
         raise typer.Exit(1)
+
+
+def _kept_recordings(save: Path | None, loaded, since: float) -> str | None:
+    """What an interrupted ``compare --save`` leaves: the recordings its runs finished."""
+    if save is None:
+        return None
+    names = [f"{name}.rrd" for one in loaded for name in one.reproduction.runs]
+    kept = [n for n in names if (save / n).is_file() and (save / n).stat().st_mtime >= since]
+    return (f"kept the recordings of the finished runs in {save}: {', '.join(kept)}; no comparison written"
+            if kept else None)
 
 
 def _print_comparison(report: dict) -> None:
@@ -959,7 +1030,7 @@ def serve(path: ScenarioArg,
                            metrics=values, paper=scenario.paper, result=result,
                            warnings=metrics.resolution_warnings(exp, duration))
         report = {**record.report(), "serve": remote.summary(server, outcome, duration)}
-        outputs.json.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n")
+        outputs.write_metrics(report)
     _report_run(path, record, outputs)
     late = report["serve"]["lateness_s"]
     print(f"served {outcome.instants} instants, {outcome.missed} missed deadlines"
@@ -979,6 +1050,7 @@ def calibrate(path: ScenarioArg,
     model's modes) and write the calibrated rig with the fit's record in its comments."""
     from flexlink import calibration
 
+    distinct_outputs({"-o": output, "--plot": plot})
     fit = _checked(target, lambda: calibration.calibrate(path, target))
     text = calibration.overlay(fit, path, target, output, output.stem)
     if plot is not None:
@@ -992,21 +1064,53 @@ def calibrate(path: ScenarioArg,
     print(f"wrote {output}")
 
 
+class Interrupted(SystemExit):
+    """SIGTERM or SIGINT (``_interrupted``), unwinding the command: the outputs' temporaries are
+    removed and runs under way stopped on the way; a command that keeps something written says
+    what in ``kept``."""
+
+    def __init__(self, signum: int):
+        super().__init__(128 + signum)
+        self.signum, self.kept = signum, None
+
+
 def _interrupted(signum, frame) -> None:
-    """SIGTERM and SIGINT: unwind (the outputs' temporaries are removed on the way) and exit
-    128 + the signal's number with one line."""
-    name = signal.Signals(signum).name
-    print(f"flexlink: interrupted by {name}: nothing written under the requested names", file=sys.stderr)
-    raise SystemExit(128 + signum)
+    """The first SIGTERM or SIGINT: unwind (``Interrupted``); later ones are ignored so that the
+    unwinding (stopping workers, removing temporaries) finishes."""
+    for other in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(other, signal.SIG_IGN)
+    raise Interrupted(signum)
 
 
 def main() -> None:
+    """The command line, with SIGTERM and SIGINT unwinding it: exit 128 + the signal's number
+    and one line saying what was kept."""
     # the command line never renders through MuJoCo's OpenGL (rerun draws): skip loading GLFW
     # when mujoco is imported (0.1 s of every start-up); a user's MUJOCO_GL is kept
     os.environ.setdefault("MUJOCO_GL", "disable")
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, _interrupted)
-    app()
+    try:
+        app()
+    except BaseException as exc:
+        stop = _interruption(exc)
+        if stop is None:
+            raise
+        print(f"flexlink: interrupted by {signal.Signals(stop.signum).name}: "
+              f"{stop.kept or 'nothing written under the requested names'}", file=sys.stderr)
+        sys.exit(stop.code)
+
+
+def _interruption(exc: BaseException | None) -> Interrupted | None:
+    """The ``Interrupted`` that ``exc`` is or comes from: a library may turn the signal's
+    exception into one of its own (an extension module checking for signals)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, Interrupted):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 if __name__ == "__main__":

@@ -31,9 +31,12 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import socket
 import sys
+import threading
 from contextlib import contextmanager
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import mujoco
 import numpy as np
@@ -59,6 +62,9 @@ LEGEND_MAX = 4  # a panel with more series hides its legend (the names show on h
 GRID_COLUMNS = 3  # time-series panels per row at most
 HUB_COLOR = (153, 153, 166, 160)  # the rigid hub a link is clamped to, translucent over the model's own geoms
 HUB_THICKNESS = 0.2  # of its radius
+CONNECT_TIMEOUT_S = 3.0  # a running viewer answers a TCP connect at once
+FLUSH_TIMEOUT_S = 10.0  # rerun's flush waits forever for a viewer that never connects (rerun issue #12620)
+DISCONNECT_TIMEOUT_S = 8.0  # rerun's own last connection attempt on disconnect takes 5 s
 G = mujoco.mjtGeom
 
 
@@ -86,6 +92,25 @@ def check_display(who: str) -> None:
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise RecordingError(f"{who}: no display for the viewer (DISPLAY and WAYLAND_DISPLAY are unset): save the "
                              "recording to a file and open it where there is a screen, or run under xvfb-run")
+
+
+def check_listening(url: str) -> None:
+    """Raise ``RecordingError`` (one line naming ``url``) unless something accepts a TCP
+    connection at the viewer address of ``url`` (``rerun+http://host:port/proxy``) within
+    CONNECT_TIMEOUT_S: rerun's own client retries in the background and its flush blocks."""
+    parts = urlsplit(url)
+    try:
+        port = parts.port or (443 if parts.scheme.endswith("https") else 80)
+    except ValueError as exc:
+        raise RecordingError(f"{url}: not a viewer address ({exc}), e.g. rerun+http://127.0.0.1:9876/proxy") from None
+    if not parts.scheme.startswith("rerun") or not parts.hostname:
+        raise RecordingError(f"{url}: not a viewer address, e.g. rerun+http://127.0.0.1:9876/proxy")
+    try:
+        socket.create_connection((parts.hostname, port), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        reason = "timed out" if isinstance(exc, TimeoutError) else exc.strerror or str(exc)
+        raise RecordingError(f"{url}: no viewer listening at {parts.hostname}:{port} ({reason}): start one "
+                             "with `rerun`, or save the recording to a file") from None
 
 
 def _part(name: str) -> str:
@@ -403,10 +428,12 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
     instead of raising, so that a finished simulation keeps its metrics."""
     if spawn:
         check_display("spawn")
+    if connect is not None:
+        check_listening(connect)
+    bp = blueprint(exp)  # before the stream: a stream dropped before its sink is set warns of lost data
     stream = rr.RecordingStream("flexlink")
     stream.set_log_time_enabled(False)
     sink = str(save) if save is not None else "spawn" if spawn else connect
-    bp = blueprint(exp)
     try:
         if save is not None:
             stream.save(save, default_blueprint=bp)
@@ -418,17 +445,32 @@ def record(exp, *, save: Path | None = None, spawn: bool = False, connect: str |
         else:
             stream.connect_grpc(connect, default_blueprint=bp)
     except (RuntimeError, ValueError, OSError) as exc:
-        stream.disconnect()
+        _disconnect(stream, save is None)
         raise RecordingError(f"{sink}: cannot open the recording: {exc}") from None
     stream.send_recording_name(exp.scenario.name)
     try:
         yield Recorder(exp, stream)
         try:
-            stream.flush()
-        except RuntimeError as exc:  # e.g. no viewer at the gRPC address
+            stream.flush(timeout_sec=FLUSH_TIMEOUT_S if save is None else 1e38)  # a file: as long as it takes
+        except RuntimeError as exc:  # e.g. the viewer went away, or stopped reading
             message = f"{sink}: cannot send the recording: {exc}"
             if save is not None or lost is None:
                 raise RecordingError(message) from None
             lost.append(message)
     finally:
+        _disconnect(stream, save is None)
+
+
+def _disconnect(stream: rr.RecordingStream, network: bool) -> None:
+    """Close the stream's sink. A viewer that accepted the connection and then fell silent
+    makes rerun's disconnect, and its exit handler, wait forever: a network sink is closed in a
+    daemon thread given DISCONNECT_TIMEOUT_S, after which the stream is abandoned (what it had
+    not sent is lost) and rerun's exit handler unregistered, so that the process can end."""
+    if not network:
         stream.disconnect()
+        return
+    closing = threading.Thread(target=stream.disconnect, name="rerun-disconnect", daemon=True)
+    closing.start()
+    closing.join(DISCONNECT_TIMEOUT_S)
+    if closing.is_alive():
+        rr.unregister_shutdown()

@@ -76,7 +76,10 @@ def test_sweep_figure_labels_metric_and_parameter_with_units(figures, tmp_path):
     param = "controllers.hub_pd.reference.cutoff_hz"
     rows = [{"index": i, "status": "ok", "variant": "zvdd", param: x, metric: 10.0 * x} for i, x in enumerate((1.0, 2.0))]
     table = tmp_path / "s.parquet"
-    sweep.write_table(table, rows, ["index", "status", "variant", param, metric], units)
+    written = sweep.Table(table, sweep.rows_table([], ["index", "status", "variant", param, metric]), units)
+    for r in rows:
+        written.add(r)
+    written.write()
     assert sweep.table_units(table) == units and sweep.read_table(table) == rows
     sweep.plot(sweep.read_table(table), metric, param, None, tmp_path / "s.png", units=sweep.table_units(table))
     (ax,) = figures[0].axes
