@@ -228,8 +228,9 @@ def test_an_interrupted_sweep_reruns_only_the_missing_rows(tmp_path, tiny_rows):
 
 
 def test_a_sweep_interrupted_by_ctrl_c_keeps_its_rows_and_a_rerun_runs_only_the_rest(tmp_path):
-    kp = ", ".join(f"{1.0 + 0.1 * k:.1f}" for k in range(8))
-    write(tmp_path, TINY.replace("[1.0, 2.0]", f"[{kp}]").replace("[10, 1]", "[10]"), "s.toml")
+    n = 30  # 0.3 s runs on one reused rig: seconds in all, so the signal lands mid-sweep
+    kp = ", ".join(f"{1.0 + 0.1 * k:.1f}" for k in range(n))
+    write(tmp_path, TINY.replace("[1.0, 2.0]", f"[{kp}]").replace("[10, 1]", "[10]").replace("0.02", "0.3"), "s.toml")
     flexlink = [str(Path(sys.executable).with_name("flexlink")), "sweep", "s.toml", "--workers", "1"]
     proc = subprocess.Popen(flexlink, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     table = tmp_path / "s.parquet"
@@ -240,11 +241,11 @@ def test_a_sweep_interrupted_by_ctrl_c_keeps_its_rows_and_a_rerun_runs_only_the_
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in err
     kept = len(pq.read_table(table))
-    assert 2 <= kept < 8
+    assert 2 <= kept < n
     done = subprocess.run(flexlink, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert f"{8 - kept} runs done, {kept} already in the table, 0 failed" in done.stdout
-    assert [r["index"] for r in pq.read_table(table).to_pylist()] == list(range(8))
+    assert f"{n - kept} runs done, {kept} already in the table, 0 failed" in done.stdout
+    assert [r["index"] for r in pq.read_table(table).to_pylist()] == list(range(n))
 
 
 def test_the_process_pool_and_a_dask_local_cluster_give_the_same_rows(tmp_path, tiny_rows):
