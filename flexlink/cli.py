@@ -303,7 +303,6 @@ def _run_outputs(save: Path | None, spawn: bool, connect: str | None, metrics_ou
     if metrics_out is not None and metrics_out.suffix != ".json":
         fail(f"--metrics {metrics_out}: the metrics are a .json file")
     metrics_out = metrics_out or (save.with_suffix(".metrics.json") if save else None)
-    distinct_outputs({"--save": save, "--metrics": metrics_out})
     if connect is not None:  # before the run: rerun's client would retry in the background
         from flexlink import recording
 
@@ -585,7 +584,6 @@ def identify(path: ScenarioArg,
         fail("--design and -o go together")
     checked_output("-o", controller, (".npz",))
     checked_output("--plot", plot, FIGURE)
-    distinct_outputs({"--plot": plot, "-o": controller})
     exp = _experiment(path, set_)
     words = {"actuator": "--input", "channel": "--output", "na": "--na",
              "duration": "simulation.duration" if duration is None else "--duration"}
@@ -871,11 +869,10 @@ def compare_(paths: Annotated[list[Path], typer.Argument(help="Reproduction TOML
     checked_output("--plot", plot, FIGURE)
     loaded = [_checked(path, lambda path=path: reproduction.load(path)) for path in paths]
     if save is not None:  # each run's recording and each comparison go into --save
-        distinct_outputs([("--plot", plot)] + [
+        distinct_outputs([
             (f"--save (the {what} of {path})", save / name) for path, one in zip(paths, loaded)
             for what, name in [("comparison", f"{one.reproduction.name}.json"),
                                *((f"run {run}", f"{run}.rrd") for run in one.reproduction.runs)]])
-    if save is not None:
         if save.exists() and not save.is_dir():
             fail(f"--save {save}: not a folder")
         with _failing_on(OSError):

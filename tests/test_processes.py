@@ -150,9 +150,9 @@ def test_a_viewer_that_never_answers_neither_hangs_run_nor_leaves_a_process(tmp_
 
 
 BIG = f"""
-scenario = "{CLAMPED}"
+scenario = "{PD}"
 duration = 0.01
-metrics = ["vibration.tip.rms"]
+metrics = ["vibration.tip_accel.y.rms"]
 [parameters]
 "simulation.seed" = {{ start = 0, stop = 999, step = 1 }}
 "links.beam.length" = {{ start = 0.4, stop = 0.6, num = 1000 }}
@@ -215,18 +215,17 @@ def test_sigint_in_compare_save_starts_no_run_and_says_which_recordings_it_kept(
 
 
 def test_outputs_of_one_command_may_not_be_one_file(tmp_path):
-    """compare --plot into a recording --save writes, and the same reproduction twice into one
-    --save folder (its comparison JSON): one line before any run, nothing written."""
+    """The same reproduction twice into one compare --save folder (its comparison JSON): one
+    line before any run, nothing written. (--plot cannot meet --save's files: a figure's suffix
+    is never .json or .rrd, checked first.)"""
     from typer.testing import CliRunner
 
     from flexlink import cli
 
     rep = ROOT / "reproductions" / "seed004.toml"
-    for args, named in ((["--plot", tmp_path / "out" / "pd.rrd"], "--plot and --save (the run pd of "),
-                        ([rep], "--save (the comparison of ")):
-        out = CliRunner().invoke(cli.app, ["compare", str(rep), *map(str, args), "--save", str(tmp_path / "out")])
-        (line,) = out.stderr.splitlines()
-        assert out.exit_code == 2 and line.startswith(f"flexlink: error: {named}") and "both write" in line
+    out = CliRunner().invoke(cli.app, ["compare", str(rep), str(rep), "--save", str(tmp_path / "out")])
+    (line,) = out.stderr.splitlines()
+    assert out.exit_code == 2 and line.startswith("flexlink: error: --save (the comparison of ") and "both write" in line
     assert list(tmp_path.rglob("*")) == []
 
 

@@ -59,7 +59,7 @@ BAD = {
     "output folder is a file": lambda tmp: (["run", SCENARIO, "--save", tmp / "a_file" / "x.rrd"], "a_file/x.rrd", None),
     "not a .rrd": lambda tmp: (["run", SCENARIO, "--save", tmp / "x.txt"], "x.txt", tmp / "x.txt"),
     "two outputs, one file": lambda tmp: (["run", SCENARIO, "--save", tmp / "same.rrd", "--metrics", tmp / "same.rrd"],
-                                          "--save and --metrics: both write", tmp / "same.rrd"),
+                                          "--metrics", tmp / "same.rrd"),  # a .json file: never the .rrd
     "two sinks": lambda tmp: (["run", SCENARIO, "--save", tmp / "x.rrd", "--spawn"], "--spawn", tmp / "x.rrd"),
     "missing recording": lambda tmp: (["view", tmp / "nothere.rrd"], "nothere.rrd", None),
     "missing --dir": lambda tmp: (["list", "--dir", tmp / "nofolder"], "nofolder", None),
