@@ -116,14 +116,14 @@ def flexlink_bare(n, closure, duration):
         mujoco.mj_step(m, d, nstep=steps)
         return time.perf_counter() - start
 
-    row = {"elements": n, "clamp_closure": closure, "dt": dt, "nv": m.nv} | errors(table["model_hz"], table["error_pct"], dt, euler_shift)
+    row = {"elements": n, "clamp_closure": closure, "dt": dt, "nv": m.nv} | errors(table.model_hz, table.error_pct, dt, euler_shift)
     return row, timed
 
 
 def flexlink_experiment(n, duration):
     exp = Experiment.from_file(PD, [f"links.beam.elements={n}"])
     table = mode_table(exp.rig, "beam", 3)
-    row = {"elements": n, "dt": exp.dt, "nv": exp.rig.model.nv} | errors(table["model_hz"], table["error_pct"], exp.dt, euler_shift)
+    row = {"elements": n, "dt": exp.dt, "nv": exp.rig.model.nv} | errors(table.model_hz, table.error_pct, exp.dt, euler_shift)
 
     def timed():
         start = time.perf_counter()

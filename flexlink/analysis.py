@@ -12,6 +12,9 @@ The reference is always the same system as the model, from an independent method
 
 from __future__ import annotations
 
+import json
+from dataclasses import asdict, dataclass
+
 import mujoco
 import numpy as np
 import scipy.linalg
@@ -123,10 +126,41 @@ def _descends(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
     return body == ancestor
 
 
-def mode_table(rig: Rig, name: str, n: int | None = None) -> dict:
-    """First n in-plane bending modes of a link: model vs reference frequency (see the module
-    docstring), % error, and the realised modal damping ratio of the model. More modes than the
-    model has raise ``ModesError``."""
+@dataclass(frozen=True)
+class ModeTable:
+    """A link's first in-plane bending modes: the model's frequency [Hz] and realised modal
+    damping ratio beside the reference (see the module docstring) and the % error between them.
+    ``analytic_hz`` is None where the link has no analytic case."""
+
+    discretization: str
+    elements: int
+    analytic_case: str
+    reference: str
+    model_hz: tuple[float, ...]
+    reference_hz: tuple[float, ...]
+    analytic_hz: tuple[float, ...] | None
+    error_pct: tuple[float, ...]
+    damping_ratio: tuple[float, ...]
+    requested_damping_ratio: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class ModesReport:
+    """Every link's ``ModeTable`` with the integration settings they hold for."""
+
+    scenario: str
+    timestep: float
+    integrator: str
+    links: dict[str, ModeTable]
+
+    def to_json(self) -> str:
+        """The report as indented JSON (what ``flexlink modes --json`` prints)."""
+        return json.dumps(asdict(self), indent=2)
+
+
+def mode_table(rig: Rig, name: str, n: int | None = None) -> ModeTable:
+    """First n in-plane bending modes of a link, model vs reference. More modes than the model
+    has raise ``ModesError``."""
     spec = rig.scenario.links[name]
     n = n or spec.modes
     modes, bending = rig.bending_modes(name)
@@ -145,24 +179,21 @@ def mode_table(rig: Rig, name: str, n: int | None = None) -> dict:
         case = f"none: the link is carried by {len(joints)} free joints ({', '.join(joints)})"
         reference_hz = assembly_modes(rig, name)[:n]
         reference = f"Hermite FE of the assembly about its configuration ({REFERENCE_ELEMENTS} elements)"
-    return {
-        "discretization": spec.discretization,
-        "elements": rig.links[name].elements,
-        "analytic_case": case,
-        "reference": reference,
-        "model_hz": model_hz.tolist(),
-        "reference_hz": reference_hz.tolist(),
-        "analytic_hz": None if analytic_hz is None else analytic_hz.tolist(),
-        "error_pct": (100.0 * (model_hz / reference_hz - 1.0)).tolist(),
-        "damping_ratio": modes.damping_ratio[idx].tolist(),
-        "requested_damping_ratio": list(spec.damping_ratios[:n]),
-    }
+    return ModeTable(
+        discretization=spec.discretization,
+        elements=rig.links[name].elements,
+        analytic_case=case,
+        reference=reference,
+        model_hz=tuple(model_hz.tolist()),
+        reference_hz=tuple(reference_hz.tolist()),
+        analytic_hz=None if analytic_hz is None else tuple(analytic_hz.tolist()),
+        error_pct=tuple((100.0 * (model_hz / reference_hz - 1.0)).tolist()),
+        damping_ratio=tuple(modes.damping_ratio[idx].tolist()),
+        requested_damping_ratio=tuple(spec.damping_ratios[:n]),
+    )
 
 
-def modes_report(rig: Rig, n: int | None = None) -> dict:
-    return {
-        "scenario": rig.scenario.name,
-        "timestep": float(rig.model.opt.timestep),
-        "integrator": rig.integrator,
-        "links": {name: mode_table(rig, name, n) for name in rig.links},
-    }
+def modes_report(rig: Rig, n: int | None = None) -> ModesReport:
+    """Every link's ``mode_table`` (n modes each, or each link's own ``modes``)."""
+    return ModesReport(rig.scenario.name, float(rig.model.opt.timestep), rig.integrator,
+                       {name: mode_table(rig, name, n) for name in rig.links})

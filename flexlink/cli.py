@@ -128,17 +128,17 @@ def modes(path: ScenarioArg, json_out: Annotated[bool, typer.Option("--json", he
     except ModesError as exc:
         fail(f"{path}: {str(exc).replace(f'n = {n}: ', f'--modes {n}: ', 1)}")
     if json_out:
-        print(json.dumps(report, indent=2))
+        print(report.to_json())
         return
     console = Console()
-    console.print(f"[bold]{report['scenario']}[/]  dt = {report['timestep']:g} s, integrator {report['integrator']}")
-    for name, row in report["links"].items():
-        table = Table(title=f"link {name}: {row['discretization']}, {row['elements']} elements; "
-                            f"analytic case: {row['analytic_case']}; reference: {row['reference']}")
+    console.print(f"[bold]{report.scenario}[/]  dt = {report.timestep:g} s, integrator {report.integrator}")
+    for name, row in report.links.items():
+        table = Table(title=f"link {name}: {row.discretization}, {row.elements} elements; "
+                            f"analytic case: {row.analytic_case}; reference: {row.reference}")
         for col in ("mode", "model Hz", "reference Hz", "error %", "zeta model", "zeta requested"):
             table.add_column(col, justify="right")
-        req = row["requested_damping_ratio"]
-        for i, (fm, fr, err, z) in enumerate(zip(row["model_hz"], row["reference_hz"], row["error_pct"], row["damping_ratio"])):
+        req = row.requested_damping_ratio
+        for i, (fm, fr, err, z) in enumerate(zip(row.model_hz, row.reference_hz, row.error_pct, row.damping_ratio)):
             table.add_row(str(i + 1), f"{fm:.4f}", f"{fr:.4f}", f"{err:+.3f}", f"{z:.5f}",
                           f"{req[i]:.5f}" if i < len(req) else "-")
         console.print(table)

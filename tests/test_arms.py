@@ -59,7 +59,7 @@ def test_arm_places_the_link_on_its_mount(scenario, link, joints, discretization
     np.testing.assert_allclose(local, [offset, 0.0, 0.0], atol=1e-12)
     assert r.mount_joints[link] == joints
     table = mode_table(r, link, 2)
-    assert np.all(np.abs(table["error_pct"]) < TOLERANCE_PCT[discretization]), table
+    assert np.all(np.abs(table.error_pct) < TOLERANCE_PCT[discretization]), table
 
 
 @pytest.mark.parametrize("discretization", ["chain", "flex"])
@@ -185,10 +185,10 @@ def test_lsm_one_link_configuration_matches_the_hub_beam_payload_solution():
     r = build("seed002_lsm_one_link_pd_chain")
     table = mode_table(r, "outer", 3)
     paper = [2.02, 9.4, 34.8]  # Table 3, MIT beam
-    for k, (fm, fa, fp) in enumerate(zip(table["model_hz"], table["analytic_hz"], paper), 1):
+    for k, (fm, fa, fp) in enumerate(zip(table.model_hz, table.analytic_hz, paper), 1):
         print(f"mode {k}: model {fm:.3f} Hz, analytic {fa:.3f} Hz, paper {fp} Hz")
     assert r.mount_joints["outer"] == ["elbow"]
-    assert np.all(np.abs(table["error_pct"]) < TOLERANCE_PCT["chain"]), table
+    assert np.all(np.abs(table.error_pct) < TOLERANCE_PCT["chain"]), table
 
 
 # ---- Mohamed 2005: the hub held by the gear friction -------------------------------------------

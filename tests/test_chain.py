@@ -28,7 +28,7 @@ def test_closure_errors_fall_at_least_6x_per_doubling(case):
     per doubling; the clamp closure leaves third order (8x), the interior is fourth order.
     (The largest, because a single mode's error may change sign between two counts.)"""
     scenario, link, overrides = CASES[case]
-    worst = [np.abs(mode_table(build(scenario, *overrides, f"links.{link}.elements={n}"), link, 3)["error_pct"]).max()
+    worst = [np.abs(mode_table(build(scenario, *overrides, f"links.{link}.elements={n}"), link, 3).error_pct).max()
              for n in (10, 20, 40)]
     assert worst[0] >= 6.0 * worst[1] and worst[1] >= 6.0 * worst[2], worst
 
@@ -38,7 +38,7 @@ def test_seven_elements_keep_modes_1_to_3_within_half_a_percent(case):
     """The coarse chain the speed benchmark runs (benchmarks/vs_exudyn.py): the closure's
     gamma_7 was solved on the clamped-pinned beam, none of these cases."""
     scenario, link, overrides = CASES[case]
-    errors = mode_table(build(scenario, *overrides, f"links.{link}.elements=7"), link, 3)["error_pct"]
+    errors = mode_table(build(scenario, *overrides, f"links.{link}.elements=7"), link, 3).error_pct
     assert np.all(np.abs(errors) < 0.5), errors
 
 
@@ -49,21 +49,21 @@ def test_clamp_gamma_makes_the_clamped_pinned_chain_exact_and_grows_with_the_ele
     for n in (4, 7, 12):
         table = mode_table(build("seed004_clamped_chain", 'links.beam.tip={ kind = "pinned" }',
                                  f"links.beam.elements={n}"), "beam", 1)
-        assert abs(table["error_pct"][0]) < 1e-4, (n, table["error_pct"])  # 1e-6: finite-difference linearisation
+        assert abs(table.error_pct[0]) < 1e-4, (n, table.error_pct)  # 1e-6: finite-difference linearisation
     assert np.all(np.diff([clamp_gamma(n) for n in (7, 20, 200, 400)]) > 0)
 
 
 @pytest.mark.parametrize("elements", [6, 10, 20])
 def test_clamp_closure_beats_uniform_hinges_on_every_mode(elements):
     closure, uniform = (np.abs(mode_table(build("seed004_clamped_chain", f"links.beam.elements={elements}", *extra),
-                                          "beam", 3)["error_pct"]) for extra in ((), ("links.beam.clamp_closure=false",)))
+                                          "beam", 3).error_pct) for extra in ((), ("links.beam.clamp_closure=false",)))
     assert np.all(closure < 0.35 * uniform), (closure, uniform)
 
 
 def test_uniform_hinges_keep_a_pinned_root_fourth_order():
     """A pinned root keeps the half piece (its moment vanishes), which converges like the interior."""
     errors = [np.abs(mode_table(build("seed004_clamped_chain", 'links.beam.root={ kind = "pinned" }',
-                                      f"links.beam.elements={n}"), "beam", 3)["error_pct"]) for n in (10, 20)]
+                                      f"links.beam.elements={n}"), "beam", 3).error_pct) for n in (10, 20)]
     assert np.all(errors[0] >= 6.0 * errors[1]), errors
 
 
@@ -117,7 +117,7 @@ def test_three_mode_closure_makes_the_clamped_pinned_chain_exact_on_modes_1_to_3
     for n in (7, 12):
         table = mode_table(build("seed004_clamped_chain", 'links.beam.tip={ kind = "pinned" }', f"links.beam.elements={n}",
                                  "links.beam.clamp_closure_modes=3"), "beam", 3)
-        assert np.all(np.abs(table["error_pct"]) < 1e-4), (n, table["error_pct"])
+        assert np.all(np.abs(table.error_pct) < 1e-4), (n, table.error_pct)
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -127,7 +127,7 @@ def test_three_mode_closure_on_ends_it_was_not_derived_on(case):
     2005 clamped: 0.068 -> 0.0033 %), and is no worse on the light hub, whose error is not the
     clamp's (there mode 5: -0.065 -> -0.039 %)."""
     scenario, link, overrides = CASES[case]
-    one, three = (np.abs(mode_table(build(scenario, *overrides, f"links.{link}.elements=20", *extra), link, 5)["error_pct"]).max()
+    one, three = (np.abs(mode_table(build(scenario, *overrides, f"links.{link}.elements=20", *extra), link, 5).error_pct).max()
                   for extra in ((), (f"links.{link}.clamp_closure_modes=3",)))
     assert three <= (1.0 if case == "light hub, small offset" else 0.25) * one, (one, three)
 

@@ -69,7 +69,7 @@ def test_seed001_poles_match_flexlink_modes_and_the_analytic_beam(seed001, seed0
     poles = np.array(s["poles_hz"])
     zeta = np.array(s["damping"])
     elastic = poles[(poles > 1.0) & (np.abs(zeta) < 0.5)][:3]  # the 58 Hz current loop and the
-    for model_hz, exact_hz, f in zip(table["model_hz"], table["analytic_hz"], elastic):  # PVDF high pass are real
+    for model_hz, exact_hz, f in zip(table.model_hz, table.analytic_hz, elastic):  # PVDF high pass are real
         assert f == pytest.approx(model_hz, rel=1e-3)
         assert f == pytest.approx(exact_hz, rel=1e-3)
     assert zeta[(poles > 1.0) & (np.abs(zeta) < 0.5)][:2] == pytest.approx([0.01, 0.01], rel=1e-3)

@@ -26,22 +26,22 @@ def test_clamped_modes_at_the_default_element_count(testbed, discretization):
     beam = r.links[name].beam
     table = mode_table(r, name, 3)
     textbook = CLAMPED_FREE_BETA_L**2 / (2 * np.pi * beam.length**2) * np.sqrt(beam.EI / beam.mu)
-    assert np.allclose(table["analytic_hz"], textbook, rtol=1e-5)
-    assert np.all(np.abs(table["error_pct"]) < TOLERANCE_PCT[discretization]), table["error_pct"]
+    assert np.allclose(table.analytic_hz, textbook, rtol=1e-5)
+    assert np.all(np.abs(table.error_pct) < TOLERANCE_PCT[discretization]), table.error_pct
 
 
 @pytest.mark.parametrize("discretization", ["chain", "flex"])
 @pytest.mark.parametrize("link", ["free_hub", "locked_hub"])
 def test_lsm_outer_link_with_hub_and_payload_within_one_percent(discretization, link):
     table = mode_table(build(f"seed002_lsm_outer_{discretization}"), link, 3)
-    assert np.all(np.abs(table["error_pct"]) < 1.0), table["error_pct"]
+    assert np.all(np.abs(table.error_pct) < 1.0), table.error_pct
 
 
 @pytest.mark.parametrize("discretization", ["chain", "flex"])
 def test_convergence_is_second_order(discretization):
     """Doubling the element count cuts every mode's error at least 3x (4x for second order)."""
     errors = [np.abs(mode_table(build(f"seed004_clamped_{discretization}", f"links.beam.elements={n}"),
-                                "beam", 3)["error_pct"]) for n in (10, 20, 40)]
+                                "beam", 3).error_pct) for n in (10, 20, 40)]
     assert np.all(errors[0] / errors[1] >= 3.0) and np.all(errors[1] / errors[2] >= 3.0), errors
 
 
@@ -97,8 +97,8 @@ def test_planar_flex_rod_keeps_the_modes_at_a_far_larger_timestep():
     planar = build("seed004_clamped_flex", "links.beam.planar=true")
     assert planar.model.opt.timestep >= 10 * rod.model.opt.timestep
     table = mode_table(planar, "beam", 3)
-    assert np.allclose(table["model_hz"], mode_table(rod, "beam", 3)["model_hz"], rtol=1e-4)
-    assert np.all(np.abs(table["error_pct"]) < TOLERANCE_PCT["flex"])
+    assert np.allclose(table.model_hz, mode_table(rod, "beam", 3).model_hz, rtol=1e-4)
+    assert np.all(np.abs(table.error_pct) < TOLERANCE_PCT["flex"])
     hz, found = decays(planar, "beam", 3)
     for zeta, d in zip(planar.scenario.links["beam"].damping_ratios, found):
         assert abs(d.damping_ratio / zeta - 1) < 0.05, (zeta, d)

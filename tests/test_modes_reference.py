@@ -80,9 +80,9 @@ def test_lsm_two_link_modes_where_the_shoulder_takes_part():
         rig = build("seed002_lsm_two_link_pd_chain", f"arm.elbow_deg={elbow_deg}")
         reference = assembly_modes(rig, "outer")[:3]
         table = mode_table(rig, "outer", 3)
-        assert table["reference_hz"] == pytest.approx(reference.tolist(), rel=1e-12)
-        assert np.all(np.abs(table["error_pct"]) < 0.5), (elbow_deg, table["error_pct"])
-        assert table["analytic_hz"] is None and table["analytic_case"].startswith("none")
+        assert table.reference_hz == pytest.approx(reference.tolist(), rel=1e-12)
+        assert np.all(np.abs(table.error_pct) < 0.5), (elbow_deg, table.error_pct)
+        assert table.analytic_hz is None and table.analytic_case.startswith("none")
         first.append(reference[0])
     assert first[1] > first[0] > 1.01 * one_link, (first, one_link)
 
@@ -92,8 +92,8 @@ def test_every_shipped_scenario_within_the_bounds_of_its_discretization(name):
     r = build(name)
     for link, spec in r.scenario.links.items():
         table = mode_table(r, link)
-        print(name, link, table["reference"], np.round(table["error_pct"], 3))
-        assert np.all(np.abs(table["error_pct"]) < bound_pct(spec)), (link, table["error_pct"])
+        print(name, link, table.reference, np.round(table.error_pct, 3))
+        assert np.all(np.abs(table.error_pct) < bound_pct(spec)), (link, table.error_pct)
 
 
 def test_more_modes_than_the_model_has_is_an_error(seed004_chain):

@@ -78,7 +78,7 @@ def test_point_body_at_x_on_a_cantilever(discretization, inertia, tol):
     exact = multi_span_hz([(x, EI, MU), (L - x, EI, MU)], [(1, m, inertia)])
     assert exact[0] < 0.8 * 3.9930  # the body matters: bare strip's mode 1 is 3.993 Hz
     np.testing.assert_allclose(model_hz(rig), exact, rtol=tol)
-    np.testing.assert_allclose(mode_table(rig, "beam")["reference_hz"], exact, rtol=1e-6)
+    np.testing.assert_allclose(mode_table(rig, "beam").reference_hz, exact, rtol=1e-6)
 
 
 def spring_hinged_roots(kappa: float, n: int = 3) -> np.ndarray:
@@ -114,7 +114,7 @@ def test_root_rotational_spring(discretization, tol, kappa):
     rig = build(f"seed004_clamped_{discretization}", f"links.beam.root_spring={{ stiffness = {k} }}", *FAST)
     exact = spring_hinged_roots(kappa) ** 2 / L**2 * math.sqrt(EI / MU) / (2 * math.pi)
     np.testing.assert_allclose(model_hz(rig), exact, rtol=tol)
-    np.testing.assert_allclose(mode_table(rig, "beam")["reference_hz"], exact, rtol=1e-8)
+    np.testing.assert_allclose(mode_table(rig, "beam").reference_hz, exact, rtol=1e-8)
 
 
 PATCH = """
@@ -141,7 +141,7 @@ def test_bonded_patch_pair_adds_stiffness_and_mass(tmp_path):
     exact = multi_span_hz([(x1, EI, MU), (x2 - x1, ei, mu), (L - x2, EI, MU)])
     rig = experiment(tmp_path, "seed004_clamped_chain", PATCH).rig
     np.testing.assert_allclose(model_hz(rig), exact, rtol=0.5e-2)
-    np.testing.assert_allclose(mode_table(rig, "beam")["reference_hz"], exact, rtol=1e-6)
+    np.testing.assert_allclose(mode_table(rig, "beam").reference_hz, exact, rtol=1e-6)
     bare = analytic.modes(rig.scenario.links["beam"].bare_beam(), analytic.Clamped(), analytic.Free(), 3).hz
     assert abs(exact[0] / bare[0] - 1) > 0.02
     off = experiment(tmp_path, "seed004_clamped_chain", PATCH, "actuators.pzt.mass=false").rig
@@ -181,8 +181,8 @@ def test_compliant_drive_held_motor_against_the_hub_on_a_spring():
     free hub (k_d -> 0: the spring's mode near 0 Hz, then the free hub's)."""
     rig = experiment_rig("seed004_single_link_pd_chain", "arm.drive_stiffness=10")
     table = mode_table(rig, "beam")
-    assert "drive's spring" in table["analytic_case"]
-    np.testing.assert_allclose(table["model_hz"], table["reference_hz"], rtol=0.5e-2)
+    assert "drive's spring" in table.analytic_case
+    np.testing.assert_allclose(table.model_hz, table.reference_hz, rtol=0.5e-2)
     bare, inertia, offset = rig.scenario.links["beam"].bare_beam(), 1.34e-3, 0.075
     clamped = analytic.modes(bare, analytic.Clamped(), analytic.Free(), 3).hz
     stiff = analytic.modes(bare, analytic.Hub(inertia, offset, stiffness=1e9), analytic.Free(), 3).hz

@@ -90,7 +90,7 @@ def test_one_link_frequencies_match_table_3(name):
     2.03 / 9.93 / 34.6 Hz; each within 5 %."""
     exp = Experiment.from_file(SCENARIOS / f"{name}.toml")
     link = "outer" if "outer" in exp.rig.links else "free_hub"
-    hz = np.array(analysis.mode_table(exp.rig, link, 3)["model_hz"])
+    hz = np.array(analysis.mode_table(exp.rig, link, 3).model_hz)
     for paper in ([2.02, 9.4, 34.8], [2.03, 9.93, 34.6]):
         assert np.abs(hz / paper - 1).max() < 0.05, (hz, paper)
 
@@ -114,7 +114,7 @@ def test_modal_films_select_their_modes(films):
     film's), and 2A's first resonance more than 30 dB below its second; the tachometer sees
     both (eq. 15)."""
     exp, sys = films
-    f1, f2 = analysis.mode_table(exp.rig, "outer", 2)["model_hz"]
+    f1, f2 = analysis.mode_table(exp.rig, "outer", 2).model_hz
     db = lambda k: 20 * math.log10(_peak(sys, k, f2) / _peak(sys, k, f1))  # noqa: E731
     assert db(0) < -50.0
     assert db(1) > 30.0
@@ -154,7 +154,7 @@ def test_modal_model_is_the_linearisation_restricted_to_two_modes(films):
     exp, _ = films
     model = estimators.modal_model(exp, "outer", ["elbow_drive"], GAUGES, 2)
     full = lti.linearize(exp, ["elbow_drive"], GAUGES)
-    f1, f2 = analysis.mode_table(exp.rig, "outer", 2)["model_hz"]
+    f1, f2 = analysis.mode_table(exp.rig, "outer", 2).model_hz
     assert lti.summary(model)["poles_hz"] == pytest.approx([f1, f2], rel=1e-4)
     for hz, gauges in ((f1, [0, 1]), (f2, [0])):
         w = 2 * np.pi * hz
