@@ -204,3 +204,43 @@ kp = 2.0
     result = exp.run(0.5)
     np.testing.assert_allclose(result["controllers/modal_p/elbow_drive"], -2.0 * result["controllers/lqe/q1"], atol=1e-15)
     assert np.abs(result["controllers/lqe/q1"]).max() > 0
+
+
+TWO_LINK_SENSORS = GAUGES + ["shoulder_angle", "elbow_angle"]
+
+
+def test_lqe_on_gauges_and_resolvers_converges_on_the_noise_free_linear_plant():
+    """The two-link design of the LSM paper ("Two-Link Case": gauges *and* shoulder and elbow
+    resolvers, linearised at a 70 deg elbow): with ``rigid_body`` the model keeps the two
+    rigid-body modes (double poles at s = 0) beside the elastic poles of the gauges-only model,
+    and the steady-state Kalman filter, started at zero on the noise-free discrete plant itself
+    (an 8-state initial error, smooth torques on both joints), drives its error down as its
+    error dynamics (A - L C)^k e_0 say: under 1e-4 of the start after 10 s, at the rate of the
+    filter's slowest pole (within 10 %)."""
+    exp = Experiment.from_file(SCENARIOS / "seed002_lsm_two_link_pd_chain.toml")
+    point, acts = {"elbow": -math.radians(20.0)}, ["shoulder_drive", "elbow_drive"]
+    model = estimators.modal_model(exp, "outer", acts, TWO_LINK_SENSORS, 2, point, rigid_body=True)
+    elastic = estimators.modal_model(exp, "outer", acts, GAUGES, 2, point)
+    poles = np.linalg.eigvals(model.A)
+    assert np.sum(np.abs(poles) < 1e-6) == 4
+    np.testing.assert_allclose(np.sort(np.abs(poles))[4:], np.sort(np.abs(np.linalg.eigvals(elastic.A))), rtol=1e-9)
+    design = estimators.kalman_design(model, 100.0, [1.0, 1.0], [1.41e-3, 1.41e-3, 2.77e-5, 2.77e-5], measured=4)
+    plant, kf = design.model, estimators.KalmanFilter(design)
+    x = np.array([0.05, 0.005, 0.3, -0.6, 0.1, -0.05, 0.2, -0.2])
+    e0 = np.linalg.norm(x)
+    errors = []
+    for k in range(1000):
+        u = np.array([5.0 * math.sin(2.0 * k / 100.0), -3.0 * math.cos(1.3 * k / 100.0)])
+        errors.append(np.linalg.norm(kf.step(u, plant.C @ x + plant.D @ u) - x))  # x[k|k] - x[k]
+        x = plant.A @ x + plant.B @ u
+    assert errors[-1] < 1e-4 * e0, (errors[-1], e0)
+    rate = math.log(max(errors[500:600]) / max(errors[900:])) / 400  # per sample, envelope 5 s to 10 s
+    assert rate == pytest.approx(-math.log(np.abs(design.poles).max()), rel=0.1)
+    assert np.all(np.abs(design.poles) < 1)
+
+
+def test_lqe_rigid_body_needs_the_joint_angles(tmp_path):
+    """Rigid-body states seen by strain gauges only are unobservable (a strain reads no rigid
+    rotation): the design is refused, naming the key."""
+    with pytest.raises(ScenarioError, match=r"controllers\.lqe.*rigid_body: the rigid-body modes are not observable"):
+        Experiment.from_file(SCENARIOS / "seed002_lsm_two_link_pd_chain.toml", ["controllers.lqe.rigid_body=true"])

@@ -3,9 +3,12 @@
 The design model is the rig linearised (``flexlink.lti.jacobians``) between actuator commands
 and sensor channels, truncated to a link's first elastic modes in second-order form (the LSM paper
 eqs. 8-9 and 13: q_i'' + 2 zeta_i omega_i q_i' + omega_i^2 q_i = b_i u, "no rigid body
-dynamics"), its states expressed as the link's modal coordinates q_i = (1 / omega_i^2)
-int EI phi_i'' w'' dx of the analytic modes (``Link.modal_operator``, what the recording
-and the ``modal_coordinate`` sensor show), then discretised with a zero-order hold at the estimator's rate. The steady-state
+dynamics"; with ``rigid_body`` the linearisation's rigid-body modes are kept as well, free
+double integrators, so joint resolvers can be measured: the "Two-Link Case" design on "two
+strain gauges and ... the shoulder and elbow resolvers"), its elastic states expressed as the
+link's modal coordinates q_i = (1 / omega_i^2) int EI phi_i'' w'' dx of the analytic modes
+(``Link.modal_operator``, what the recording and the ``modal_coordinate`` sensor show), then
+discretised with a zero-order hold at the estimator's rate. The steady-state
 Kalman filter (``control.dlqe``) treats the commands' disturbances (std ``process_std`` per
 input) as process noise and the sensor noise (std ``measurement_std`` per channel) as
 measurement noise.
@@ -29,13 +32,15 @@ ELASTIC_HZ = 1e-3  # modes of the linearisation below this are rigid-body modes
 
 
 def modal_model(experiment, link: str, inputs: Sequence[str], outputs: Sequence[str], modes: int = 2,
-                state=None) -> control.StateSpace:
+                state=None, rigid_body: bool = False) -> control.StateSpace:
     """Continuous model with states [q_1..q_n, q_1'..q_n'] of ``link``'s first ``modes``
     analytic modal coordinates, truncated to the rig's first ``modes`` elastic modes at the
     operating point (``lti.operating_point``; e.g. the LSM at a 70 deg elbow), the sensor
     channels ``outputs`` through their electrical gains (unfiltered channels only: offset,
     noise and quantisation are left out as in ``lti.linearize``). Outputs are ``outputs`` followed by
-    ``<link>:q<i>``."""
+    ``<link>:q<i>``. With ``rigid_body`` the rig's rigid-body modes (below ``ELASTIC_HZ``) follow
+    the q_i as states ``<link>:rigid<j>`` (their modal coordinates, without stiffness), their
+    rates after the q_i'."""
     if link not in experiment.rig.links:
         raise lti.LinearizationError(f"no link {link!r} (links: {', '.join(experiment.rig.links)})")
     rig = experiment.rig
@@ -61,20 +66,23 @@ def modal_model(experiment, link: str, inputs: Sequence[str], outputs: Sequence[
     elastic = np.flatnonzero(w2 > (2 * np.pi * ELASTIC_HZ) ** 2)[:modes]
     if len(elastic) < modes:
         raise lti.LinearizationError(f"the linearisation has only {len(elastic)} elastic modes")
-    left = np.linalg.inv(Phi)[elastic]  # modal coordinates eta = left q
-    Phi_s = Phi[:, elastic]
-    omega2 = np.diag(w2[elastic])
+    rigid = np.flatnonzero(w2 <= (2 * np.pi * ELASTIC_HZ) ** 2) if rigid_body else np.array([], dtype=int)
+    kept = np.concatenate([elastic, rigid])
+    left = np.linalg.inv(Phi)[kept]  # modal coordinates eta = left q
+    Phi_s = Phi[:, kept]
+    omega2 = np.diag(np.concatenate([w2[elastic], np.zeros(len(rigid))]))
     damping = left @ Av @ Phi_s  # diagonal for modal dampers designed at this configuration
     b = left @ Bv
     Cq, Cv = C[:, :nv] @ Phi_s, C[:, nv : 2 * nv] @ Phi_s
-    # states in the analytic modal coordinates: q = Q eta
-    Q = Cq[len(outputs):]
+    # states: the analytic modal coordinates q = Q eta, then the rigid-body modes' own
+    Q = np.vstack([Cq[len(outputs):], np.eye(len(kept))[modes:]])
     Qi = np.linalg.inv(Q)
-    A_m = np.block([[np.zeros((modes, modes)), np.eye(modes)], [-Q @ omega2 @ Qi, Q @ damping @ Qi]])
-    B_m = np.vstack([np.zeros((modes, len(inputs))), Q @ b])
+    n = len(kept)
+    A_m = np.block([[np.zeros((n, n)), np.eye(n)], [-Q @ omega2 @ Qi, Q @ damping @ Qi]])
+    B_m = np.vstack([np.zeros((n, len(inputs))), Q @ b])
     C_m = np.hstack([Cq @ Qi, Cv @ Qi])
-    names = [f"{link}:q{i + 1}" for i in range(modes)]
-    return control.ss(A_m, B_m, C_m, D, inputs=list(inputs), outputs=list(outputs) + names,
+    names = [f"{link}:q{i + 1}" for i in range(modes)] + [f"{link}:rigid{j + 1}" for j in range(len(rigid))]
+    return control.ss(A_m, B_m, C_m, D, inputs=list(inputs), outputs=list(outputs) + names[:modes],
                       states=names + [f"{n}_rate" for n in names])
 
 
@@ -138,8 +146,9 @@ class LQEConfig(ControllerConfig):
     two-link LSM at a 70 deg elbow: ``{ elbow = -0.349 }``), truncated to ``link``'s first
     ``modes`` modes; ``process_std`` [command units, one or one per actuator] and
     ``measurement_std`` [channel units, one or one per channel] are the noise levels of the
-    Kalman design. Published signals: ``q<i>`` and ``q<i>_rate``, the estimated modal
-    coordinates of the link's analytic modes and their rates."""
+    Kalman design; ``rigid_body`` keeps the rigid-body modes as states (``modal_model``), needed
+    when joint angles are among the channels. Published signals: ``q<i>`` and ``q<i>_rate``, the
+    estimated modal coordinates of the link's analytic modes and their rates."""
 
     kind: Literal["lqe"] = "lqe"
     link: str
@@ -148,6 +157,7 @@ class LQEConfig(ControllerConfig):
     operating_point: dict[str, float] = {}
     process_std: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=1)]
     measurement_std: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=1)]
+    rigid_body: bool = False
 
 
 class LQE(Controller):
@@ -180,16 +190,21 @@ class LQE(Controller):
         for k, name in enumerate(self.measured, start=len(c.actuators)):
             if name not in plant.channels:
                 raise ValueError(f"inputs[{k}]: {name!r} is no sensor channel (the measured channels follow the commands)")
-        model = modal_model(plant, c.link, c.actuators, self.measured, c.modes, c.operating_point or None)
+        model = modal_model(plant, c.link, c.actuators, self.measured, c.modes, c.operating_point or None, c.rigid_body)
         n_u, n_y = len(c.actuators), len(self.measured)
+        if c.rigid_body and np.linalg.matrix_rank(np.vstack([model.A, model.C[:n_y]])) < model.nstates:
+            raise ValueError("rigid_body: the rigid-body modes are not observable from the measured channels "
+                             "(measure the joint angles)")  # PBH test at s = 0, the rigid-body poles
         design = kalman_design(model, c.rate, np.broadcast_to(c.process_std, n_u),
                                np.broadcast_to(c.measurement_std, n_y), measured=n_y)
         self.filter = KalmanFilter(design)
         self._n_u = n_u
+        n = model.nstates // 2  # published: q_i and q_i' (the rigid-body states stay inside)
+        self._published = np.r_[0 : c.modes, n : n + c.modes]
 
     def reset(self):
         if hasattr(self, "filter"):
             self.filter.reset()
 
     def step(self, t, inputs):
-        return self.filter.step(inputs[: self._n_u], inputs[self._n_u :])
+        return self.filter.step(inputs[: self._n_u], inputs[self._n_u :])[self._published]
