@@ -54,7 +54,12 @@ def test_the_walk_finds_each_kind_of_violation():
                                 "8: other._m"]
 
 
+# the standard library's, read on purpose: os._exit is its documented exit without unwinding;
+# ProcessPoolExecutor has no public way to stop its workers before Python 3.14 (terminate_workers)
+STANDARD_LIBRARY = {"os._exit", "pool._processes"}
+
+
 def test_no_module_reads_another_modules_underscored_names():
     found = [f"{path.relative_to(PACKAGE.parent)}:{line}" for path in sorted(PACKAGE.rglob("*.py"))
-             for line in violations(path.read_text())]
+             for line in violations(path.read_text()) if line.split(": ", 1)[1] not in STANDARD_LIBRARY]
     assert not found, "underscored names read across a boundary:\n" + "\n".join(found)

@@ -243,11 +243,16 @@ def test_observe_gives_the_latest_bus_and_inject_adds_to_the_command(pd_exp):
         pd_exp.inject({"nope": 1.0})
 
 
-def test_reset_costs_under_a_tenth_of_building_the_rig(tmp_path):
+def test_reset_costs_under_a_tenth_of_building_the_rig(tmp_path, monkeypatch):
+    """Against a build that designs its rig (nothing from ``flexlink.cache``)."""
     path = tmp_path / "pd.toml"
     from conftest import SCENARIOS
 
+    from flexlink import cache
+
     path.write_text((SCENARIOS / "seed004_single_link_pd_chain.toml").read_text())
+    monkeypatch.setenv(cache.ENV, "off")
+    cache.clear_memory()
     from flexlink.loop import Experiment
 
     t0 = time.perf_counter()
