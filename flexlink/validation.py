@@ -72,7 +72,7 @@ def validation_problems(source: str, data: Any, exc: ValidationError, prefix: tu
             near = difflib.get_close_matches(name, missing.get(parent or "(top level)", []), n=1)
             msg = "unknown key" + (f" (did you mean {near[0]!r}?)" if near else "")
         else:
-            msg = err["msg"].removeprefix("Value error, ").replace("\n", "\\n")  # a quoted input's newlines: one line
+            msg = "\\n".join(err["msg"].removeprefix("Value error, ").splitlines())  # a quoted input's line breaks: one line
         if msg not in by_key.setdefault(key, []):
             by_key[key].append(msg)
     return [f"{source}: {key}: {' or '.join(msgs)}" for key, msgs in by_key.items()]
