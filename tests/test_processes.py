@@ -13,7 +13,6 @@ from pathlib import Path
 
 import psutil
 import pyarrow.parquet as pq
-import pytest
 from conftest import SCENARIOS
 
 ROOT = Path(__file__).resolve().parents[1]
