@@ -117,9 +117,10 @@ class SpectralMetric(_AtMode):
         return f"{self.kind}({self.series}, {self._among()}{_span(self.t0, self.t1)})"
 
     def evaluate(self, run: RunData, t0=None, t1=None):
-        t, y = metrics.window(*run.series(self.series), self.t0 if t0 is None else t0, self.t1 if t1 is None else t1)
-        if len(t) < 8:
-            return Undefined(f"{len(t)} samples in the window: too few for a spectrum")
+        windowed = _spectrum_window(run, self.series, self.t0 if t0 is None else t0, self.t1 if t1 is None else t1)
+        if isinstance(windowed, Undefined):
+            return windowed
+        t, y = windowed
         targets = self.targets(run)
         if isinstance(targets, Undefined):
             return targets
@@ -156,9 +157,10 @@ class DominantPeakMetric(Strict):
         return f"dominant_peak({self.series}, {self.index} of the {self.peaks} highest PSD peaks{_span(self.t0, self.t1)})"
 
     def evaluate(self, run: RunData, t0=None, t1=None):
-        t, y = metrics.window(*run.series(self.series), self.t0 if t0 is None else t0, self.t1 if t1 is None else t1)
-        if len(t) < 8:
-            return Undefined(f"{len(t)} samples in the window: too few for a spectrum")
+        windowed = _spectrum_window(run, self.series, self.t0 if t0 is None else t0, self.t1 if t1 is None else t1)
+        if isinstance(windowed, Undefined):
+            return windowed
+        t, y = windowed
         found = metrics.dominant_peaks(*metrics.welch_psd(t, y, self.segment), self.peaks)
         return found if isinstance(found, Undefined) else found[self.index - 1]
 
@@ -192,11 +194,13 @@ class FrfGainMetric(_AtMode):
         return f"{how}|H|({self.input} -> {self.series}, {self._among()}{_span(self.t0, self.t1)}){unit}"
 
     def evaluate(self, run: RunData):
-        (tx, x), (ty, y) = (metrics.window(*run.series(k), self.t0, self.t1) for k in (self.input, self.series))
+        windows = [_spectrum_window(run, k, self.t0, self.t1) for k in (self.input, self.series)]
+        for windowed in windows:
+            if isinstance(windowed, Undefined):
+                return windowed
+        (tx, x), (ty, y) = windows
         if len(tx) != len(ty) or not np.allclose(tx, ty, atol=1e-9):
             return Undefined(f"{self.input} and {self.series} are not sampled at the same instants")
-        if len(tx) < 8:
-            return Undefined(f"{len(tx)} samples in the window: too few for a spectrum")
         targets = self.targets(run)
         if isinstance(targets, Undefined):
             return targets
@@ -288,6 +292,15 @@ SingleRun = _metrics(*ONE_RUN)
 
 def label(spec) -> str:
     return spec if isinstance(spec, str) else spec.label()
+
+
+def _spectrum_window(run: RunData, series: str, t0, t1):
+    """(t, y) of ``series`` over [t0, t1] (``metrics.window``), or ``Undefined`` when the window
+    holds too few samples for a spectrum."""
+    t, y = metrics.window(*run.series(series), t0, t1)
+    if len(t) < 8:
+        return Undefined(f"{len(t)} samples in the window: too few for a spectrum")
+    return t, y
 
 
 def _span(t0, t1) -> str:
